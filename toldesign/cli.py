@@ -1,0 +1,111 @@
+"""The `toldesign` command line: thin wrappers that load, call the core, and print."""
+
+import json
+
+import click
+
+from . import bundled, report
+from .direct import direct_analysis
+from .envelopes import SEMANTICS
+from .errors import ToldesignError
+from .problem import Problem, load_problem
+from .tolerances import parse_assignment, tolerance_vector
+
+
+class _Group(click.Group):
+    """Turns every ToldesignError into one line on stderr and exit code 2."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except ToldesignError as exc:
+            click.echo(f"toldesign: error: {exc}", err=True)
+            ctx.exit(2)
+
+
+@click.group(cls=_Group)
+@click.version_option(package_name="toldesign")
+def cli():
+    """Joint-tolerance design for robot manipulators (Benhabib, Fenton & Goldenberg 1987)."""
+
+
+problem_argument = click.argument("problem", metavar="PROBLEM")
+json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON (SI units).")
+semantics_option = click.option(
+    "--semantics", type=click.Choice(SEMANTICS), default="worst-case", show_default=True,
+    help="worst-case: exact over the joint-error box; paper: eq. 17 as printed.")
+
+
+def _load(name_or_path: str) -> Problem:
+    return load_problem(bundled.resolve(name_or_path))
+
+
+@cli.command("list")
+def list_problems():
+    """List the bundled problems."""
+    rows = []
+    for name, path in bundled.bundled_problems().items():
+        problem = load_problem(path)
+        rows.append((name, problem.robot.dof, problem.title))
+    click.echo(report.table(("name", "joints", "title"), rows))
+
+
+@cli.command()
+@problem_argument
+def show(problem):
+    """Show a problem's robot, joints, workspace and envelopes."""
+    p = _load(problem)
+    click.echo(f"{p.title}\n  robot: {p.robot.name}  ({p.spec.robot.source or 'no source given'})")
+    click.echo(f"  chain: {p.robot.ets}\n")
+    click.echo(report.table(
+        ("joint", "type", "lower", "upper"),
+        [(j.name, j.type, report.limit(j.lower, j.unit), report.limit(j.upper, j.unit))
+         for j in p.robot.joints]))
+    w = p.spec.workspace
+    where = (f"{len(w.configurations)} listed configurations" if w.configurations
+             else f"{w.samples or 500} {w.method} samples, seed {w.seed}")
+    click.echo(f"\nworkspace: {where}\nenvelopes:")
+    for i, e in enumerate(p.envelopes):
+        click.echo(f"  [{i}] {e.label}")
+
+
+@cli.command()
+@problem_argument
+@click.option("--tolerance", "-t", "tolerances", multiple=True, metavar="JOINT=VALUE",
+              help="A joint tolerance, e.g. q1=0.5mm or q4=20arcsec (bare numbers: m, rad). "
+                   "Joints not given are exact (0).")
+@semantics_option
+@json_option
+def analyze(problem, tolerances, semantics, as_json):
+    """Direct analysis: the worst task-space error of given joint tolerances."""
+    p = _load(problem)
+    t = tolerance_vector(p.robot, dict(parse_assignment(s) for s in tolerances))
+    Q = p.configurations
+    results = direct_analysis(p.robot, Q, p.envelopes, t, semantics)
+    if as_json:
+        click.echo(json.dumps({
+            "problem": p.name, "semantics": semantics, "configurations": len(Q),
+            "tolerances": dict(zip(p.robot.joint_names, t.tolist(), strict=True)),
+            "envelopes": [{
+                "index": r.index, "type": r.envelope.kind, "label": r.envelope.label,
+                "utilisation": r.utilisation, "passed": r.passed,
+                "worst_configuration": r.configuration.tolist(),
+                "worst_configuration_index": r.configuration_index,
+                "limiting_row": r.row, "error": r.error, "allowed": r.allowed,
+            } for r in results]}, indent=2))
+        return
+    click.echo(f"{p.title}: direct analysis, {semantics} semantics, {len(Q)} configurations")
+    click.echo("tolerances: " + ", ".join(
+        f"{j.name} = {report.quantity(v, j.unit)}" for j, v in zip(p.robot.joints, t, strict=True)))
+    rows = []
+    for r in results:
+        show_value = report.length if r.envelope.rows[0] < 3 else report.angle
+        rows.append((r.index, r.envelope.label, r.row or "norm", show_value(r.error),
+                     show_value(r.allowed), f"{r.utilisation:.4f}", "pass" if r.passed else "FAIL",
+                     r.configuration_index))
+    click.echo(report.table(("#", "envelope", "component", "worst error", "allowed",
+                             "utilisation", "", "at sample"), rows))
+
+
+def main():
+    cli(prog_name="toldesign")

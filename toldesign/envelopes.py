@@ -1,0 +1,137 @@
+"""Task-space tolerance envelopes (paper section II) as limits on linearised tool errors.
+
+Every envelope takes some rows of the 6 x N Jacobian, in its frame, divided by its allowed
+values, so that the requirement reads `g(A, t) <= 1` with `A` those scaled rows and `t` the
+joint tolerances (|dq_j| <= t_j). `g` is the envelope's *utilisation*; how it is computed is
+the semantics:
+
+- ``worst-case`` (default, exact): the largest error over the whole box of joint errors.
+  Per-component limits give abs-sums `sum_j |A_ij| t_j`; Euclidean ones the largest norm
+  over the box's vertices, `max_s ||A diag(s) t||` (a convex function peaks at a vertex).
+- ``paper``: eq. (17)/(26) as printed, every joint error at +t_j: `|A t|` per component,
+  `||A t||` for Euclidean limits. Reproduces the paper's tables; not a bound.
+- ``abs-bound``: eq. (26)'s conservative `|| |A| t ||` for Euclidean limits (for
+  per-component limits it equals worst-case).
+"""
+
+import itertools
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .errors import InputError
+
+Semantics = Literal["worst-case", "paper", "abs-bound"]
+SEMANTICS: tuple[str, ...] = ("worst-case", "paper", "abs-bound")
+ROW_NAMES = ("dx", "dy", "dz", "rx", "ry", "rz")
+PERPENDICULAR = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}  # tool axes spanning the tilt of an axis
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+MAX_VERTEX_JOINTS = 16  # 2**15 sign vertices per configuration is the most we enumerate
+CHUNK = 4096
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Rows `rows` of the Jacobian in `frame`, each limited by `limits` (SI: m or rad).
+
+    `euclidean`: the rows form one vector whose norm is limited by `limits[0]`; otherwise
+    each row's absolute value is limited by its own entry of `limits`.
+    """
+
+    kind: str
+    frame: Literal["base", "tool"]
+    rows: tuple[int, ...]
+    limits: tuple[float, ...]
+    euclidean: bool
+    label: str = ""
+
+    def scaled_rows(self, J: np.ndarray) -> np.ndarray:
+        """(M, r, N) rows of the Jacobians J (M, 6, N) divided by their allowed values."""
+        A = J[:, list(self.rows), :]
+        return A / np.asarray(self.limits)[None, :, None]
+
+    @property
+    def row_names(self) -> list[str]:
+        return [ROW_NAMES[r] for r in self.rows]
+
+    def utilisation(self, A: np.ndarray, t: np.ndarray, semantics: Semantics = "worst-case"):
+        """Per configuration: utilisation (M,) and the index of the limiting row (M,).
+
+        For a Euclidean envelope the limiting row is -1: the whole vector is limited.
+        """
+        _check_semantics(semantics)
+        t = np.asarray(t, dtype=float)
+        if self.euclidean:
+            values = np.concatenate([self._norm(A[s:s + CHUNK], t, semantics)
+                                     for s in range(0, A.shape[0], CHUNK)])
+            return values, np.full(A.shape[0], -1)
+        per_row = np.abs(A @ t) if semantics == "paper" else np.abs(A) @ t
+        return per_row.max(axis=1), per_row.argmax(axis=1)
+
+    def _norm(self, A: np.ndarray, t: np.ndarray, semantics: Semantics) -> np.ndarray:
+        if semantics == "paper":
+            return np.linalg.norm(A @ t, axis=1)
+        if semantics == "abs-bound":
+            return np.linalg.norm(np.abs(A) @ t, axis=1)
+        active = np.flatnonzero(t > 0)
+        signs = sign_vertices(len(active))
+        errors = np.einsum("mrn,kn->mkr", A[:, :, active] * t[active], signs)
+        return np.linalg.norm(errors, axis=2).max(axis=1)
+
+
+def sign_vertices(count: int) -> np.ndarray:
+    """The 2**(count-1) sign vectors with first entry +1 (s and -s give the same norm)."""
+    if count > MAX_VERTEX_JOINTS:
+        raise InputError("envelopes", f"exact worst case over {count} joints needs "
+                                      f"2**{count - 1} sign vertices; at most "
+                                      f"{MAX_VERTEX_JOINTS} joints are supported")
+    if count == 0:
+        return np.ones((1, 0))
+    rest = list(itertools.product((1.0, -1.0), repeat=count - 1))
+    return np.array([(1.0, *signs) for signs in rest])
+
+
+def _check_semantics(semantics: str) -> None:
+    if semantics not in SEMANTICS:
+        raise InputError("semantics", f"unknown semantics {semantics!r}; "
+                                      f"use one of {', '.join(SEMANTICS)}")
+
+
+def prism(half_widths, frame="tool") -> Envelope:
+    """Pseudoprism / pseudocube (eqs. 4-5): |e_x| <= c_x, |e_y| <= c_y, |e_z| <= c_z."""
+    return Envelope("prism", frame, (0, 1, 2), tuple(half_widths), False,
+                    f"prism {_lengths(half_widths)} half-widths ({frame} frame)")
+
+
+def sphere(radius, frame="tool") -> Envelope:
+    """Pseudosphere (eq. 3): ||e|| <= R."""
+    return Envelope("sphere", frame, (0, 1, 2), (radius,), True, f"sphere R = {_lengths([radius])}")
+
+
+def cone(axis, angle) -> Envelope:
+    """Pseudocone about a tool axis (eq. 10): the tilt of that axis, ||(r_a, r_b)|| <= angle."""
+    rows = tuple(3 + i for i in PERPENDICULAR[axis])
+    return Envelope("cone", "tool", rows, (angle,), True,
+                    f"cone about {axis}_t, alpha = {_angles([angle])}")
+
+
+def pyramid(axis, angles) -> Envelope:
+    """Pseudopyramid about a tool axis (eq. 15): |r_a| <= a1, |r_b| <= a2."""
+    rows = tuple(3 + i for i in PERPENDICULAR[axis])
+    return Envelope("pyramid", "tool", rows, tuple(angles), False,
+                    f"pyramid about {axis}_t, {_angles(angles)}")
+
+
+def triangle(axis, angle) -> Envelope:
+    """Pseudotriangle about a tool axis (eq. 11): rotation about it, |r_axis| <= beta."""
+    return Envelope("triangle", "tool", (3 + AXIS_INDEX[axis],), (angle,), False,
+                    f"triangle about {axis}_t, beta = {_angles([angle])}")
+
+
+def _lengths(values) -> str:
+    return " x ".join(f"{v * 1e3:.6g}" for v in values) + " mm"
+
+
+def _angles(values) -> str:
+    return ", ".join(f"{v * 1e3:.6g}" for v in values) + " mrad"

@@ -1,0 +1,30 @@
+"""Errors a user can act on: each names what is wrong and, where it can, how to fix it.
+
+The CLI turns every `ToldesignError` into one line on stderr and exit code 2; anything else
+escaping is a bug in toldesign.
+"""
+
+
+class ToldesignError(Exception):
+    """Base class of every error toldesign reports to its user."""
+
+
+class InputError(ToldesignError):
+    """A problem file, option or argument is malformed; `field` names where."""
+
+    def __init__(self, field: str, message: str):
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}" if field else message)
+
+
+class InfeasibleError(ToldesignError):
+    """The specification admits no joint tolerances (e.g. a lower bound breaks an envelope)."""
+
+
+class UnboundedError(ToldesignError):
+    """Some joint tolerance can grow without limit: no constrained row depends on it."""
+
+
+class SolverError(ToldesignError):
+    """The numerical solver failed on a problem that should be well posed."""

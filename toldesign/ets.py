@@ -1,0 +1,132 @@
+"""Elementary transform sequences (ETS): the one robot representation.
+
+A robot is a chain of elementary transforms, each a translation along or a rotation about a
+unit axis of the current frame, by a constant plus, optionally, one joint variable. Standard
+DH, modified DH and ETS strings all compile to this; an arbitrary unit axis (URDF joints)
+needs no other change.
+"""
+
+import re
+from dataclasses import dataclass
+from typing import Literal
+
+from .errors import InputError
+from .units import article, to_si
+
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+@dataclass(frozen=True)
+class Elementary:
+    """`t` (translate) or `r` (rotate) along/about `axis` by `offset + q[joint]`."""
+
+    kind: Literal["t", "r"]
+    axis: tuple[float, float, float]
+    offset: float = 0.0
+    joint: int | None = None
+
+    def describe(self, joint_names: list[str]) -> str:
+        """E.g. "rz(q4+1.5708)": the joint by name, constants in SI."""
+        name = {v: k for k, v in AXES.items()}.get(self.axis, str(self.axis))
+        value = joint_names[self.joint] if self.joint is not None else ""
+        if self.offset or self.joint is None:
+            value += f"{self.offset:+.6g}" if value else f"{self.offset:.6g}"
+        return f"{self.kind}{name}({value})"
+
+
+def standard_dh(a: float, alpha: float, d: float, theta: float, joint: int,
+                prismatic: bool) -> list[Elementary]:
+    """One standard DH link: rz(theta) tz(d) tx(a) rx(alpha); the joint adds to theta or d."""
+    return _drop_zeros([
+        Elementary("r", AXES["z"], theta, None if prismatic else joint),
+        Elementary("t", AXES["z"], d, joint if prismatic else None),
+        Elementary("t", AXES["x"], a),
+        Elementary("r", AXES["x"], alpha),
+    ])
+
+
+def modified_dh(a: float, alpha: float, d: float, theta: float, joint: int,
+                prismatic: bool) -> list[Elementary]:
+    """One modified (Craig) DH link: tx(a) rx(alpha) rz(theta) tz(d)."""
+    return _drop_zeros([
+        Elementary("t", AXES["x"], a),
+        Elementary("r", AXES["x"], alpha),
+        Elementary("r", AXES["z"], theta, None if prismatic else joint),
+        Elementary("t", AXES["z"], d, joint if prismatic else None),
+    ])
+
+
+def pose(xyz: tuple[float, float, float], rpy: tuple[float, float, float]) -> list[Elementary]:
+    """A fixed transform Trans(xyz) Rz(yaw) Ry(pitch) Rx(roll), as elementary transforms."""
+    roll, pitch, yaw = rpy
+    return _drop_zeros([
+        Elementary("t", AXES["x"], xyz[0]),
+        Elementary("t", AXES["y"], xyz[1]),
+        Elementary("t", AXES["z"], xyz[2]),
+        Elementary("r", AXES["z"], yaw),
+        Elementary("r", AXES["y"], pitch),
+        Elementary("r", AXES["x"], roll),
+    ])
+
+
+def _drop_zeros(chain: list[Elementary]) -> list[Elementary]:
+    return [e for e in chain if e.joint is not None or e.offset != 0.0]
+
+
+_TOKEN = re.compile(r"\s*([tr])([xyz])\s*\(([^()]*)\)\s*")
+_VALUE = re.compile(r"^\s*([A-Za-z_]\w*)\s*(?:([+-])\s*(.+?))?\s*$")
+
+
+def parse_ets(text: str, joint_names: list[str], prismatic: list[bool],
+              field: str = "robot.ets") -> list[Elementary]:
+    """Parse e.g. "tx(q1) rz(q4 + 90 deg) tz(100 mm)"; every joint appears once, in order."""
+    chain: list[Elementary] = []
+    position = 0
+    while position < len(text):
+        match = _TOKEN.match(text, position)
+        if not match:
+            raise InputError(field, f"cannot read {text[position:].strip()[:30]!r}; expected "
+                                    "transforms like tx(q1), rz(0.5 deg), tz(0.1)")
+        kind, axis, argument = match.groups()
+        chain.append(_element(kind, axis, argument, joint_names, prismatic, field))
+        position = match.end()
+    used = [e.joint for e in chain if e.joint is not None]
+    for index, name in enumerate(joint_names):
+        if used.count(index) != 1:
+            raise InputError(field, f"joint {name!r} must appear exactly once, "
+                                    f"appears {used.count(index)} times")
+    if used != sorted(used):
+        raise InputError(field, "joint variables must appear in the order of [[robot.joints]]")
+    return chain
+
+
+def _element(kind: str, axis: str, argument: str, joint_names: list[str],
+             prismatic: list[bool], field: str) -> Elementary:
+    quantity_kind = "length" if kind == "t" else "angle"
+    value = _VALUE.match(argument)
+    if value and value.group(1) in joint_names:
+        name, sign, rest = value.groups()
+        joint = joint_names.index(name)
+        if prismatic[joint] != (kind == "t"):
+            expected = "a translation" if prismatic[joint] else "a rotation"
+            raise InputError(field, f"joint {name!r} is {'prismatic' if prismatic[joint] else 'revolute'}"
+                                    f" and must be {expected}, not {kind}{axis}({argument})")
+        offset = 0.0
+        if rest is not None:
+            offset = _quantity(rest, quantity_kind, field) * (-1.0 if sign == "-" else 1.0)
+        return Elementary(kind, AXES[axis], offset, joint)
+    if value and value.group(2) is None and not _looks_numeric(argument):
+        raise InputError(field, f"{argument.strip()!r} in {kind}{axis}(...) is neither a joint "
+                                f"({', '.join(joint_names)}) nor {article(quantity_kind)}")
+    return Elementary(kind, AXES[axis], _quantity(argument, quantity_kind, field))
+
+
+def _looks_numeric(text: str) -> bool:
+    return bool(re.match(r"^\s*[-+]?(\d|\.\d)", text))
+
+
+def _quantity(text: str, kind, field: str) -> float:
+    try:
+        return to_si(text.strip(), kind)
+    except ValueError as exc:
+        raise InputError(field, str(exc)) from None

@@ -1,0 +1,269 @@
+"""Problem files: TOML -> pydantic (validation, units) -> `Problem` (robot, workspace, envelopes).
+
+Pydantic lives here, at the edge; everything after `load_problem` is plain Python and numpy.
+"""
+
+import tomllib
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError,
+                      ValidationInfo, field_validator, model_validator)
+
+from . import envelopes as env
+from . import ets, workspace
+from .errors import InputError
+from .robot import Joint, Robot
+from .units import to_si
+
+
+def _si(kind):
+    def convert(value):
+        return to_si(value, kind)
+    return convert
+
+
+Length = Annotated[float, BeforeValidator(_si("length"))]
+Angle = Annotated[float, BeforeValidator(_si("angle"))]
+PositiveLength = Annotated[Length, Field(gt=0)]
+PositiveAngle = Annotated[Angle, Field(gt=0)]
+Axis = Literal["x", "y", "z"]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class PoseSpec(Strict):
+    xyz: tuple[Length, Length, Length] = (0.0, 0.0, 0.0)
+    rpy: tuple[Angle, Angle, Angle] = (0.0, 0.0, 0.0)
+
+
+class JointSpec(Strict):
+    name: str = Field(pattern=r"^[A-Za-z_]\w*$")
+    type: Literal["revolute", "prismatic"]
+    limits: tuple[Any, Any]
+    a: Length | None = None
+    alpha: Angle | None = None
+    d: Length | None = None
+    theta: Angle | None = None
+
+    @field_validator("limits")
+    @classmethod
+    def _limits_in_si(cls, value, info: ValidationInfo):
+        kind = "length" if info.data.get("type") == "prismatic" else "angle"
+        lower, upper = (to_si(v, kind) for v in value)
+        if not lower < upper:
+            raise ValueError(f"lower limit {lower:g} must be below upper limit {upper:g}")
+        return (lower, upper)
+
+    @property
+    def dh_given(self) -> bool:
+        return any(v is not None for v in (self.a, self.alpha, self.d, self.theta))
+
+
+class RobotSpec(Strict):
+    name: str
+    source: str = ""
+    convention: Literal["standard", "modified"] | None = None
+    ets: str | None = None
+    base: PoseSpec = PoseSpec()
+    tool: PoseSpec = PoseSpec()
+    joints: list[JointSpec] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _one_kinematic_description(self):
+        if (self.convention is None) == (self.ets is None):
+            raise ValueError("give exactly one of `convention` (a DH table) or `ets`")
+        names = [j.name for j in self.joints]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"joint names must be unique, repeated: {', '.join(duplicates)}")
+        if self.ets is not None:
+            for j in self.joints:
+                if j.dh_given:
+                    raise ValueError(f"joint {j.name!r} has DH parameters but the robot is "
+                                     "given by `ets`; drop a, alpha, d, theta")
+        return self
+
+
+class WorkspaceSpec(Strict):
+    samples: int | None = Field(default=None, ge=1, le=workspace.MAX_SAMPLES)
+    method: workspace.Method = "random"
+    seed: int = 0
+    configurations: list[list[Any]] | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if self.samples is not None and self.configurations is not None:
+            raise ValueError("give either `samples` or `configurations`, not both")
+        return self
+
+
+class PrismSpec(Strict):
+    type: Literal["prism"]
+    name: str = ""
+    frame: Literal["tool", "base"] = "tool"
+    half_widths: tuple[PositiveLength, PositiveLength, PositiveLength]
+
+
+class SphereSpec(Strict):
+    type: Literal["sphere"]
+    name: str = ""
+    frame: Literal["tool", "base"] = "tool"
+    radius: PositiveLength
+
+
+class ConeSpec(Strict):
+    type: Literal["cone"]
+    name: str = ""
+    axis: Axis = "z"
+    angle: PositiveAngle
+
+
+class PyramidSpec(Strict):
+    type: Literal["pyramid"]
+    name: str = ""
+    axis: Axis = "z"
+    angles: tuple[PositiveAngle, PositiveAngle]
+
+
+class TriangleSpec(Strict):
+    type: Literal["triangle"]
+    name: str = ""
+    axis: Axis = "y"
+    angle: PositiveAngle
+
+
+EnvelopeSpec = Annotated[PrismSpec | SphereSpec | ConeSpec | PyramidSpec | TriangleSpec,
+                         Field(discriminator="type")]
+ENVELOPE_TYPES = ("prism", "sphere", "cone", "pyramid", "triangle")
+
+
+class ProblemFile(Strict):
+    title: str = ""
+    source: str = ""
+    robot: RobotSpec
+    workspace: WorkspaceSpec = WorkspaceSpec()
+    envelopes: list[EnvelopeSpec] = Field(min_length=1)
+
+
+@dataclass
+class Problem:
+    """A loaded problem: the robot, how to sample its workspace, and the envelopes."""
+
+    name: str
+    spec: ProblemFile
+    robot: Robot
+    envelopes: list[env.Envelope]
+    explicit_configurations: np.ndarray | None = None
+    path: Path | None = field(default=None, repr=False)
+
+    @property
+    def title(self) -> str:
+        return self.spec.title or self.robot.name
+
+    @cached_property
+    def configurations(self) -> np.ndarray:
+        """(M, N) sampled (or listed) configurations, SI; the same on every call."""
+        if self.explicit_configurations is not None:
+            return self.explicit_configurations
+        w = self.spec.workspace
+        return workspace.sample(self.robot.limits, w.samples or 500, w.method, w.seed)
+
+
+def load_problem(path) -> Problem:
+    """Read, validate and build a problem file; `InputError` naming the field on bad input."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(str(path), "no such problem file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(str(path), f"invalid TOML: {exc}") from None
+    return problem_from_dict(data, name=path.stem, path=path)
+
+
+def problem_from_dict(data: dict, name: str = "problem", path: Path | None = None) -> Problem:
+    prefix = f"{path}: " if path else ""
+    try:
+        spec = ProblemFile.model_validate(data)
+    except ValidationError as exc:
+        raise _first_error(exc, prefix) from None
+    try:
+        robot = build_robot(spec.robot)
+        configurations = _explicit_configurations(spec.workspace, robot)
+    except InputError as exc:
+        raise InputError(prefix + exc.field, exc.message) from None
+    return Problem(name, spec, robot, [build_envelope(e) for e in spec.envelopes],
+                   configurations, path)
+
+
+def build_robot(spec: RobotSpec) -> Robot:
+    joints = [Joint(j.name, j.type, *j.limits) for j in spec.joints]
+    names = [j.name for j in joints]
+    prismatic = [j.prismatic for j in joints]
+    if spec.ets is not None:
+        chain = ets.parse_ets(spec.ets, names, prismatic)
+    else:
+        link = ets.standard_dh if spec.convention == "standard" else ets.modified_dh
+        chain = []
+        for i, j in enumerate(spec.joints):
+            chain += link(j.a or 0.0, j.alpha or 0.0, j.d or 0.0, j.theta or 0.0, i, prismatic[i])
+    chain = ets.pose(spec.base.xyz, spec.base.rpy) + chain + ets.pose(spec.tool.xyz, spec.tool.rpy)
+    return Robot(spec.name, joints, chain)
+
+
+def build_envelope(spec) -> env.Envelope:
+    if spec.type == "prism":
+        return env.prism(spec.half_widths, spec.frame)
+    if spec.type == "sphere":
+        return env.sphere(spec.radius, spec.frame)
+    if spec.type == "cone":
+        return env.cone(spec.axis, spec.angle)
+    if spec.type == "pyramid":
+        return env.pyramid(spec.axis, spec.angles)
+    return env.triangle(spec.axis, spec.angle)
+
+
+def _explicit_configurations(spec: WorkspaceSpec, robot: Robot) -> np.ndarray | None:
+    if spec.configurations is None:
+        return None
+    if not spec.configurations:
+        raise InputError("workspace.configurations", "the list is empty")
+    rows = []
+    for m, row in enumerate(spec.configurations):
+        where = f"workspace.configurations[{m}]"
+        if len(row) != robot.dof:
+            raise InputError(where, f"has {len(row)} values, the robot has {robot.dof} joints")
+        values = []
+        for joint, value in zip(robot.joints, row, strict=True):
+            try:
+                values.append(to_si(value, "length" if joint.prismatic else "angle"))
+            except ValueError as exc:
+                raise InputError(f"{where} ({joint.name})", str(exc)) from None
+            if not joint.lower <= values[-1] <= joint.upper:
+                raise InputError(f"{where} ({joint.name})", f"{values[-1]:g} {joint.unit} is "
+                                 f"outside the joint limits [{joint.lower:g}, {joint.upper:g}]")
+        rows.append(values)
+    return np.array(rows)
+
+
+def _first_error(exc: ValidationError, prefix: str) -> InputError:
+    error = exc.errors()[0]
+    loc = [p for i, p in enumerate(error["loc"])
+           if not (p in ENVELOPE_TYPES and i > 0 and isinstance(error["loc"][i - 1], int))]
+    where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in loc).lstrip(".")
+    message = error["msg"].removeprefix("Value error, ")
+    if error["type"] == "missing":
+        message = "required field is missing"
+    elif error["type"] == "extra_forbidden":
+        message = "unknown key (check its spelling against the problem-file format in the README)"
+    elif error["type"] == "union_tag_invalid":
+        message = f"unknown envelope type; use one of {', '.join(ENVELOPE_TYPES)}"
+    elif error["type"] == "finite_number":
+        message = "must be a finite number, not NaN or infinity"
+    return InputError(prefix + (where or "(top level)"), message)

@@ -1,0 +1,33 @@
+"""Joint-tolerance vectors from names and quantities ("q1=0.5mm", {"q4": "20 arcsec"})."""
+
+import numpy as np
+
+from .errors import InputError
+from .robot import Robot
+from .units import to_si
+
+
+def parse_assignment(text: str, field: str = "--tolerance") -> tuple[str, str]:
+    """Split "q1=0.5mm" into ("q1", "0.5mm")."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip() or not value.strip():
+        raise InputError(field, f"expected JOINT=VALUE such as q1=0.5mm, got {text!r}")
+    return name.strip(), value.strip()
+
+
+def tolerance_vector(robot: Robot, values: dict[str, object], field: str = "--tolerance"):
+    """(N,) tolerances in SI for the named joints; joints not named get 0 (exact)."""
+    t = np.zeros(robot.dof)
+    for name, value in values.items():
+        if name not in robot.joint_names:
+            raise InputError(f"{field} {name}", f"the robot has no joint {name!r}; its joints "
+                                                f"are {', '.join(robot.joint_names)}")
+        index = robot.joint_names.index(name)
+        kind = "length" if robot.joints[index].prismatic else "angle"
+        try:
+            t[index] = to_si(value, kind)
+        except ValueError as exc:
+            raise InputError(f"{field} {name}", str(exc)) from None
+        if t[index] < 0:
+            raise InputError(f"{field} {name}", "a tolerance cannot be negative")
+    return t
