@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from toldesign.bundled import bundled_problems
@@ -55,3 +56,42 @@ def test_analyze_table_shows_units_and_verdict(problems):
     assert "2 mrad" in triangle and "1.0000" in triangle and "pass" in triangle
     assert f"{results[0].utilisation:.4f}" in sphere and "mm" in sphere
     assert ("pass" if results[0].passed else "FAIL") in sphere
+
+
+def test_solve_json_one_result_per_ratio(problems):
+    from toldesign.inverse import solve_rays
+
+    data = json.loads(run("solve", "benhabib1987", "--json"))
+    expected = solve_rays(problems["benhabib1987"])
+    assert [r["ratio"] for r in data["results"]] == [100, 10, 1, 0.1, 0.01, 0.001]
+    for got, want in zip(data["results"], expected, strict=True):
+        assert list(got["tolerances"].values()) == want.tolerances.tolist()
+        assert got["active"] == {"envelope": want.active.envelope, "row": want.active.row,
+                                 "configuration": want.active.configuration}
+        q1, q4 = got["tolerances"]["q1"], got["tolerances"]["q4"]
+        assert q1 / q4 == pytest.approx(got["ratio"], rel=1e-12)
+
+
+def test_solve_table_has_units():
+    output = run("solve", "benhabib1987", "--semantics", "paper")
+    assert "prismatic (mm)" in output and "revolute (mrad)" in output
+    assert "paper semantics" in output
+
+
+def test_reproduce_json_shape():
+    data = json.loads(run("reproduce", "benhabib1987", "--json", "--overrun-samples", "2000"))
+    assert data["overrun_samples"] == 2000
+    assert [r["k"] for r in data["table1"]] == [100, 10, 1, 0.1, 0.01, 0.001]
+    row = data["table1"][3]
+    assert row["paper"] == {"dq_p": 0.00042, "dq_r": 0.0042}
+    assert set(row["paper_reading"]) == set(row["worst_case"]) == {"dq_p", "dq_r"}
+    assert row["paper_overrun"] > 1.2  # 1.317 at 400 000 samples (paper-findings.md)
+    assert [r["alpha_e"] for r in data["table2"]] == [0.001745, 0.00349, 0.008725]
+    assert data["table2"][0]["paper"] == {"dq_r": 0.001234}
+
+
+def test_reproduce_table_reads_at_a_glance():
+    output = run("reproduce", "benhabib1987", "--overrun-samples", "2000")
+    assert "Table I" in output and "Table II" in output
+    assert "dq_P in mm, dq_R in mrad" in output and "paper overrun" in output
+    assert "leaves the 1.0 mm cube by up to" in output

@@ -61,6 +61,48 @@ def test_bad_problem_file(tmp_path, case):
     assert "Traceback" not in result.output
 
 
+ALLOCATION = (PROBLEMS_DIR / "benhabib1987.toml").read_text()
+ALLOCATION_CASES = {
+    "unknown joint in a group": (ALLOCATION.replace('"q6"]', '"q7"]'),
+                                 "allocation.groups.revolute", "no joint 'q7'"),
+    "joint in two groups": (ALLOCATION.replace('["q4", "q5", "q6"]', '["q3", "q5", "q6"]'),
+                            "allocation.groups.revolute", "already in group 'prismatic'"),
+    "mixed group": (ALLOCATION.replace('["q4", "q5", "q6"]', '["q5", "q6"]')
+                    .replace('["q1", "q2", "q3"]', '["q1", "q2", "q3", "q4"]'),
+                    "allocation.groups.prismatic", "mixes prismatic and revolute"),
+    "ratios with one group": (ALLOCATION.replace(', revolute = ["q4", "q5", "q6"]', ''),
+                              "allocation.ratios", "exactly two groups"),
+    "negative ratio": (ALLOCATION.replace("ratios = [100,", "ratios = [-100,"),
+                       "allocation.ratios[0]", "greater than 0"),
+    "unknown semantics": (ALLOCATION.replace('semantics = "worst-case"', 'semantics = "nice"'),
+                          "allocation.semantics", ""),
+}
+
+
+@pytest.mark.parametrize("case", ALLOCATION_CASES)
+def test_bad_allocation(tmp_path, case):
+    text, field, words = ALLOCATION_CASES[case]
+    assert text != ALLOCATION
+    result = run("solve", write(tmp_path, text))
+    assert result.exit_code == 2, result.output
+    line = result.stderr.strip()
+    assert "\n" not in line and field in line and words in line, line
+
+
+def test_unbounded_and_infeasible_specifications_name_the_joints(tmp_path):
+    unbounded = ALLOCATION.replace('type = "prism"', 'type = "cone"\nangle = "1 mrad"').replace(
+        'frame = "tool"\nhalf_widths = ["1.0 mm", "1.0 mm", "1.0 mm"]', "")
+    result = run("solve", write(tmp_path, unbounded))
+    assert result.exit_code == 2 and "q1, q2, q3" in result.stderr and "unbounded" in result.stderr
+    infeasible = (ALLOCATION
+                  .replace('groups = { prismatic = ["q1", "q2", "q3"], ',
+                           'fixed = { q1 = "3 mm" }\ngroups = { ')
+                  .replace("ratios = [100, 10, 1, 0.1, 0.01, 0.001]", ""))
+    result = run("solve", write(tmp_path, infeasible))
+    assert result.exit_code == 2 and "q1" in result.stderr and "overrun" in result.stderr
+    assert "Traceback" not in result.output
+
+
 @pytest.mark.parametrize("args, field, words", [
     (["-t", "q9=1mm"], "--tolerance q9", "no joint 'q9'"),
     (["-t", "q1=1mm"], "--tolerance q1", "not an angle"),

@@ -5,9 +5,11 @@ import json
 import click
 
 from . import bundled, report
+from . import reproduce as paper
 from .direct import direct_analysis
 from .envelopes import SEMANTICS
 from .errors import ToldesignError
+from .inverse import solve_rays
 from .problem import Problem, load_problem
 from .tolerances import parse_assignment, tolerance_vector
 
@@ -67,6 +69,12 @@ def show(problem):
     click.echo(f"\nworkspace: {where}\nenvelopes:")
     for i, e in enumerate(p.envelopes):
         click.echo(f"  [{i}] {e.label}")
+    a = p.allocation
+    groups = "; ".join(f"{name} = {', '.join(p.robot.joint_names[j] for j in joints)}"
+                       for name, joints in zip(a.groups.names, a.groups.members, strict=True))
+    click.echo(f"allocation: {a.objective}, {a.semantics} semantics; groups: {groups}")
+    if a.ratios:
+        click.echo(f"  ratios k1/k2: {', '.join(f'{r:g}' for r in a.ratios)}")
 
 
 @cli.command()
@@ -105,6 +113,70 @@ def analyze(problem, tolerances, semantics, as_json):
                      r.configuration_index))
     click.echo(report.table(("#", "envelope", "component", "worst error", "allowed",
                              "utilisation", "", "at sample"), rows))
+
+
+@cli.command()
+@problem_argument
+@click.option("--semantics", type=click.Choice(SEMANTICS), default=None,
+              help="Override the problem's [allocation] semantics.")
+@json_option
+def solve(problem, semantics, as_json):
+    """Inverse analysis: the largest joint tolerances that keep every envelope."""
+    p = _load(problem)
+    results = solve_rays(p, semantics)
+    groups = p.allocation.groups
+    units = [p.robot.joints[joints[0]].unit for joints in groups.members]
+    if as_json:
+        click.echo(json.dumps({
+            "problem": p.name, "semantics": semantics or p.allocation.semantics,
+            "configurations": len(p.configurations),
+            "results": [{
+                "ratio": r.ratio, "direction": dict(zip(groups.names, r.direction.tolist(),
+                                                        strict=True)),
+                "scale": r.scale, "closed_form_scale": r.closed_form_scale,
+                "tolerances": dict(zip(p.robot.joint_names, r.tolerances.tolist(), strict=True)),
+                "utilisation": r.utilisation,
+                "active": {"envelope": r.active.envelope, "row": r.active.row,
+                           "configuration": r.active.configuration},
+            } for r in results]}, indent=2))
+        return
+    click.echo(f"{p.title}\ninverse analysis, {semantics or p.allocation.semantics} semantics, "
+               f"{len(p.configurations)} configurations")
+    headers = (["k1/k2"] if p.allocation.ratios else []) + [
+        f"{name} ({'mm' if unit == 'm' else 'mrad'})" for name, unit in zip(groups.names, units,
+                                                                          strict=True)]
+    rows = []
+    for r in results:
+        values = [f"{v * 1e3:.6g}" for v in r.group_tolerances]
+        a = r.active
+        active = f"[{a.envelope}] {a.row or 'norm'} at sample {a.configuration}"
+        rows.append(([f"{r.ratio:g}"] if r.ratio is not None else []) + values + [active])
+    click.echo(report.table(headers + ["limited by"], rows))
+
+
+@cli.command("reproduce")
+@click.argument("study", type=click.Choice(["benhabib1987"]))
+@click.option("--overrun-samples", type=click.IntRange(1, 10_000_000),
+              default=paper.OVERRUN_SAMPLES, show_default=True,
+              help="Fresh random configurations for the paper-overrun column.")
+@json_option
+def reproduce_command(study, overrun_samples, as_json):
+    """The paper's Tables I and II: printed, recomputed in its reading, and exact."""
+    one = paper.table_one(_load("benhabib1987"), overrun_samples)
+    two = paper.table_two([_load(f"benhabib1987-cone-{a}deg") for a in ("0.1", "0.2", "0.5")])
+    if as_json:
+        pair = ("dq_p", "dq_r")
+        click.echo(json.dumps({
+            "overrun_samples": overrun_samples,
+            "table1": [{"k": r.k, "paper": dict(zip(pair, r.paper, strict=True)),
+                        "paper_reading": dict(zip(pair, r.paper_reading, strict=True)),
+                        "worst_case": dict(zip(pair, r.worst_case, strict=True)),
+                        "paper_overrun": r.paper_overrun} for r in one],
+            "table2": [{"alpha_e": r.alpha_e, "paper": {"dq_r": r.paper},
+                        "paper_reading": {"dq_r": r.paper_reading},
+                        "worst_case": {"dq_r": r.worst_case}} for r in two]}, indent=2))
+        return
+    click.echo(report.reproduction(one, two, overrun_samples))
 
 
 def main():

@@ -18,6 +18,7 @@ import itertools
 from dataclasses import dataclass
 from typing import Literal
 
+import cvxpy as cp
 import numpy as np
 
 from .errors import InputError
@@ -68,6 +69,37 @@ class Envelope:
             return values, np.full(A.shape[0], -1)
         per_row = np.abs(A @ t) if semantics == "paper" else np.abs(A) @ t
         return per_row.max(axis=1), per_row.argmax(axis=1)
+
+    def pieces(self, A: np.ndarray, semantics: Semantics) -> np.ndarray:
+        """The envelope as maps whose |.| or ||.|| must stay <= 1: (M, P, r', N).
+
+        Linear pieces (r' = 1) for per-component limits, one vector piece per sign vertex for
+        Euclidean worst-case limits. Valid for t >= 0, where |A| t = A' t with A' = |A|.
+        """
+        _check_semantics(semantics)
+        if not self.euclidean:
+            B = A if semantics == "paper" else np.abs(A)
+            return B[:, :, None, :]
+        if semantics == "paper":
+            return A[:, None]
+        if semantics == "abs-bound":
+            return np.abs(A)[:, None]
+        signs = sign_vertices(A.shape[2])
+        return A[:, None, :, :] * signs[None, :, None, :]
+
+    def constraints(self, A: np.ndarray, semantics: Semantics, T: np.ndarray, t0: np.ndarray,
+                    x: cp.Variable) -> list[cp.Constraint]:
+        """cvxpy form of `utilisation <= 1` at every configuration for t = t0 + T x >= 0."""
+        moving = np.flatnonzero(np.any(T != 0, axis=1) | (t0 != 0))  # other joints add nothing
+        P = self.pieces(A[:, :, moving], semantics)
+        M, K, r, _ = P.shape
+        C = (P @ T[moving]).reshape(M * K, r, -1)  # (MK, r, nx)
+        c = (P @ t0[moving]).reshape(M * K, r)
+        if not self.euclidean:
+            expr = C[:, 0, :] @ x + c[:, 0]
+            return [expr <= 1, expr >= -1] if semantics == "paper" else [expr <= 1]
+        rows = cp.vstack([C[:, k, :] @ x + c[:, k] for k in range(r)])
+        return [cp.norm(rows, 2, axis=0) <= 1]
 
     def _norm(self, A: np.ndarray, t: np.ndarray, semantics: Semantics) -> np.ndarray:
         if semantics == "paper":

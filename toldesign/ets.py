@@ -108,9 +108,10 @@ def _element(kind: str, axis: str, argument: str, joint_names: list[str],
         name, sign, rest = value.groups()
         joint = joint_names.index(name)
         if prismatic[joint] != (kind == "t"):
-            expected = "a translation" if prismatic[joint] else "a rotation"
-            raise InputError(field, f"joint {name!r} is {'prismatic' if prismatic[joint] else 'revolute'}"
-                                    f" and must be {expected}, not {kind}{axis}({argument})")
+            kind_name, expected = (("prismatic", "a translation") if prismatic[joint]
+                                   else ("revolute", "a rotation"))
+            raise InputError(field, f"joint {name!r} is {kind_name} and must be {expected}, "
+                                    f"not {kind}{axis}({argument})")
         offset = 0.0
         if rest is not None:
             offset = _quantity(rest, quantity_kind, field) * (-1.0 if sign == "-" else 1.0)

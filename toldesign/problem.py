@@ -10,13 +10,23 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, ValidationError,
-                      ValidationInfo, field_validator, model_validator)
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from . import envelopes as env
 from . import ets, workspace
+from .allocation import Groups
 from .errors import InputError
 from .robot import Joint, Robot
+from .tolerances import tolerance_vector
 from .units import to_si
 
 
@@ -143,12 +153,32 @@ EnvelopeSpec = Annotated[PrismSpec | SphereSpec | ConeSpec | PyramidSpec | Trian
 ENVELOPE_TYPES = ("prism", "sphere", "cone", "pyramid", "triangle")
 
 
+class AllocationSpec(Strict):
+    semantics: env.Semantics = "worst-case"
+    objective: Literal["ray"] = "ray"
+    groups: dict[str, list[str]] | None = None
+    ratios: list[Annotated[float, Field(gt=0)]] | None = Field(default=None, min_length=1)
+    fixed: dict[str, Any] = {}
+
+
 class ProblemFile(Strict):
     title: str = ""
     source: str = ""
     robot: RobotSpec
     workspace: WorkspaceSpec = WorkspaceSpec()
     envelopes: list[EnvelopeSpec] = Field(min_length=1)
+    allocation: AllocationSpec = AllocationSpec()
+
+
+@dataclass(frozen=True)
+class AllocationSetup:
+    """The [allocation] table resolved against the robot: groups, fixed tolerances, rays."""
+
+    semantics: env.Semantics
+    objective: str
+    groups: Groups
+    fixed: np.ndarray
+    ratios: tuple[float, ...] | None
 
 
 @dataclass
@@ -159,6 +189,7 @@ class Problem:
     spec: ProblemFile
     robot: Robot
     envelopes: list[env.Envelope]
+    allocation: AllocationSetup
     explicit_configurations: np.ndarray | None = None
     path: Path | None = field(default=None, repr=False)
 
@@ -178,13 +209,24 @@ class Problem:
 def load_problem(path) -> Problem:
     """Read, validate and build a problem file; `InputError` naming the field on bad input."""
     path = Path(path)
+    return problem_from_dict(_read_toml(path), name=path.stem, path=path)
+
+
+def _read_toml(path: Path, depth: int = 0) -> dict:
+    """The file's tables; `extends = "other.toml"` starts from that file's, and every
+    top-level key or table this file gives replaces the parent's whole."""
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise InputError(str(path), "no such problem file") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(str(path), f"invalid TOML: {exc}") from None
-    return problem_from_dict(data, name=path.stem, path=path)
+    parent = data.pop("extends", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str) or depth > 8:
+        raise InputError(f"{path}: extends", "must name one problem file (and not loop)")
+    return {**_read_toml(path.parent / parent, depth + 1), **data}
 
 
 def problem_from_dict(data: dict, name: str = "problem", path: Path | None = None) -> Problem:
@@ -196,10 +238,11 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
     try:
         robot = build_robot(spec.robot)
         configurations = _explicit_configurations(spec.workspace, robot)
+        allocation = build_allocation(spec.allocation, robot)
     except InputError as exc:
         raise InputError(prefix + exc.field, exc.message) from None
     return Problem(name, spec, robot, [build_envelope(e) for e in spec.envelopes],
-                   configurations, path)
+                   allocation, configurations, path)
 
 
 def build_robot(spec: RobotSpec) -> Robot:
@@ -227,6 +270,44 @@ def build_envelope(spec) -> env.Envelope:
     if spec.type == "pyramid":
         return env.pyramid(spec.axis, spec.angles)
     return env.triangle(spec.axis, spec.angle)
+
+
+def build_allocation(spec: AllocationSpec, robot: Robot) -> AllocationSetup:
+    names = robot.joint_names
+    if spec.groups is None:
+        groups = Groups.each_joint(robot)
+    else:
+        seen: dict[str, str] = {}
+        members = []
+        for group, joints in spec.groups.items():
+            where = f"allocation.groups.{group}"
+            if not joints:
+                raise InputError(where, "a group needs at least one joint")
+            for joint in joints:
+                if joint not in names:
+                    raise InputError(where, f"the robot has no joint {joint!r}; its joints are "
+                                            f"{', '.join(names)}")
+                if joint in seen:
+                    raise InputError(where, f"joint {joint!r} is already in group {seen[joint]!r}")
+                seen[joint] = group
+            if len({robot.joints[names.index(j)].type for j in joints}) > 1:
+                raise InputError(where, "mixes prismatic and revolute joints; a group's "
+                                        "tolerance has one unit")
+            members.append(tuple(names.index(j) for j in joints))
+        if not members:
+            raise InputError("allocation.groups", "give at least one group")
+        groups = Groups(tuple(spec.groups), tuple(members))
+    if spec.ratios is not None and len(groups.names) != 2:
+        raise InputError("allocation.ratios", f"ratios k1/k2 need exactly two groups, "
+                                              f"there are {len(groups.names)}")
+    allocated = {j for joints in groups.members for j in joints}
+    fixed = tolerance_vector(robot, spec.fixed, field="allocation.fixed")
+    for name in spec.fixed:
+        if names.index(name) in allocated:
+            raise InputError(f"allocation.fixed.{name}", "this joint is also in a group; "
+                                                         "fix it or allocate it, not both")
+    ratios = None if spec.ratios is None else tuple(spec.ratios)
+    return AllocationSetup(spec.semantics, spec.objective, groups, fixed, ratios)
 
 
 def _explicit_configurations(spec: WorkspaceSpec, robot: Robot) -> np.ndarray | None:

@@ -29,3 +29,38 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
              for row in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def reproduction(table_one, table_two, overrun_samples: int) -> str:
+    """Tables I and II beside the paper's printed values, with what the overrun means."""
+    one = table(
+        ("k = k1/k2", "dq_P paper", "paper reading", "worst case", "dq_R paper",
+         "paper reading", "worst case", "paper overrun"),
+        [(f"{r.k:g}", *(f"{v * 1e3:.5f}" for v in (r.paper[0], r.paper_reading[0],
+                                                   r.worst_case[0])),
+          *(f"{v * 1e3:.5f}" for v in (r.paper[1], r.paper_reading[1], r.worst_case[1])),
+          f"{r.paper_overrun:.3f}") for r in table_one])
+    two = table(
+        ("alpha_e (mrad)", "dq_R paper", "paper reading", "worst case"),
+        [(f"{r.alpha_e * 1e3:.4f}", *(f"{v * 1e3:.4f}" for v in
+                                     (r.paper, r.paper_reading, r.worst_case))) for r in table_two])
+    worst = max(table_one, key=lambda r: r.paper_overrun)
+    return "\n".join([
+        "Benhabib, Fenton & Goldenberg (1987), reproduced on 500 random configurations "
+        "(seed 1987)",
+        "",
+        "Table I: joint tolerances for a pseudocube c = 1.0 mm in the tool frame "
+        "(dq_P in mm, dq_R in mrad)",
+        one,
+        "",
+        f"paper overrun: the largest utilisation (error / allowed) that the paper's printed "
+        f"tolerances reach when the joint errors take their worst signs, over "
+        f"{overrun_samples:,} fresh random configurations. At k = {worst.k:g} it is "
+        f"{worst.paper_overrun:.3f}: the tool point leaves the 1.0 mm cube by up to "
+        f"{(worst.paper_overrun - 1) * 100:.0f} %. The paper's eq. (17) adds the joint errors "
+        "with their signs, which is not a bound; the worst-case column is.",
+        "",
+        "Table II: revolute tolerances for a pseudocone alpha_e on the approach vector z_t "
+        "(mrad)",
+        two,
+    ])

@@ -20,14 +20,19 @@ def tolerance_vector(robot: Robot, values: dict[str, object], field: str = "--to
     t = np.zeros(robot.dof)
     for name, value in values.items():
         if name not in robot.joint_names:
-            raise InputError(f"{field} {name}", f"the robot has no joint {name!r}; its joints "
+            raise InputError(_where(field, name), f"the robot has no joint {name!r}; its joints "
                                                 f"are {', '.join(robot.joint_names)}")
         index = robot.joint_names.index(name)
         kind = "length" if robot.joints[index].prismatic else "angle"
         try:
             t[index] = to_si(value, kind)
         except ValueError as exc:
-            raise InputError(f"{field} {name}", str(exc)) from None
+            raise InputError(_where(field, name), str(exc)) from None
         if t[index] < 0:
-            raise InputError(f"{field} {name}", "a tolerance cannot be negative")
+            raise InputError(_where(field, name), "a tolerance cannot be negative")
     return t
+
+
+def _where(field: str, name: str) -> str:
+    """"--tolerance q1" for an option, "allocation.fixed.q1" for a file."""
+    return f"{field} {name}" if field.startswith("-") else f"{field}.{name}"

@@ -34,5 +34,6 @@ def sample(limits: np.ndarray, count: int, method: Method = "random", seed: int 
         axes = [np.linspace(0.0, 1.0, per_axis)] * dof
         unit = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dof)
     else:
-        raise InputError("workspace.method", f"unknown method {method!r}; use random, sobol or grid")
+        raise InputError("workspace.method",
+                         f"unknown method {method!r}; use random, sobol or grid")
     return lower + (upper - lower) * unit

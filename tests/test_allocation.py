@@ -1,0 +1,113 @@
+"""The convex allocation program against its closed form, bisection, and the numeric check.
+
+References: the closed form of a ray (smallest positive root over all envelope pieces), an
+independent bisection on the numeric utilisation (monotone along a ray from a feasible
+start), and the numeric utilisation itself (envelopes.py, checked against brute-force vertex
+enumeration in test_direct.py). Agreement to 1e-6 relative is Clarabel's accuracy with room
+to spare (it converges to ~1e-8 on these scaled programs).
+"""
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from conftest import random_configurations
+from test_direct import ALL_TYPES
+
+from toldesign.allocation import Allocator, Groups
+from toldesign.direct import jacobians
+from toldesign.envelopes import SEMANTICS
+from toldesign.errors import InfeasibleError, UnboundedError
+from toldesign.inverse import solve_rays
+
+
+def bisect_scale(allocator, direction, t0):
+    """Largest s with utilisation(t0 + direction s) <= 1, by bisection on the numbers alone."""
+    lo, hi = 0.0, 1.0
+    while allocator.utilisation(t0 + direction * hi)[0] <= 1:
+        hi *= 2
+    for _ in range(80):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if allocator.utilisation(t0 + direction * mid)[0] <= 1 else (lo, mid)
+    return lo
+
+
+@pytest.mark.parametrize("semantics", SEMANTICS)
+@pytest.mark.parametrize("envelope", ALL_TYPES, ids=lambda e: f"{e.kind}-{e.frame}-{e.rows}")
+def test_constraint_and_numeric_utilisation_agree(problems, envelope, semantics):
+    """(a) numeric utilisation and (b) the cvxpy constraint accept and reject the same t."""
+    robot = problems["puma560"].robot
+    Q = random_configurations(robot, 40, seed=8)
+    A = envelope.scaled_rows(jacobians(robot, Q, [envelope])[envelope.frame])
+    rng = np.random.default_rng(0)
+    x = cp.Variable(robot.dof)
+    constraints = envelope.constraints(A, semantics, np.eye(robot.dof), np.zeros(robot.dof), x)
+    for _ in range(5):
+        t = rng.uniform(0.1, 1.0, robot.dof)
+        u = envelope.utilisation(A, t, semantics)[0].max()
+        for factor, inside in ((1 - 1e-4, True), (1 + 1e-4, False)):
+            x.value = t / u * factor
+            worst = max(float(np.max(c.violation())) for c in constraints)
+            assert (worst <= 0) == inside, (factor, worst)
+
+
+@pytest.mark.parametrize("semantics", SEMANTICS)
+def test_ray_program_equals_closed_form_and_bisection(problems, semantics):
+    robot = problems["stanford"].robot
+    Q = random_configurations(robot, 150, seed=12)
+    groups = Groups(("arm", "slide", "wrist"), ((0, 1), (2,), (3, 4, 5)))
+    allocator = Allocator(robot, Q, ALL_TYPES, groups, semantics)
+    for k in ([1.0, 1.0, 1.0], [1e-3, 1.0, 0.5], [2.0, 0.01, 1.0]):
+        result = allocator.ray(np.array(k))
+        direction = groups.matrix(robot.dof) @ np.array(k)
+        expected = bisect_scale(allocator, direction, np.zeros(robot.dof))
+        assert result.scale == pytest.approx(result.closed_form_scale, rel=1e-6)
+        assert result.closed_form_scale == pytest.approx(expected, rel=1e-12)
+        assert result.utilisation == pytest.approx(1.0, rel=1e-6)
+        np.testing.assert_allclose(result.tolerances, direction * result.scale, rtol=1e-15)
+        over, _ = allocator.utilisation(direction * result.closed_form_scale * (1 + 1e-6))
+        assert over > 1  # the boundary is tight, not merely feasible
+
+
+@pytest.mark.parametrize("semantics", SEMANTICS)
+def test_ray_with_fixed_joints(problems, semantics):
+    """Held tolerances make the constraints affine in s; closed form and program still agree."""
+    robot = problems["benhabib1987"].robot
+    Q = random_configurations(robot, 200, seed=4)
+    fixed = np.array([0, 0, 0, 2e-4, 1e-4, 3e-4])
+    groups = Groups(("prismatic",), ((0, 1, 2),))
+    allocator = Allocator(robot, Q, ALL_TYPES[:3], groups, semantics, fixed)
+    result = allocator.ray(np.array([1.0]))
+    direction = groups.matrix(robot.dof) @ np.array([1.0])
+    assert result.scale == pytest.approx(result.closed_form_scale, rel=1e-6)
+    assert result.closed_form_scale == pytest.approx(bisect_scale(allocator, direction, fixed),
+                                                     rel=1e-12)
+    np.testing.assert_array_equal(result.tolerances[3:], fixed[3:])
+
+
+@pytest.mark.parametrize("name", ["benhabib1987", "puma560", "cobra600", "planar2r",
+                                  "benhabib1987-cone-0.5deg"])
+def test_bundled_allocations_are_tight_and_feasible(problems, name):
+    problem = problems[name]
+    for result in solve_rays(problem):
+        assert result.scale == pytest.approx(result.closed_form_scale, rel=1e-6)
+        assert 1 - 1e-6 <= result.utilisation <= 1 + 1e-6
+        a = result.active
+        envelope = problem.envelopes[a.envelope]
+        assert (a.row is None) == envelope.euclidean
+        assert 0 <= a.configuration < len(problem.configurations)
+
+
+def test_unbounded_joint_is_named(problems):
+    problem = problems["benhabib1987-cone-0.5deg"]
+    groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
+    with pytest.raises(UnboundedError, match="q1, q2, q3"):
+        Allocator(problem.robot, problem.configurations, problem.envelopes, groups)
+
+
+def test_infeasible_fixed_tolerance_is_named(problems):
+    problem = problems["benhabib1987"]
+    groups = Groups(("revolute",), ((3, 4, 5),))
+    fixed = np.array([2e-3, 0, 0, 0, 0, 0])  # 2 mm on q1 alone breaks the 1 mm cube
+    with pytest.raises(InfeasibleError, match="q1"):
+        Allocator(problem.robot, problem.configurations, problem.envelopes, groups,
+                  fixed=fixed)
