@@ -1,15 +1,18 @@
 """The `toldesign` command line: thin wrappers that load, call the core, and print."""
 
 import json
+from pathlib import Path
 
 import click
+import numpy as np
 
 from . import bundled, report
 from . import reproduce as paper
 from .direct import direct_analysis
+from .domain import feasible_domain
 from .envelopes import SEMANTICS
 from .errors import ToldesignError
-from .inverse import solve_rays
+from .inverse import domain_allocator, solve_rays
 from .problem import Problem, load_problem
 from .tolerances import parse_assignment, tolerance_vector
 
@@ -33,6 +36,9 @@ def cli():
 
 problem_argument = click.argument("problem", metavar="PROBLEM")
 json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON (SI units).")
+semantics_option_override = click.option(
+    "--semantics", type=click.Choice(SEMANTICS), default=None,
+    help="Override the problem's [allocation] semantics.")
 semantics_option = click.option(
     "--semantics", type=click.Choice(SEMANTICS), default="worst-case", show_default=True,
     help="worst-case: exact over the joint-error box; paper: eq. 17 as printed.")
@@ -117,8 +123,7 @@ def analyze(problem, tolerances, semantics, as_json):
 
 @cli.command()
 @problem_argument
-@click.option("--semantics", type=click.Choice(SEMANTICS), default=None,
-              help="Override the problem's [allocation] semantics.")
+@semantics_option_override
 @json_option
 def solve(problem, semantics, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
@@ -159,11 +164,15 @@ def solve(problem, semantics, as_json):
 @click.option("--overrun-samples", type=click.IntRange(1, 10_000_000),
               default=paper.OVERRUN_SAMPLES, show_default=True,
               help="Fresh random configurations for the paper-overrun column.")
+@click.option("--figures", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Also write Figs. 9 and 10 (exact domains) as PNG and SVG into this folder.")
 @json_option
-def reproduce_command(study, overrun_samples, as_json):
+def reproduce_command(study, overrun_samples, figures, as_json):
     """The paper's Tables I and II: printed, recomputed in its reading, and exact."""
     one = paper.table_one(_load("benhabib1987"), overrun_samples)
     two = paper.table_two([_load(f"benhabib1987-cone-{a}deg") for a in ("0.1", "0.2", "0.5")])
+    if figures is not None:
+        _write_figures(figures, two)
     if as_json:
         pair = ("dq_p", "dq_r")
         click.echo(json.dumps({
@@ -177,6 +186,77 @@ def reproduce_command(study, overrun_samples, as_json):
                         "worst_case": {"dq_r": r.worst_case}} for r in two]}, indent=2))
         return
     click.echo(report.reproduction(one, two, overrun_samples))
+
+
+@cli.command()
+@problem_argument
+@click.option("--x", "x", required=True, metavar="GROUP", help="The group on the x axis.")
+@click.option("--y", "y", required=True, metavar="GROUP", help="The group on the y axis.")
+@click.option("--hold", "held", multiple=True, metavar="JOINT=VALUE",
+              help="Hold a joint outside both groups at this tolerance (default: "
+                   "[allocation].fixed, else 0).")
+@semantics_option_override
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also draw the domain into this .png or .svg file.")
+@json_option
+def domain(problem, x, y, held, semantics, out, as_json):
+    """The exact feasible domain of two joint groups: vertices and active pieces."""
+    p = _load(problem)
+    holds = dict(parse_assignment(s, "--hold") for s in held)
+    t0 = p.allocation.fixed.copy()
+    named = [p.robot.joint_names.index(n) for n in holds if n in p.robot.joint_names]
+    t0[named] = tolerance_vector(p.robot, holds, field="--hold")[named]
+    solver = domain_allocator(p, x, y, t0, semantics)
+    result = feasible_domain(solver)
+    if out is not None:
+        from . import plot
+
+        units = tuple(p.robot.joints[m[0]].unit for m in solver.groups.members)
+        ratios = p.allocation.ratios or ()
+        points = np.array([solver.ray(np.array([r, 1.0])).group_tolerances for r in ratios])
+        plot.draw([plot.Curve(result, p.title, filled=True, points=points,
+                              points_label="ray sweep over [allocation].ratios")
+                   if ratios else plot.Curve(result, p.title, filled=True)],
+                  units, f"{p.title}\nfeasible domain of {x} and {y}, {solver.semantics}", out)
+    if as_json:
+        click.echo(json.dumps({
+            "problem": p.name, "x": x, "y": y, "semantics": solver.semantics,
+            "held": dict(zip(p.robot.joint_names, solver.t0.tolist(), strict=True)),
+            "vertices": result.vertices.tolist(),
+            "pieces": [{"from": c.start.tolist(), "to": c.end.tolist(), "kind": c.kind,
+                        "quadratic": c.quadratic.tolist(), "envelope": c.envelope,
+                        "row": c.row, "configuration": c.configuration}
+                       for c in result.pieces]}, indent=2))
+        return
+    ux, uy = (p.robot.joints[m[0]].unit for m in solver.groups.members)
+    click.echo(f"{p.title}\nfeasible domain of {x} and {y}, {solver.semantics} semantics, "
+               f"{len(p.configurations)} configurations; boundary counter-clockwise from the "
+               f"{x} axis")
+    rows = [(k, report.quantity(c.start[0], ux), report.quantity(c.start[1], uy),
+             report.quantity(c.end[0], ux), report.quantity(c.end[1], uy), c.kind,
+             f"[{c.envelope}] {c.row or 'norm'}", c.configuration)
+            for k, c in enumerate(result.pieces)]
+    click.echo(report.table(("#", f"from {x}", f"from {y}", f"to {x}", f"to {y}", "piece",
+                             "envelope", "at sample"), rows))
+    if out is not None:
+        click.echo(f"wrote {out}", err=True)
+
+
+def _write_figures(folder: Path, table_two) -> None:
+    from . import plot
+
+    nine = (paper.domain_curves(_load("benhabib1987"), "c = 1.0 mm", "C0", printed=True)
+            + paper.domain_curves(_load("benhabib1987-c05"), "c = 0.5 mm", "C2"))
+    cones = tuple((r.worst_case, f"cone alpha_e = {r.alpha_e * 1e3:.4g} mrad (Table II)")
+                  for r in table_two)
+    ten = paper.domain_curves(_load("benhabib1987-fig10"), "c = 1.0 mm and alpha_e = 8.725 mrad",
+                              "C0", filled=True)
+    for suffix in (".png", ".svg"):
+        plot.draw(nine, ("m", "rad"), "Fig. 9: feasible joint-tolerance domains, exact",
+                  folder / f"fig9{suffix}", levels=cones)
+        plot.draw(ten, ("m", "rad"), "Fig. 10: c = 1.0 mm and alpha_e = 0.008725 rad, exact",
+                  folder / f"fig10{suffix}")
+    click.echo(f"wrote {folder}/fig9.png, fig9.svg, fig10.png, fig10.svg", err=True)
 
 
 def main():

@@ -1,9 +1,10 @@
-"""Runs a problem's [allocation]: one ray per ratio (paper cases 1 and 2)."""
+"""Runs a problem's [allocation]: rays per ratio (paper cases 1-2), and 2-D domains."""
 
 import numpy as np
 
-from .allocation import Allocator, RayResult
+from .allocation import Allocator, Groups, RayResult
 from .envelopes import Semantics
+from .errors import InputError
 from .problem import Problem
 
 
@@ -22,3 +23,26 @@ def solve_rays(problem: Problem, semantics: Semantics | None = None) -> list[Ray
     if ratios is None:
         return [solver.ray(np.ones(len(problem.allocation.groups.names)))]
     return [solver.ray(np.array([r, 1.0]), ratio=r) for r in ratios]
+
+
+def domain_allocator(problem: Problem, x: str, y: str, held: np.ndarray | None = None,
+                     semantics: Semantics | None = None) -> Allocator:
+    """An allocator over groups `x` and `y`; every other joint at `held` (default: fixed, 0)."""
+    setup = problem.allocation
+    index = {}
+    for axis, name in (("--x", x), ("--y", y)):
+        if name not in setup.groups.names:
+            raise InputError(axis, f"no group {name!r}; the groups are "
+                                   f"{', '.join(setup.groups.names)}")
+        index[axis] = setup.groups.names.index(name)
+    if x == y:
+        raise InputError("--y", "choose two different groups")
+    members = (setup.groups.members[index["--x"]], setup.groups.members[index["--y"]])
+    t0 = setup.fixed.copy() if held is None else np.asarray(held, dtype=float).copy()
+    for name, joints in zip((x, y), members, strict=True):
+        for j in joints:
+            if t0[j]:
+                raise InputError(f"--hold {problem.robot.joint_names[j]}",
+                                 f"this joint is in group {name!r}, on an axis of the domain")
+    return Allocator(problem.robot, problem.configurations, problem.envelopes,
+                     Groups((x, y), members), semantics or setup.semantics, t0)

@@ -5,7 +5,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import workspace
-from .inverse import allocator, solve_rays
+from .domain import feasible_domain
+from .inverse import allocator, domain_allocator, solve_rays
+from .plot import Curve
 from .problem import Problem
 
 # Table I (c = 1.0 mm pseudocube): k = k1/k2, dq_P* (m), dq_R* (rad), as printed.
@@ -66,3 +68,21 @@ def table_two(cones: list[Problem]) -> list[TableTwoRow]:
 
 def _pair(values) -> tuple[float, float]:
     return float(values[0]), float(values[1])
+
+
+def domain_curves(problem: Problem, label: str, color: str, filled: bool = False,
+                  printed: bool = False) -> list[Curve]:
+    """The exact worst-case domain with its ray-sweep points, and the paper-reading boundary."""
+    curves = []
+    for semantics in ("worst-case", "paper"):
+        domain = feasible_domain(domain_allocator(problem, "prismatic", "revolute",
+                                                  semantics=semantics))
+        points = np.array([r.group_tolerances for r in solve_rays(problem, semantics)])
+        paper = semantics == "paper"
+        curves.append(Curve(
+            domain, f"{label}, {'paper reading' if paper else 'exact worst case'}",
+            filled=filled and not paper, dashed=paper, points=None if paper else points,
+            points_label="" if paper else "ray sweep k1/k2 = 100 .. 0.001",
+            markers={"Table I as printed": [(p, r) for _, p, r in TABLE_I]}
+            if printed and paper else {}, color=color))
+    return curves

@@ -1,0 +1,83 @@
+"""Figures of feasible joint-tolerance domains (the paper's Figs. 9 and 10, exact).
+
+Matplotlib is an optional dependency (`pip install toldesign[plot]`), imported when a figure
+is drawn.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .domain import Domain
+from .errors import InputError
+
+
+@dataclass
+class Curve:
+    """One domain on a figure: its boundary, and optionally points and a fill."""
+
+    domain: Domain
+    label: str
+    filled: bool = False
+    dashed: bool = False
+    points: np.ndarray | None = None  # (K, 2) SI, e.g. the paper's ray-sweep points
+    points_label: str = ""
+    markers: dict = field(default_factory=dict)  # label -> (K, 2) extra marked points
+    color: str | None = None
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError:
+        raise InputError("--out", "figures need matplotlib: "
+                                  "pip install 'toldesign[plot]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
+         levels: tuple[tuple[float, str], ...] = ()) -> None:
+    """Write the figure to `path` (.png or .svg): axes in mm / mrad; `levels` are horizontal
+    lines (y value SI, label), e.g. limits that do not depend on x."""
+    if path.suffix not in (".png", ".svg"):
+        raise InputError("--out", f"write a .png or .svg file, not {path.name!r}")
+    plt = _pyplot()
+    factor = np.array([1e3, 1e3])  # m -> mm, rad -> mrad
+    shown = {"m": "mm", "rad": "mrad"}
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    extent = np.max([c.domain.vertices.max(axis=0) for c in curves], axis=0) * factor * 1.15
+    for k, curve in enumerate(curves):
+        boundary = curve.domain.boundary() * factor
+        color = curve.color or f"C{k}"
+        style = "--" if curve.dashed else "-"
+        ax.plot(boundary[:, 0], boundary[:, 1], style, color=color, lw=1.8, label=curve.label)
+        if curve.filled:
+            region = np.vstack([[0, 0], boundary])
+            ax.fill(region[:, 0], region[:, 1], color=color, alpha=0.25, lw=0)
+            outside = np.vstack([boundary, [[0, extent[1]], [extent[0], extent[1]],
+                                            [extent[0], 0]]])
+            ax.fill(outside[:, 0], outside[:, 1], fill=False, hatch="//", color="0.6", lw=0,
+                    label="infeasible")
+        if curve.points is not None:
+            p = curve.points * factor
+            ax.plot(p[:, 0], p[:, 1], "o", color=color, ms=5, label=curve.points_label)
+        for label, points in curve.markers.items():
+            p = np.asarray(points) * factor
+            ax.plot(p[:, 0], p[:, 1], "x", color="k", ms=7, label=label)
+    for k, (value, label) in enumerate(levels):
+        ax.axhline(value * factor[1], color=f"C{5 + k}", lw=1.2, ls="-.", label=label)
+    ax.set_xlim(0, extent[0])
+    ax.set_ylim(0, extent[1])
+    ax.set_xlabel(f"{curves[0].domain.groups[0]} tolerance ({shown[units[0]]})")
+    ax.set_ylabel(f"{curves[0].domain.groups[1]} tolerance ({shown[units[1]]})")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
