@@ -100,8 +100,9 @@ def test_bundled_allocations_are_tight_and_feasible(problems, name):
 def test_unbounded_joint_is_named(problems):
     problem = problems["benhabib1987-cone-0.5deg"]
     groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
+    allocator = Allocator(problem.robot, problem.configurations, problem.envelopes, groups)
     with pytest.raises(UnboundedError, match="q1, q2, q3"):
-        Allocator(problem.robot, problem.configurations, problem.envelopes, groups)
+        allocator.ray(np.array([1.0, 1.0]))
 
 
 def test_infeasible_fixed_tolerance_is_named(problems):

@@ -95,3 +95,57 @@ def test_reproduce_table_reads_at_a_glance():
     assert "Table I" in output and "Table II" in output
     assert "dq_P in mm, dq_R in mrad" in output and "paper overrun" in output
     assert "leaves the 1.0 mm cube by up to" in output
+
+
+def test_domain_json_matches_the_api(problems):
+    from toldesign.domain import feasible_domain
+    from toldesign.inverse import domain_allocator
+
+    data = json.loads(run("domain", "benhabib1987-fig10", "--x", "prismatic", "--y", "revolute",
+                          "--json"))
+    expected = feasible_domain(domain_allocator(problems["benhabib1987-fig10"], "prismatic",
+                                                "revolute"))
+    np.testing.assert_array_equal(data["vertices"], expected.vertices)
+    assert [p["envelope"] for p in data["pieces"]] == [p.envelope for p in expected.pieces]
+    assert data["pieces"][-1]["row"] is None and data["pieces"][0]["row"] in ("dx", "dy", "dz")
+    assert data["pieces"][0]["from"] == data["vertices"][0]
+
+
+def test_domain_and_reproduce_write_figures(tmp_path):
+    run("domain", "stanford", "--x", "q2", "--y", "q3", "--out", str(tmp_path / "d.svg"))
+    assert (tmp_path / "d.svg").read_text().lstrip().startswith("<?xml")
+    run("reproduce", "benhabib1987", "--overrun-samples", "1000", "--figures", str(tmp_path))
+    for name in ("fig9.png", "fig10.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "<svg" in (tmp_path / "fig10.svg").read_text()
+
+
+def test_min_cost_worked_example(problems):
+    """The README's reading of puma560-cost: the arm joints are tight, the shoulder (q2,
+    longest lever arm, dearest) tightest; the cube is active, the cone slack."""
+    from toldesign.inverse import solve_optimal
+
+    data = json.loads(run("solve", "puma560-cost", "--json"))
+    result = solve_optimal(problems["puma560-cost"])
+    assert list(data["tolerances"].values()) == result.tolerances.tolist()
+    t = data["tolerances"]
+    assert min(t, key=t.get) == "q2"
+    assert max(t["q1"], t["q2"], t["q3"]) < min(t["q4"], t["q5"], t["q6"])
+    assert data["total_cost"] == pytest.approx(sum(data["costs"].values()), rel=1e-12)
+    cube, cone = data["envelopes"]
+    assert cube["utilisation"] == pytest.approx(1, rel=1e-6) and cube["saving_per_percent"] > 0
+    assert cone["utilisation"] < 0.5 and abs(cone["saving_per_percent"]) < 1e-6
+    text = run("solve", "puma560-cost")
+    assert "total cost" in text and "saving if loosened 1 %" in text and "mrad" in text
+
+
+def test_max_volume_objective_from_a_file(tmp_path):
+    from toldesign.bundled import PROBLEMS_DIR
+
+    text = (PROBLEMS_DIR / "benhabib1987.toml").read_text().replace(
+        'objective = "ray"', 'objective = "max-volume"').replace(
+        "ratios = [100, 10, 1, 0.1, 0.01, 0.001]   # k = k1/k2, Table I", "")
+    (tmp_path / "b.toml").write_text(text)
+    data = json.loads(run("solve", str(tmp_path / "b.toml"), "--json"))
+    assert data["objective"] == "max-volume" and data["costs"] is None
+    assert data["utilisation"] == pytest.approx(1, rel=1e-6)

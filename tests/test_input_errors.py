@@ -77,12 +77,29 @@ ALLOCATION_CASES = {
     "unknown semantics": (ALLOCATION.replace('semantics = "worst-case"', 'semantics = "nice"'),
                           "allocation.semantics", ""),
 }
+COST = (PROBLEMS_DIR / "puma560-cost.toml").read_text().replace(
+    'extends = "puma560.toml"', f'extends = "{PROBLEMS_DIR / "puma560.toml"}"')
+ALLOCATION_CASES.update({
+    "negative cost coefficient": (COST.replace("a = 400.0, b = 0.060", "a = 400.0, b = -0.06", 1),
+                                  "allocation.costs.q1.b", "not convex"),
+    "missing cost model": (COST.replace('q6 = { model = "reciprocal", a = 150.0, b = 0.015 }',
+                                        ""), "allocation.costs", "missing: q6"),
+    "cost of an unknown group": (COST.replace("q6 = { model", "q7 = { model"),
+                                 "allocation.costs.q7", "no group 'q7'"),
+    "reversed bounds": (COST.replace('q1 = { min = "1 arcsec", max = "1 deg" }',
+                                     'q1 = { min = "2 deg", max = "1 deg" }'),
+                        "allocation.bounds.q1", "above max"),
+    "bound in the wrong unit": (COST.replace('q1 = { min = "1 arcsec"', 'q1 = { min = "1 mm"'),
+                                "allocation.bounds.q1.min", "not an angle"),
+    "infeasible lower bound": (COST.replace('q2 = { min = "1 arcsec"', 'q2 = { min = "5 mrad"'),
+                               "lower bounds alone overrun envelope 0", "q2 ("),
+})
 
 
 @pytest.mark.parametrize("case", ALLOCATION_CASES)
 def test_bad_allocation(tmp_path, case):
     text, field, words = ALLOCATION_CASES[case]
-    assert text != ALLOCATION
+    assert text not in (ALLOCATION, COST)
     result = run("solve", write(tmp_path, text))
     assert result.exit_code == 2, result.output
     line = result.stderr.strip()

@@ -10,6 +10,7 @@ program (solved by Clarabel) must agree with it; both are checked against the nu
 utilisation at every configuration.
 """
 
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -22,6 +23,9 @@ from .robot import Robot
 
 AGREEMENT = 1e-6  # relative: cvxpy vs closed form, and the allowed utilisation overrun
 UNBOUNDED_GAIN = 1e-9  # a joint whose scaled rows stay below this may move 1e9 m or rad
+VIOLATION = 1e-9  # relative: a configuration over 1 + this joins the working set
+WORKING_SET_ROUNDS = 50
+WORKING_SET_GROWTH = 64  # configurations added per envelope and round, worst first
 
 
 @dataclass(frozen=True)
@@ -74,7 +78,6 @@ class Allocator:
         self.P = groups.matrix(robot.dof)
         J = jacobians(robot, Q, envelopes)
         self.rows = [e.scaled_rows(J[e.frame]) for e in envelopes]
-        self._check_bounded()
         self._check_fixed()
 
     def utilisation(self, t: np.ndarray) -> tuple[float, Active]:
@@ -86,7 +89,7 @@ class Allocator:
             if values[m] > best:
                 best, where = float(values[m]), (i, int(rows[m]), m)
         i, row, m = where
-        return best, self._active(i, row, m)
+        return best, self.active(i, row, m)
 
     def closed_form_ray(self, k: np.ndarray) -> tuple[float, Active]:
         """Largest s with every envelope met by t0 + P k s, and the piece that stops it."""
@@ -107,20 +110,73 @@ class Allocator:
             raise UnboundedError(f"no envelope depends on joints {', '.join(names)}: their "
                                  "tolerance is unbounded; add an envelope they move, or give "
                                  "them fixed tolerances instead")
-        return best, self._active(*where)
+        return best, self.active(*where)
 
-    def ray(self, k, ratio: float | None = None) -> RayResult:
+    def solve_program(self, objective, x: cp.Variable, T: np.ndarray, extra: list, what: str,
+                      working_set: bool = True) -> list[list[cp.Constraint]]:
+        """Solve `objective` subject to every envelope at every configuration, t = t0 + T x.
+
+        With `working_set`, the program holds only a few configurations per envelope: solve,
+        check all M with the numeric utilisation, add the violated ones, repeat. Its optimum
+        is the all-rows optimum (the rows left out are satisfied). Returns, per envelope, the
+        constraints of the final program (their duals are the envelopes' shadow prices).
+        """
+        M = len(self.Q)
+        working = [self._seeds(i, T) if working_set else np.arange(M)
+                   for i in range(len(self.envelopes))]
+        for _ in range(WORKING_SET_ROUNDS):
+            per_envelope = [e.constraints(A[idx], self.semantics, T, self.t0, x)
+                            for e, A, idx in zip(self.envelopes, self.rows, working, strict=True)]
+            solve(cp.Problem(objective, sum(per_envelope, []) + extra), what)
+            t = self.t0 + T @ np.maximum(x.value, 0.0)
+            grown = False
+            for i, (envelope, A) in enumerate(zip(self.envelopes, self.rows, strict=True)):
+                values = envelope.utilisation(A, t, self.semantics)[0]
+                violated = np.setdiff1d(np.flatnonzero(values > 1 + VIOLATION), working[i])
+                if violated.size:
+                    worst_first = violated[np.argsort(values[violated])[::-1]]
+                    working[i] = np.union1d(working[i], worst_first[:WORKING_SET_GROWTH])
+                    grown = True
+            if not grown:
+                self.working_set_sizes = [len(w) for w in working]
+                return per_envelope
+        raise SolverError(f"the {what} program's working set did not settle in "
+                          f"{WORKING_SET_ROUNDS} rounds")
+
+    def _seeds(self, envelope: int, T: np.ndarray) -> np.ndarray:
+        """Configurations where envelope `envelope` is worst along each column of T, and all."""
+        e, A = self.envelopes[envelope], self.rows[envelope]
+        directions = [T[:, c] for c in range(T.shape[1])] + [T.sum(axis=1)]
+        return np.unique([int(np.argmax(e.utilisation(A, self.t0 + d, self.semantics)[0]))
+                          for d in directions])
+
+    def unconstrained_groups(self) -> list[int]:
+        """Groups that no envelope row depends on, at any sampled configuration."""
+        gain = np.max([np.abs(A).max(axis=(0, 1)) for A in self.rows], axis=0)  # per joint
+        return [g for g, joints in enumerate(self.groups.members)
+                if gain[list(joints)].max() < UNBOUNDED_GAIN]
+
+    def unbounded_error(self, groups: list[int], hint: str) -> UnboundedError:
+        joints = ", ".join(self.robot.joint_names[j] for g in groups
+                           for j in self.groups.members[g])
+        names = ", ".join(repr(self.groups.names[g]) for g in groups)
+        return UnboundedError(f"joints {joints} (group {names}) move no envelope at any "
+                              f"sampled configuration, so their tolerance is unbounded: {hint}")
+
+    def ray(self, k, ratio: float | None = None, working_set: bool = True) -> RayResult:
         """Paper cases 1 and 2: maximise s with t = t0 + P k s, as a convex program."""
         k = np.asarray(k, dtype=float)
+        free = self.unconstrained_groups()
+        if free:
+            raise self.unbounded_error(free, "add an envelope they move, or leave them out "
+                                             "of allocation.groups (held at allocation.fixed)")
         closed, _ = self.closed_form_ray(k)
         direction = self.P @ k
         # Scale so that the solver's variable is near 1: s = s_ref * sigma.
         s_ref = 1.0 / max(float(np.abs(A @ direction).max()) for A in self.rows)
         sigma = cp.Variable(1, nonneg=True)
-        T = (direction * s_ref)[:, None]
-        constraints = [c for envelope, A in zip(self.envelopes, self.rows, strict=True)
-                       for c in envelope.constraints(A, self.semantics, T, self.t0, sigma)]
-        _solve(cp.Problem(cp.Maximize(sigma[0]), constraints), "ray")
+        self.solve_program(cp.Maximize(sigma[0]), sigma, (direction * s_ref)[:, None], [], "ray",
+                           working_set)
         scale = float(sigma.value[0]) * s_ref
         if abs(scale - closed) > AGREEMENT * closed:
             raise SolverError(f"the convex program gave s = {scale:.9g}, the closed form "
@@ -132,20 +188,11 @@ class Allocator:
                               f"(utilisation {worst:.9g})")
         return RayResult(k, ratio, scale, closed, t, k * scale, worst, active)
 
-    def _active(self, envelope: int, row: int, configuration: int) -> Active:
+    def active(self, envelope: int, row: int, configuration: int) -> Active:
+        """Name the limiting row of envelope `envelope` at `configuration`."""
         e = self.envelopes[envelope]
         name = None if e.euclidean or row < 0 else ROW_NAMES[e.rows[row]]
         return Active(envelope, name, int(configuration))
-
-    def _check_bounded(self) -> None:
-        gain = np.max([np.abs(A).max(axis=(0, 1)) for A in self.rows], axis=0)  # per joint
-        for name, joints in zip(self.groups.names, self.groups.members, strict=True):
-            if gain[list(joints)].max() < UNBOUNDED_GAIN:
-                joint_names = ", ".join(self.robot.joint_names[j] for j in joints)
-                raise UnboundedError(
-                    f"joints {joint_names} (group {name!r}) move no envelope at any sampled "
-                    "configuration, so their tolerance is unbounded: add an envelope they "
-                    "move, or leave them out of allocation.groups (held at allocation.fixed)")
 
     def _check_fixed(self) -> None:
         if not np.any(self.t0):
@@ -159,14 +206,27 @@ class Allocator:
                 f"{worst:.4g} at sample {active.configuration}: loosen it or tighten them")
 
 
-def _solve(problem: cp.Problem, what: str) -> None:
-    try:
-        problem.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError as exc:
-        raise SolverError(f"Clarabel failed on the {what} program: {exc}") from None
+# Clarabel's default step (0.99 of the way to the cone boundary) can stall ("insufficient
+# progress") on mixes of exponential and second-order cones whose optimum sits at a bound;
+# shorter steps get through (measured on the Stanford arm with five cost models).
+STEP_FRACTIONS = (0.99, 0.8, 0.5)
+
+
+def solve(problem: cp.Problem, what: str) -> None:
+    """Solve with Clarabel, retrying with shorter steps; failure is a ToldesignError."""
+    for step in STEP_FRACTIONS:
+        with warnings.catch_warnings():  # an inaccurate solution is retried, then judged
+            warnings.simplefilter("ignore", UserWarning)
+            try:
+                problem.solve(solver=cp.CLARABEL, max_step_fraction=step)
+            except cp.error.SolverError:
+                continue
+        if problem.status in (cp.OPTIMAL, cp.INFEASIBLE, cp.UNBOUNDED):
+            break
     if problem.status == cp.UNBOUNDED:
         raise UnboundedError(f"the {what} program is unbounded")
     if problem.status == cp.INFEASIBLE:
         raise InfeasibleError(f"the {what} program is infeasible")
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        raise SolverError(f"Clarabel ended the {what} program with status {problem.status}")
+        raise SolverError(f"Clarabel could not solve the {what} program (status "
+                          f"{problem.status}) even with shorter steps")

@@ -12,7 +12,7 @@ from .direct import direct_analysis
 from .domain import feasible_domain
 from .envelopes import SEMANTICS
 from .errors import ToldesignError
-from .inverse import domain_allocator, solve_rays
+from .inverse import domain_allocator, solve_optimal, solve_rays
 from .problem import Problem, load_problem
 from .tolerances import parse_assignment, tolerance_vector
 
@@ -128,6 +128,9 @@ def analyze(problem, tolerances, semantics, as_json):
 def solve(problem, semantics, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
     p = _load(problem)
+    if p.allocation.objective != "ray":
+        _solve_optimal(p, semantics, as_json)
+        return
     results = solve_rays(p, semantics)
     groups = p.allocation.groups
     units = [p.robot.joints[joints[0]].unit for joints in groups.members]
@@ -157,6 +160,28 @@ def solve(problem, semantics, as_json):
         active = f"[{a.envelope}] {a.row or 'norm'} at sample {a.configuration}"
         rows.append(([f"{r.ratio:g}"] if r.ratio is not None else []) + values + [active])
     click.echo(report.table(headers + ["limited by"], rows))
+
+
+def _solve_optimal(p: Problem, semantics, as_json: bool) -> None:
+    result = solve_optimal(p, semantics)
+    setup = p.allocation
+    if as_json:
+        costs = result.joint_costs
+        click.echo(json.dumps({
+            "problem": p.name, "objective": result.objective,
+            "semantics": semantics or setup.semantics, "configurations": len(p.configurations),
+            "tolerances": dict(zip(p.robot.joint_names, result.tolerances.tolist(), strict=True)),
+            "costs": None if costs is None else dict(zip(p.robot.joint_names, costs.tolist(),
+                                                         strict=True)),
+            "total_cost": result.total_cost, "utilisation": result.utilisation,
+            "envelopes": [{"index": e.envelope, "utilisation": e.utilisation,
+                           "active": {"envelope": e.where.envelope, "row": e.where.row,
+                                      "configuration": e.where.configuration},
+                           "saving_per_percent": e.saving_per_percent}
+                          for e in result.envelopes],
+            "at_bound": result.at_bound}, indent=2))
+        return
+    click.echo(report.optimal(p, result, semantics or setup.semantics))
 
 
 @cli.command("reproduce")

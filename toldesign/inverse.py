@@ -5,6 +5,7 @@ import numpy as np
 from .allocation import Allocator, Groups, RayResult
 from .envelopes import Semantics
 from .errors import InputError
+from .objectives import OptimalResult, max_volume, min_cost
 from .problem import Problem
 
 
@@ -17,12 +18,23 @@ def allocator(problem: Problem, semantics: Semantics | None = None,
 
 
 def solve_rays(problem: Problem, semantics: Semantics | None = None) -> list[RayResult]:
-    """The allocation along every ratio k1/k2 of the problem, or k = 1 for all groups."""
+    """The allocation along every ratio k1/k2 of the problem, or along its weights (k = 1)."""
     solver = allocator(problem, semantics)
     ratios = problem.allocation.ratios
     if ratios is None:
-        return [solver.ray(np.ones(len(problem.allocation.groups.names)))]
+        return [solver.ray(problem.allocation.weights)]
     return [solver.ray(np.array([r, 1.0]), ratio=r) for r in ratios]
+
+
+def solve_optimal(problem: Problem, semantics: Semantics | None = None) -> OptimalResult:
+    """The problem's min-cost or max-volume allocation."""
+    setup = problem.allocation
+    solver = allocator(problem, semantics)
+    if setup.objective == "min-cost":
+        return min_cost(solver, list(setup.costs), setup.bounds)
+    if setup.objective == "max-volume":
+        return max_volume(solver, setup.weights, setup.bounds)
+    raise ValueError(f"objective {setup.objective!r} is solved by solve_rays")
 
 
 def domain_allocator(problem: Problem, x: str, y: str, held: np.ndarray | None = None,

@@ -24,7 +24,9 @@ from pydantic import (
 from . import envelopes as env
 from . import ets, workspace
 from .allocation import Groups
+from .costs import CostModel, cost_model
 from .errors import InputError
+from .objectives import Bounds
 from .robot import Joint, Robot
 from .tolerances import tolerance_vector
 from .units import to_si
@@ -153,12 +155,27 @@ EnvelopeSpec = Annotated[PrismSpec | SphereSpec | ConeSpec | PyramidSpec | Trian
 ENVELOPE_TYPES = ("prism", "sphere", "cone", "pyramid", "triangle")
 
 
+class CostSpec(Strict):
+    model: str
+    a: float = 0.0
+    b: float = 0.0
+    c: float = 0.0
+
+
+class BoundSpec(Strict):
+    min: Any = None
+    max: Any = None
+
+
 class AllocationSpec(Strict):
     semantics: env.Semantics = "worst-case"
-    objective: Literal["ray"] = "ray"
+    objective: Literal["ray", "min-cost", "max-volume"] = "ray"
     groups: dict[str, list[str]] | None = None
     ratios: list[Annotated[float, Field(gt=0)]] | None = Field(default=None, min_length=1)
+    weights: dict[str, Annotated[float, Field(gt=0)]] = {}
     fixed: dict[str, Any] = {}
+    costs: dict[str, CostSpec] = {}
+    bounds: dict[str, BoundSpec] = {}
 
 
 class ProblemFile(Strict):
@@ -172,13 +189,16 @@ class ProblemFile(Strict):
 
 @dataclass(frozen=True)
 class AllocationSetup:
-    """The [allocation] table resolved against the robot: groups, fixed tolerances, rays."""
+    """The [allocation] table resolved against the robot, per group where it says so."""
 
     semantics: env.Semantics
     objective: str
     groups: Groups
     fixed: np.ndarray
     ratios: tuple[float, ...] | None
+    weights: np.ndarray  # ray direction or max-volume weights, per group
+    costs: tuple[CostModel, ...] | None  # per group, min-cost only
+    bounds: Bounds
 
 
 @dataclass
@@ -307,7 +327,55 @@ def build_allocation(spec: AllocationSpec, robot: Robot) -> AllocationSetup:
             raise InputError(f"allocation.fixed.{name}", "this joint is also in a group; "
                                                          "fix it or allocate it, not both")
     ratios = None if spec.ratios is None else tuple(spec.ratios)
-    return AllocationSetup(spec.semantics, spec.objective, groups, fixed, ratios)
+    if ratios is not None and (spec.weights or spec.objective != "ray"):
+        raise InputError("allocation.ratios", "ratios sweep rays: use them with "
+                                              "objective = 'ray' and without weights")
+    weights = np.array([spec.weights.get(g, 1.0) for g in groups.names])
+    _known_groups(spec.weights, groups, "allocation.weights")
+    _known_groups(spec.costs, groups, "allocation.costs")
+    _known_groups(spec.bounds, groups, "allocation.bounds")
+    costs = None
+    if spec.objective == "min-cost":
+        missing = [g for g in groups.names if g not in spec.costs]
+        if missing:
+            raise InputError("allocation.costs", f"objective 'min-cost' needs a cost model for "
+                                                 f"every group; missing: {', '.join(missing)}")
+        costs = tuple(cost_model(c.model, c.a, c.b, c.c, f"allocation.costs.{g}")
+                      for g, c in ((g, spec.costs[g]) for g in groups.names))
+    elif spec.costs:
+        raise InputError("allocation.costs", f"costs apply to objective 'min-cost', "
+                                             f"not {spec.objective!r}")
+    return AllocationSetup(spec.semantics, spec.objective, groups, fixed, ratios, weights,
+                           costs, _bounds(spec.bounds, groups, robot))
+
+
+def _known_groups(table: dict, groups: Groups, field: str) -> None:
+    for name in table:
+        if name not in groups.names:
+            raise InputError(f"{field}.{name}", f"no group {name!r}; the groups are "
+                                                f"{', '.join(groups.names)}")
+
+
+def _bounds(table: dict[str, BoundSpec], groups: Groups, robot: Robot) -> Bounds:
+    lower, upper = np.zeros(len(groups.names)), np.full(len(groups.names), np.inf)
+    for g, (name, joints) in enumerate(zip(groups.names, groups.members, strict=True)):
+        if name not in table:
+            continue
+        kind = "length" if robot.joints[joints[0]].prismatic else "angle"
+        for key, target in (("min", lower), ("max", upper)):
+            value = getattr(table[name], key)
+            if value is None:
+                continue
+            try:
+                target[g] = to_si(value, kind)
+            except ValueError as exc:
+                raise InputError(f"allocation.bounds.{name}.{key}", str(exc)) from None
+            if target[g] <= 0:
+                raise InputError(f"allocation.bounds.{name}.{key}", "must be positive")
+        if lower[g] > upper[g]:
+            raise InputError(f"allocation.bounds.{name}", f"min {lower[g]:g} is above "
+                                                          f"max {upper[g]:g}")
+    return Bounds(lower, upper)
 
 
 def _explicit_configurations(spec: WorkspaceSpec, robot: Robot) -> np.ndarray | None:

@@ -64,3 +64,40 @@ def reproduction(table_one, table_two, overrun_samples: int) -> str:
         "(mrad)",
         two,
     ])
+
+
+def optimal(problem, result, semantics: str) -> str:
+    """A min-cost or max-volume allocation: tolerances, costs, and what limits them."""
+    setup = problem.allocation
+    lines = [problem.title, f"{result.objective} allocation, {semantics} semantics, "
+                            f"{len(problem.configurations)} configurations"]
+    rows = []
+    grouped = any(len(m) > 1 for m in setup.groups.members)
+    for g, (name, joints) in enumerate(zip(setup.groups.names, setup.groups.members,
+                                           strict=True)):
+        unit = problem.robot.joints[joints[0]].unit
+        row = [name, ", ".join(problem.robot.joint_names[j] for j in joints),
+               quantity(result.group_tolerances[g], unit)]
+        if setup.costs is not None:
+            row += [setup.costs[g].model, f"{result.joint_costs[joints[0]]:.6g}"]
+            if grouped:
+                row.append(f"{result.joint_costs[list(joints)].sum():.6g}")
+        row.append(result.at_bound.get(name, ""))
+        rows.append(row)
+    headers = ["group", "joints", "tolerance"]
+    if setup.costs is not None:
+        headers += ["cost model", "cost per joint"] + (["group cost"] if grouped else [])
+    lines.append(table(headers + ["process limit"], rows))
+    if result.total_cost is not None:
+        lines.append(f"total cost: {result.total_cost:.6g}")
+    lines.append("")
+    envelope_rows = []
+    for e in result.envelopes:
+        where = f"{e.where.row or 'norm'} at sample {e.where.configuration}"
+        envelope_rows.append([f"[{e.envelope}] {problem.envelopes[e.envelope].label}",
+                              f"{e.utilisation:.4f}", where,
+                              "active" if e.utilisation >= 1 - 1e-6 else "slack"]
+                             + ([f"{e.saving_per_percent:.4g}"] if setup.costs else []))
+    lines.append(table(["envelope", "utilisation", "worst at", ""]
+                       + (["saving if loosened 1 %"] if setup.costs else []), envelope_rows))
+    return "\n".join(lines)
