@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from toldesign.allocation import Allocator, Groups
-from toldesign.domain import feasible_domain
+from toldesign.domain import feasible_domain, polygon_radius
 from toldesign.errors import UnboundedError
 
 CASES = {
@@ -26,6 +26,11 @@ CASES = {
     "puma held": ("puma560", ((0, 1, 2), (3, 4)), "worst-case", None),
     "cobra held linear": ("cobra600", ((0,), (1,)), "worst-case",
                           np.array([0, 0, 5e-6, 1e-4])),
+    # held tolerances make the Euclidean pieces affine: bracketed, not exact
+    "fig10 held bracketed": ("benhabib1987-fig10", ((0, 1, 2), (3, 5)), "worst-case",
+                             np.array([0, 0, 0, 0, 1e-3, 0])),
+    "paper held bracketed": ("benhabib1987", ((0, 1), (3, 4, 5)), "paper",
+                             np.array([0, 0, 1e-4, 0, 0, 0])),
 }
 
 
@@ -65,7 +70,14 @@ def test_boundary_radius_along_1000_directions(case):
     for angle in rng.uniform(0, np.pi / 2, count):
         d = np.array([np.cos(angle), np.sin(angle)]) * scale
         d /= np.linalg.norm(d)
-        assert domain.radius(d) == pytest.approx(_radius(allocator, d), rel=1e-9)
+        true = _radius(allocator, d)
+        if domain.outer is None:
+            assert domain.radius(d) == pytest.approx(true, rel=1e-9)
+        else:  # the true boundary lies between the polygons, which are within the gap
+            inner, outer = domain.radius(d), polygon_radius(domain.outer, d)
+            assert inner <= true * (1 + 1e-12) and true <= outer * (1 + 1e-12)
+            assert outer / inner - 1 <= domain.gap * (1 + 1e-9) + 1e-12
+            assert domain.gap <= 1e-6
 
 
 def test_vertices_feasible_and_tight(case):
@@ -81,9 +93,12 @@ def test_pieces_name_the_active_constraint(case):
     for a, b in zip(domain.vertices[:-1], domain.vertices[1:], strict=True):
         assert np.any(a != b)
     for piece in domain.pieces:
-        mid_angle = (np.arctan2(*piece.start[::-1]) + np.arctan2(*piece.end[::-1])) / 2
-        d = np.array([np.cos(mid_angle), np.sin(mid_angle)])
-        point = d * domain.radius(d)
+        if piece.kind == "bracketed":  # named where it was sampled: at its start
+            point = piece.start
+        else:
+            mid_angle = (np.arctan2(*piece.start[::-1]) + np.arctan2(*piece.end[::-1])) / 2
+            d = np.array([np.cos(mid_angle), np.sin(mid_angle)])
+            point = d * domain.radius(d)
         value, active = allocator.utilisation(allocator.t0 + allocator.P @ point)
         assert value == pytest.approx(1, rel=1e-9)
         assert (active.envelope, active.row) == (piece.envelope, piece.row)
@@ -121,6 +136,8 @@ def test_breakpoints_lie_on_both_adjacent_pieces(case):
     for before, after in zip(domain.pieces[:-1], domain.pieces[1:], strict=True):
         v = before.end
         np.testing.assert_array_equal(v, after.start)
+        if before.kind == "bracketed":
+            continue  # bracketed pieces join at sampled boundary points, checked elsewhere
         assert np.sqrt(v @ before.quadratic @ v) == pytest.approx(1, rel=1e-9)
         assert np.sqrt(v @ after.quadratic @ v) == pytest.approx(1, rel=1e-9)
 
@@ -147,3 +164,15 @@ def test_unbounded_axis_is_named(problems):
     with pytest.raises(UnboundedError, match="prismatic"):
         feasible_domain(Allocator(*allocator_args, Groups(("prismatic", "revolute"),
                                                           ((0, 1, 2), (3, 4, 5)))))
+
+
+def test_held_euclidean_domain_is_bracketed_and_exact_otherwise(problems):
+    problem = problems["benhabib1987-fig10"]
+    args = (problem.robot, problem.configurations, problem.envelopes,
+            Groups(("x", "y"), ((0, 1, 2), (3, 5))))
+    held = feasible_domain(Allocator(*args, fixed=np.array([0, 0, 0, 0, 1e-3, 0])))
+    assert held.outer is not None and 0 < held.gap <= 1e-6
+    assert {p.kind for p in held.pieces} == {"bracketed"}
+    free = feasible_domain(Allocator(*args))
+    assert free.outer is None and free.gap == 0
+    assert held.vertices[:, 1].max() < free.vertices[:, 1].max()  # holding q5 costs room

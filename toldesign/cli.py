@@ -248,8 +248,11 @@ def domain(problem, x, y, held, semantics, out, as_json):
             "problem": p.name, "x": x, "y": y, "semantics": solver.semantics,
             "held": dict(zip(p.robot.joint_names, solver.t0.tolist(), strict=True)),
             "vertices": result.vertices.tolist(),
+            "outer": None if result.outer is None else result.outer.tolist(),
+            "gap": result.gap,
             "pieces": [{"from": c.start.tolist(), "to": c.end.tolist(), "kind": c.kind,
-                        "quadratic": c.quadratic.tolist(), "envelope": c.envelope,
+                        "quadratic": None if c.quadratic is None else c.quadratic.tolist(),
+                        "envelope": c.envelope,
                         "row": c.row, "configuration": c.configuration}
                        for c in result.pieces]}, indent=2))
         return
@@ -263,6 +266,10 @@ def domain(problem, x, y, held, semantics, out, as_json):
             for k, c in enumerate(result.pieces)]
     click.echo(report.table(("#", f"from {x}", f"from {y}", f"to {x}", f"to {y}", "piece",
                              "envelope", "at sample"), rows))
+    if result.outer is not None:
+        click.echo(f"held tolerances make the Euclidean pieces affine: the boundary is "
+                   f"bracketed between an inner and an outer polygon of {len(result.vertices)} "
+                   f"vertices, within a relative gap of {result.gap:.2g}")
     if out is not None:
         click.echo(f"wrote {out}", err=True)
 

@@ -8,6 +8,12 @@ d' G d = alpha + beta cos(2 theta) + gamma sin(2 theta): the upper envelope of s
 one frequency, swept exactly from theta = 0 to pi/2 with closed-form crossings. The result is
 the boundary's pieces, each naming the envelope, row and configuration active on it, and the
 breakpoints between them (for linear envelopes: the polygon's vertices).
+
+Joints held at nonzero tolerances make Euclidean pieces affine, ||U x + V y + W|| <= 1,
+whose crossings have no closed form. Then the boundary is bracketed instead: exact boundary
+points along chosen directions (the closed-form ray) span an inner polygon, the supporting
+lines there (the active piece's gradient) an outer one, and directions are bisected until
+the two are within a certified relative gap.
 """
 
 from dataclasses import dataclass
@@ -16,7 +22,9 @@ import numpy as np
 
 from .allocation import Allocator
 from .envelopes import ROW_NAMES
-from .errors import InputError, UnboundedError
+from .errors import InputError
+
+MAX_BRACKET_POINTS = 20_000
 
 TIE = 1e-12  # relative: pieces this close at a point are tied there
 
@@ -25,8 +33,8 @@ TIE = 1e-12  # relative: pieces this close at a point are tied there
 class Piece:
     start: np.ndarray  # (x, y) SI, where the piece starts (counter-clockwise from the x axis)
     end: np.ndarray
-    kind: str  # "line" or "arc"
-    quadratic: np.ndarray  # (2, 2) G: the boundary satisfies v' G v = 1 on this piece
+    kind: str  # "line", "arc", or "bracketed" (between the inner and outer polygons)
+    quadratic: np.ndarray | None  # (2, 2) G: v' G v = 1 on this piece; None if bracketed
     envelope: int
     row: str | None  # None: a Euclidean envelope as a whole
     configuration: int
@@ -39,9 +47,13 @@ class Domain:
     groups: tuple[str, str]
     vertices: np.ndarray  # (P + 1, 2): the x-axis intercept, the breakpoints, the y intercept
     pieces: list[Piece]
+    outer: np.ndarray | None = None  # bracketed only: the outer polygon's vertices
+    gap: float = 0.0  # bracketed only: certified relative radial gap, outer / inner - 1
 
     def boundary(self, points_per_arc: int = 64) -> np.ndarray:
         """(K, 2) points along the boundary, from the x-axis intercept to the y intercept."""
+        if self.outer is not None:
+            return self.vertices
         out = [self.vertices[:1]]
         for piece in self.pieces:
             if piece.kind == "line":
@@ -55,9 +67,12 @@ class Domain:
         return np.concatenate(out)
 
     def radius(self, direction) -> float:
-        """Distance from the origin to the boundary along `direction` (x, y >= 0), SI."""
+        """Distance from the origin to the boundary along `direction` (x, y >= 0), SI;
+        for a bracketed domain, to its inner polygon."""
         d = np.asarray(direction, dtype=float)
         d = d / np.linalg.norm(d)
+        if self.outer is not None:
+            return polygon_radius(self.vertices, d)
         angle = np.arctan2(d[1], d[0])
         for piece in self.pieces:
             if angle <= np.arctan2(piece.end[1], piece.end[0]) + 1e-15:
@@ -65,16 +80,32 @@ class Domain:
         return float(1.0 / np.sqrt(d @ self.pieces[-1].quadratic @ d))
 
 
-def feasible_domain(allocator: Allocator) -> Domain:
-    """The exact domain of the allocator's two groups, other joints at its fixed tolerances."""
+def polygon_radius(vertices: np.ndarray, d: np.ndarray) -> float:
+    """Distance from the origin along unit d to the polyline through `vertices`."""
+    best = np.inf
+    for a, b in zip(vertices[:-1], vertices[1:], strict=True):
+        M = np.column_stack([b - a, -d])
+        if abs(np.linalg.det(M)) < 1e-300:
+            continue
+        s, r = np.linalg.solve(M, -a)
+        if -1e-12 <= s <= 1 + 1e-12 and r > 0:
+            best = min(best, r)
+    return float(best)
+
+
+def feasible_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
+    """The domain of the allocator's two groups, other joints at its fixed tolerances: exact,
+    or bracketed within relative `gap` where held tolerances make Euclidean pieces affine."""
     if len(allocator.groups.names) != 2:
         raise InputError("groups", "a 2-D domain needs exactly two groups")
+    free = allocator.unconstrained_groups()
+    if free:
+        raise allocator.unbounded_error(free, "a domain needs envelopes that both groups move")
+    if np.any(allocator.t0) and (allocator.semantics == "paper"
+                                 or any(e.euclidean for e in allocator.envelopes)):
+        return bracketed_domain(allocator, gap)
     G, labels = _quadratics(allocator)
     scale = np.array([G[:, 0, 0].max(), G[:, 1, 1].max()])
-    for axis in (0, 1):
-        if scale[axis] <= 0:
-            raise UnboundedError(f"no envelope depends on group {allocator.groups.names[axis]!r}:"
-                                 " its tolerance is unbounded")
     X, Y = 1 / np.sqrt(scale)  # the axis intercepts; the sweep runs in (x/X, y/Y)
     a, b, c = G[:, 0, 0] * X * X, G[:, 0, 1] * X * Y, G[:, 1, 1] * Y * Y
     alpha, beta, gamma = (a + c) / 2, (a - c) / 2, b
@@ -105,16 +136,9 @@ def _quadratics(allocator: Allocator):
         M, K, r, _ = pieces.shape
         U, V, W = pieces @ Px, pieces @ Py, pieces @ t0  # (M, K, r)
         if not envelope.euclidean:
-            if allocator.semantics == "paper" and np.any(W):
-                raise InputError("--hold", "the paper's signed rows with held tolerances are "
-                                 "not symmetric; hold the other joints at 0 or use worst-case")
             q = np.stack([U[..., 0], V[..., 0]], axis=-1) / (1 - W)  # (M, K, 2); W < 1
             G = q[..., :, None] * q[..., None, :]
         else:
-            if np.any(W):
-                raise InputError("--hold", f"envelope {i} ({envelope.label}) is Euclidean: its "
-                                 "domain with held tolerances is not yet supported; hold the "
-                                 "other joints at 0")
             B = np.stack([U, V], axis=-1)  # (M, K, r, 2)
             G = np.einsum("mkri,mkrj->mkij", B, B)
         quadratics.append(G.reshape(M * K, 2, 2))
@@ -152,3 +176,68 @@ def _upper_envelope(alpha, beta, gamma):
         current = int(candidates[np.argmax(slope)])
         breaks.append(phi)
         active.append(current)
+
+
+def bracketed_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
+    """Inner and outer polygons of the domain, bisecting directions until within `gap`."""
+    axes = [allocator.closed_form_ray(np.eye(2)[k])[0] for k in (0, 1)]  # intercepts
+    unit = np.array(axes)
+
+    def point(angle):
+        d = np.array([np.cos(angle), np.sin(angle)]) * unit
+        s, active = allocator.closed_form_ray(d)
+        b = s * d
+        return b, _normal(allocator, b, active), active
+
+    angles = list(np.linspace(0, np.pi / 2, 17))
+    samples = {a: point(a) for a in angles}
+    while True:
+        apices, gaps = [], []
+        for a0, a1 in zip(angles[:-1], angles[1:], strict=True):
+            apex, g = _apex(samples[a0], samples[a1])
+            apices.append(apex)
+            gaps.append(g)
+        wide = [k for k, g in enumerate(gaps) if g > gap]
+        if not wide:
+            break
+        if len(angles) + len(wide) > MAX_BRACKET_POINTS:
+            break  # report the gap reached
+        for k in reversed(wide):
+            middle = (angles[k] + angles[k + 1]) / 2
+            samples[middle] = point(middle)
+            angles.insert(k + 1, middle)
+    inner = np.array([samples[a][0] for a in angles])
+    inner[0, 1], inner[-1, 0] = 0.0, 0.0
+    outer = np.vstack([inner[:1], apices, inner[-1:]])
+    pieces, start = [], 0
+    labels = [samples[a][2] for a in angles]
+    for k in range(1, len(angles)):
+        if k == len(angles) - 1 or labels[k] != labels[start]:
+            a = labels[start]
+            pieces.append(Piece(inner[start], inner[k], "bracketed", None, a.envelope, a.row,
+                                a.configuration))
+            start = k
+    return Domain(tuple(allocator.groups.names), inner, pieces, outer, float(max(gaps)))
+
+
+def _normal(allocator: Allocator, b: np.ndarray, active) -> np.ndarray:
+    """Gradient, with respect to the two group tolerances, of the piece that is tight at b."""
+    envelope = allocator.envelopes[active.envelope]
+    A = allocator.rows[active.envelope][[active.configuration]]
+    pieces = envelope.pieces(A, allocator.semantics)[0]  # (K, r, N)
+    e = pieces @ (allocator.t0 + allocator.P @ b)  # (K, r)
+    k = int(np.argmax(np.linalg.norm(e, axis=1)))
+    return (pieces[k] @ allocator.P).T @ e[k] / np.linalg.norm(e[k])
+
+
+def _apex(first, second):
+    """Where the supporting lines at two boundary points meet, and the relative radial gap
+    there between that apex and the chord (the most the true boundary can stray)."""
+    (b0, n0, _), (b1, n1, _) = first, second
+    M = np.vstack([n0, n1])
+    if abs(np.linalg.det(M)) <= 1e-12 * np.linalg.norm(n0) * np.linalg.norm(n1):
+        return (b0 + b1) / 2, 0.0  # one straight piece: the chord is the boundary
+    apex = np.linalg.solve(M, np.array([n0 @ b0, n1 @ b1]))
+    d = apex / np.linalg.norm(apex)
+    chord = polygon_radius(np.vstack([b0, b1]), d)
+    return apex, float(np.linalg.norm(apex) / chord - 1) if np.isfinite(chord) else 0.0
