@@ -1,0 +1,225 @@
+"""Nonlinear validation: an allocation's real errors through the exact kinematics.
+
+Everything else in toldesign is linearised, e = J(q) dq. Here the joint errors go through fk
+itself: for each sampled configuration q and joint error dq, the actual pose fk(q + dq) is
+compared with the desired fk(q), and each envelope measures the real error:
+
+- position: e = p(q + dq) - p(q) in the base frame, R(q)^T e in the tool frame;
+- orientation: the rotation vector (exact matrix log) of R(q)^T R(q + dq) in the tool frame,
+  of R(q + dq) R(q)^T in the base frame;
+- prism, pyramid, triangle: max over the envelope's rows of |component| / limit (rows 0-2
+  position, 3-5 rotation vector); sphere: ||position error|| / radius;
+- cone about a tool axis a: the exact tilt of that axis, the angle between R(q) a and
+  R(q + dq) a, divided by alpha.
+
+The joint errors tried at each configuration are every sign vertex dq = s * t of the box
+|dq_j| <= t_j (joints with t_j = 0 stay exact and add no vertices) and, optionally, uniform
+samples inside the box. The linearised worst case over the same configurations is computed
+alongside (`Envelope.utilisation`, worst-case semantics), so the two can be compared.
+"""
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .envelopes import AXIS_INDEX, PERPENDICULAR, Envelope
+from .errors import InputError
+from .robot import Robot
+
+MAX_JOINTS = 12  # 2**12 = 4096 sign vertices per configuration is the most we evaluate
+EVALUATIONS = 2**17  # fk evaluations per chunk (by default): ~2000 configurations x 64 vertices
+SMALL_ANGLE = 1e-4  # below it theta / sin(theta) is its series, 1 + theta^2 / 6 (error ~theta^4)
+CONE_AXES = {tuple(3 + i for i in rows): axis for axis, rows in PERPENDICULAR.items()}
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """One envelope: its largest nonlinear utilisation, where, and the linearised one."""
+
+    index: int  # the envelope's position in the list given
+    envelope: Envelope
+    nonlinear: float  # largest utilisation through the exact kinematics, vertices and samples
+    configuration_index: int  # the configuration (row of Q) where it is reached
+    dq: np.ndarray  # (N,) the joint error that reaches it, SI
+    at_vertex: bool  # dq is a sign vertex s * t; otherwise one of the uniform samples
+    vertex_utilisation: float  # largest over the sign vertices only
+    uniform_utilisation: float  # largest over the uniform samples only; nan without samples
+    linear: float  # largest linearised worst-case utilisation on the same configurations
+    linear_configuration_index: int
+
+    @property
+    def ratio(self) -> float:
+        """nonlinear / linear; nan when the envelope sees no linearised error."""
+        return self.nonlinear / self.linear if self.linear > 0 else math.nan
+
+
+def validate(robot: Robot, Q, envelopes: list[Envelope], t, uniform_samples: int = 0,
+             seed: int = 0, chunk: int | None = None) -> list[ValidationResult]:
+    """Worst nonlinear and linearised utilisation of every envelope over the configurations Q.
+
+    Q (M, N) configurations; t (N,) joint tolerances (m or rad); at each configuration every
+    sign vertex of the box |dq| <= t and `uniform_samples` uniform draws inside it (numpy
+    default_rng(seed), drawn configuration by configuration, so independent of `chunk`).
+    `chunk`: configurations per batch; by default as many as make about 2**17 fk evaluations.
+    """
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    t = np.asarray(t, dtype=float)
+    if t.shape != (robot.dof,) or not np.all(np.isfinite(t)) or np.any(t < 0):
+        raise InputError("tolerances", f"need {robot.dof} finite tolerances >= 0, got {t}")
+    if uniform_samples < 0:
+        raise InputError("uniform_samples", "cannot be negative")
+    vertices = box_vertices(t)
+    per_configuration = len(vertices) + uniform_samples
+    if chunk is None:
+        chunk = max(1, EVALUATIONS // per_configuration)
+    elif chunk < 1:
+        raise InputError("chunk", "must be at least one configuration")
+    rng = np.random.default_rng(seed)
+    frames = sorted({e.frame for e in envelopes})
+    trackers = [_Tracker() for _ in envelopes]
+    for start in range(0, len(Q), chunk):
+        block = Q[start:start + chunk]
+        uniform = t * rng.uniform(-1.0, 1.0, (len(block), uniform_samples, robot.dof))
+        dQ = np.concatenate([np.broadcast_to(vertices, (len(block), *vertices.shape)),
+                             uniform], axis=1)
+        values = nonlinear_utilisation(robot, block, dQ, envelopes)
+        J = {frame: robot.jacobian(block, frame) for frame in frames}
+        for envelope, tracker, value in zip(envelopes, trackers, values, strict=True):
+            linear, _ = envelope.utilisation(envelope.scaled_rows(J[envelope.frame]), t,
+                                            "worst-case")
+            tracker.update(start, value, len(vertices), dQ, linear)
+    return [tracker.result(i, envelope)
+            for i, (envelope, tracker) in enumerate(zip(envelopes, trackers, strict=True))]
+
+
+def nonlinear_utilisation(robot: Robot, Q, dQ, envelopes: list[Envelope]) -> list[np.ndarray]:
+    """Per envelope, the (M, K) utilisations of the joint errors dQ (M, K, N) at Q (M, N)."""
+    Q = np.asarray(Q, dtype=float)
+    dQ = np.asarray(dQ, dtype=float)
+    M, K, N = dQ.shape
+    desired = robot.fk(Q).reshape(M, 4, 4)
+    actual = robot.fk((Q[:, None, :] + dQ).reshape(M * K, N)).reshape(M, K, 4, 4)
+    errors = _Errors(desired, actual)
+    return [errors.utilisation(envelope) for envelope in envelopes]
+
+
+def box_vertices(t) -> np.ndarray:
+    """(2**n, N) sign vertices s * t of the box |dq| <= t, n the joints with t_j > 0.
+
+    Every sign vector, not half of them: the nonlinear error is not odd in dq.
+    """
+    t = np.asarray(t, dtype=float)
+    active = np.flatnonzero(t > 0)
+    if len(active) > MAX_JOINTS:
+        raise InputError("tolerances", f"{len(active)} joints with nonzero tolerance need "
+                                       f"2**{len(active)} sign vertices per configuration; "
+                                       f"at most {MAX_JOINTS} are supported")
+    n = len(active)
+    signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)), dtype=float).reshape(2**n, n)
+    vertices = np.zeros((len(signs), len(t)))
+    vertices[:, active] = signs * t[active]
+    return vertices
+
+
+def rotation_vector(R) -> np.ndarray:
+    """The rotation vector (matrix log) of rotation matrices R (..., 3, 3): (..., 3).
+
+    theta = atan2(sin, cos) from the antisymmetric part and the trace, exact at every angle.
+    Up to pi/2 the vector is theta / sin(theta) times the antisymmetric part's axial vector
+    (the ratio by its series near 0); beyond, where sin(theta) loses the axis, the axis is
+    read from the symmetric part, R + R^T = 2 cos(theta) I + 2 (1 - cos(theta)) k k^T.
+    """
+    R = np.asarray(R, dtype=float)
+    w = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
+                        R[..., 1, 0] - R[..., 0, 1]], axis=-1)  # sin(theta) k
+    s = np.linalg.norm(w, axis=-1)
+    c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
+    theta = np.arctan2(s, c)
+    small = theta < SMALL_ANGLE
+    factor = np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, s))
+    out = factor[..., None] * w
+    wide = c < 0.0  # theta > pi/2
+    if np.any(wide):
+        Rw, cw, ww = R[wide], c[wide], w[wide]
+        S = 0.5 * (Rw + np.swapaxes(Rw, -1, -2)) - cw[:, None, None] * np.eye(3)  # (1-c) k k^T
+        i = np.argmax(np.diagonal(S, axis1=-2, axis2=-1), axis=-1)
+        column = np.take_along_axis(S, i[:, None, None], axis=-1)[..., 0]  # (1-c) k_i k
+        k = column / np.linalg.norm(column, axis=-1, keepdims=True)
+        sign = np.where(np.einsum("ni,ni->n", k, ww) < 0, -1.0, 1.0)
+        out[wide] = (sign * theta[wide])[:, None] * k
+    return out
+
+
+class _Errors:
+    """The real errors of one batch, each computed once, on first use."""
+
+    def __init__(self, desired: np.ndarray, actual: np.ndarray):
+        self.R = desired[:, :3, :3]  # (M, 3, 3)
+        self.actual = actual[:, :, :3, :3]  # (M, K, 3, 3)
+        self.dp = actual[:, :, :3, 3] - desired[:, None, :3, 3]  # (M, K, 3), base frame
+        self._cache: dict = {}
+
+    def utilisation(self, envelope: Envelope) -> np.ndarray:
+        rows = tuple(envelope.rows)
+        limits = np.asarray(envelope.limits)
+        if envelope.kind == "cone" and envelope.frame == "tool" and rows in CONE_AXES:
+            return self.tilt(AXIS_INDEX[CONE_AXES[rows]]) / limits[0]
+        error = self.vector(envelope.frame)[..., list(rows)]
+        if envelope.euclidean:
+            return np.linalg.norm(error, axis=-1) / limits[0]
+        return (np.abs(error) / limits).max(axis=-1)
+
+    def vector(self, frame: str) -> np.ndarray:
+        """(M, K, 6): position error and rotation vector in `frame`."""
+        if frame not in self._cache:
+            if frame == "tool":
+                dp = np.einsum("mji,mkj->mki", self.R, self.dp)
+                relative = np.einsum("mji,mkjl->mkil", self.R, self.actual)
+            else:
+                dp = self.dp
+                relative = np.einsum("mkij,mlj->mkil", self.actual, self.R)
+            self._cache[frame] = np.concatenate([dp, rotation_vector(relative)], axis=-1)
+        return self._cache[frame]
+
+    def tilt(self, axis: int) -> np.ndarray:
+        """(M, K): the angle between the desired and the actual tool axis `axis`."""
+        desired = self.R[:, None, :, axis]
+        actual = self.actual[..., axis]
+        return np.arctan2(np.linalg.norm(np.cross(desired, actual), axis=-1),
+                          np.einsum("mki,mki->mk", desired, actual))
+
+
+class _Tracker:
+    """The running maxima of one envelope over the chunks."""
+
+    def __init__(self):
+        self.vertex = self.uniform = self.linear = -math.inf
+        self.where = (0, 0)  # (configuration, perturbation)
+        self.dq = None
+        self.at_vertex = True
+        self.linear_at = 0
+
+    def update(self, start: int, values: np.ndarray, vertices: int, dQ: np.ndarray,
+               linear: np.ndarray) -> None:
+        best_before = max(self.vertex, self.uniform)
+        self.vertex = max(self.vertex, float(values[:, :vertices].max()))
+        if values.shape[1] > vertices:
+            self.uniform = max(self.uniform, float(values[:, vertices:].max()))
+        m, k = np.unravel_index(int(np.argmax(values)), values.shape)
+        if values[m, k] > best_before:
+            self.where, self.dq, self.at_vertex = (start + m, k), dQ[m, k].copy(), k < vertices
+        m = int(np.argmax(linear))
+        if linear[m] > self.linear:
+            self.linear, self.linear_at = float(linear[m]), start + m
+
+    def result(self, index: int, envelope: Envelope) -> ValidationResult:
+        if self.dq is None:  # no configurations, or every value nan
+            raise InputError("configurations", "nothing to validate: no finite utilisation")
+        return ValidationResult(
+            index=index, envelope=envelope, nonlinear=max(self.vertex, self.uniform),
+            configuration_index=int(self.where[0]), dq=self.dq, at_vertex=bool(self.at_vertex),
+            vertex_utilisation=self.vertex,
+            uniform_utilisation=self.uniform if self.uniform > -math.inf else math.nan,
+            linear=self.linear, linear_configuration_index=self.linear_at)
