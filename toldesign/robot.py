@@ -1,10 +1,14 @@
 """A serial robot: its elementary transform chain compiled once to CasADi functions.
 
-`fk` and the geometric Jacobian at the tool point are built symbolically, then evaluated over
-batches of configurations with `Function.map`. Jacobian rows are [dx, dy, dz, rx, ry, rz]:
-the tool point's translation and the tool's small rotation, in base or tool coordinates.
+`fk` and the geometric Jacobian at the tool point are built symbolically, compiled to C on
+first use (`compiled`: cached on disk; the CasADi VM where no C compiler is found), and
+evaluated over batches of configurations with `Function.map`, chunk by chunk, straight from the
+caller's array into the result's memory through `Function.buffer`. Jacobian rows are
+[dx, dy, dz, rx, ry, rz]: the tool point's translation and the tool's small rotation, in base
+or tool coordinates.
 """
 
+import threading
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -12,10 +16,12 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from . import compiled
 from .ets import Elementary
 
 Frame = Literal["base", "tool"]
-CHUNK = 20_000  # configurations per mapped call: bounds the temporary CasADi matrices
+CHUNK = 10_000  # configurations per mapped call: bounds the size of each mapped function
+BUFFERS = 16  # mapped functions (one per distinct call size) kept with their buffers
 
 
 @dataclass(frozen=True)
@@ -43,6 +49,8 @@ class Robot:
         self.joints = list(joints)
         self.chain = list(chain)
         self._functions = _compile(self.chain, len(self.joints))
+        self._buffers: dict[tuple[str, int], tuple] = {}  # least recently used first
+        self._lock = threading.Lock()  # the buffers are shared state
 
     @property
     def dof(self) -> int:
@@ -72,30 +80,55 @@ class Robot:
             raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
         return self._evaluate(f"jacobian_{frame}", Q, (6, self.dof))
 
+    @property
+    def backend(self) -> Literal["compiled", "vm"]:
+        """How fk and Jacobians are evaluated: C from the system compiler, or the CasADi VM."""
+        return self._kernels[1]
+
     def _evaluate(self, name: str, Q, shape: tuple[int, int]) -> np.ndarray:
         Q = np.asarray(Q, dtype=float)
         single = Q.ndim == 1
-        Q = np.atleast_2d(Q)
+        Q = np.ascontiguousarray(np.atleast_2d(Q))
         if Q.ndim != 2 or Q.shape[1] != self.dof:
             raise ValueError(f"configurations must have shape (M, {self.dof}), got {Q.shape}")
         out = np.empty((Q.shape[0], *shape))
-        for start in range(0, Q.shape[0], CHUNK):
-            block = Q[start:start + CHUNK]
-            mapped = self._mapped(name, block.shape[0])
-            values = mapped(block.T).full()  # (rows, M*cols), column blocks per configuration
-            out[start:start + block.shape[0]] = (
-                values.reshape(shape[0], block.shape[0], shape[1]).transpose(1, 0, 2))
+        with self._lock:
+            for start in range(0, Q.shape[0], CHUNK):
+                stop = min(start + CHUNK, Q.shape[0])
+                buffer, trigger = self._buffer(name, stop - start)
+                buffer.set_arg(0, memoryview(Q[start:stop]))  # column-major (N, count)
+                buffer.set_res(0, memoryview(out[start:stop]))
+                trigger()
         return out[0] if single else out
 
-    def _mapped(self, name: str, count: int) -> ca.Function:
+    def _buffer(self, name: str, count: int):
+        """The buffer and trigger of `name` mapped over `count` configurations, kept (with the
+        mapped function they evaluate) for the BUFFERS most recent (name, count)."""
         key = (name, count)
-        if key not in self._maps:
-            self._maps[key] = self._functions[name].map(count)
-        return self._maps[key]
+        entry = self._buffers.pop(key, None)
+        if entry is None:
+            mapped = self._kernels[0][name].map(count)
+            entry = (mapped, *mapped.buffer())
+        self._buffers[key] = entry
+        while len(self._buffers) > BUFFERS:
+            del self._buffers[next(iter(self._buffers))]
+        return entry[1], entry[2]
 
     @cached_property
-    def _maps(self) -> dict:
-        return {}
+    def _kernels(self) -> tuple[dict[str, ca.Function], str]:
+        """The functions with their outputs transposed, compiled if a C compiler is found.
+
+        A mapped call writes each configuration's output nonzeros column-major (dense: fk's
+        rotation has structural zeros); for the transpose these are the row-major entries, so
+        the (count, rows, cols) numpy block receives them as they are.
+        """
+        q = ca.SX.sym("q", self.dof)
+        vm = {name: ca.Function(name, [q], [ca.densify(f(q).T)])
+              for name, f in self._functions.items()}
+        loaded = compiled.load(list(vm.values()))
+        if loaded is None:
+            return vm, "vm"
+        return dict(zip(vm, loaded, strict=True)), "compiled"
 
 
 def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:
