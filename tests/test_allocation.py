@@ -15,9 +15,11 @@ from test_direct import ALL_TYPES
 
 from toldesign.allocation import Allocator, Groups
 from toldesign.direct import jacobians
-from toldesign.envelopes import SEMANTICS
+from toldesign.envelopes import Statistical
 from toldesign.errors import InfeasibleError, UnboundedError
 from toldesign.inverse import solve_rays
+
+SEMANTICS = ("worst-case", "paper", "abs-bound", Statistical(), Statistical("uniform", z_e=2.0))
 
 
 def bisect_scale(allocator, direction, t0):

@@ -12,6 +12,7 @@ import pytest
 
 from toldesign.allocation import Allocator, Groups
 from toldesign.domain import feasible_domain, polygon_radius
+from toldesign.envelopes import Statistical
 from toldesign.errors import UnboundedError
 
 CASES = {
@@ -31,6 +32,9 @@ CASES = {
                              np.array([0, 0, 0, 0, 1e-3, 0])),
     "paper held bracketed": ("benhabib1987", ((0, 1), (3, 4, 5)), "paper",
                              np.array([0, 0, 1e-4, 0, 0, 0])),
+    "statistical arcs": ("benhabib1987-fig10", ((0, 1, 2), (3, 4, 5)), Statistical(), None),
+    "statistical held": ("benhabib1987-fig10", ((0, 1, 2), (3, 5)), Statistical("uniform"),
+                         np.array([0, 0, 0, 0, 1e-3, 0])),
 }
 
 

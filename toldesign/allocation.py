@@ -210,6 +210,9 @@ class Allocator:
 # progress") on mixes of exponential and second-order cones whose optimum sits at a bound;
 # shorter steps get through (measured on the Stanford arm with five cost models).
 STEP_FRACTIONS = (0.99, 0.8, 0.5)
+# Tighter than Clarabel's 1e-8: the scaled programs reach it, and optima that sit on nearly
+# flat costs are only located to ~sqrt(tolerance) in the tolerances themselves.
+ACCURACY = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
 
 
 def solve(problem: cp.Problem, what: str) -> None:
@@ -218,7 +221,7 @@ def solve(problem: cp.Problem, what: str) -> None:
         with warnings.catch_warnings():  # an inaccurate solution is retried, then judged
             warnings.simplefilter("ignore", UserWarning)
             try:
-                problem.solve(solver=cp.CLARABEL, max_step_fraction=step)
+                problem.solve(solver=cp.CLARABEL, max_step_fraction=step, **ACCURACY)
             except cp.error.SolverError:
                 continue
         if problem.status in (cp.OPTIMAL, cp.INFEASIBLE, cp.UNBOUNDED):

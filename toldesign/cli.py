@@ -1,20 +1,24 @@
 """The `toldesign` command line: thin wrappers that load, call the core, and print."""
 
 import json
+import os
 from pathlib import Path
 
 import click
 import numpy as np
 
-from . import bundled, report
+from . import bundled, report, workspace
 from . import reproduce as paper
-from .direct import direct_analysis
+from .direct import PASS_SLACK, direct_analysis
 from .domain import feasible_domain
-from .envelopes import SEMANTICS
+from .envelopes import SEMANTICS, Statistical
 from .errors import ToldesignError
-from .inverse import domain_allocator, solve_optimal, solve_rays
+from .inverse import domain_allocator, solve_problem
 from .problem import Problem, load_problem
+from .scale import direct_streaming
+from .statistics import yield_report
 from .tolerances import parse_assignment, tolerance_vector
+from .validate import validate
 
 
 class _Group(click.Group):
@@ -26,6 +30,14 @@ class _Group(click.Group):
         except ToldesignError as exc:
             click.echo(f"toldesign: error: {exc}", err=True)
             ctx.exit(2)
+        except (click.exceptions.Exit, click.ClickException, click.Abort):
+            raise
+        except Exception as exc:  # a bug: say so in one line; TOLDESIGN_DEBUG=1 shows where
+            if os.environ.get("TOLDESIGN_DEBUG"):
+                raise
+            click.echo(f"toldesign: internal error ({type(exc).__name__}: {exc}); please "
+                       "report it, with TOLDESIGN_DEBUG=1 for the traceback", err=True)
+            ctx.exit(1)
 
 
 @click.group(cls=_Group)
@@ -36,6 +48,10 @@ def cli():
 
 problem_argument = click.argument("problem", metavar="PROBLEM")
 json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON (SI units).")
+tolerance_option = click.option(
+    "--tolerance", "-t", "tolerances", multiple=True, metavar="JOINT=VALUE",
+    help="A joint tolerance, e.g. q1=0.5mm or q4=20arcsec (bare numbers: m, rad). "
+         "Joints not given are exact (0).")
 semantics_option_override = click.option(
     "--semantics", type=click.Choice(SEMANTICS), default=None,
     help="Override the problem's [allocation] semantics.")
@@ -44,8 +60,20 @@ semantics_option = click.option(
     help="worst-case: exact over the joint-error box; paper: eq. 17 as printed.")
 
 
-def _load(name_or_path: str) -> Problem:
-    return load_problem(bundled.resolve(name_or_path))
+samples_option = click.option(
+    "--samples", type=click.IntRange(1), default=None,
+    help="Sample this many configurations instead of [workspace].samples (more than "
+         "200,000 are streamed in bounded memory).")
+
+
+def _tolerance_line(p: Problem, t) -> str:
+    return "tolerances: " + ", ".join(f"{j.name} = {report.quantity(v, j.unit)}"
+                                      for j, v in zip(p.robot.joints, t, strict=True))
+
+
+def _load(name_or_path: str, samples: int | None = None) -> Problem:
+    problem = load_problem(bundled.resolve(name_or_path))
+    return problem if samples is None else problem.with_samples(samples)
 
 
 @cli.command("list")
@@ -85,20 +113,22 @@ def show(problem):
 
 @cli.command()
 @problem_argument
-@click.option("--tolerance", "-t", "tolerances", multiple=True, metavar="JOINT=VALUE",
-              help="A joint tolerance, e.g. q1=0.5mm or q4=20arcsec (bare numbers: m, rad). "
-                   "Joints not given are exact (0).")
+@tolerance_option
 @semantics_option
+@samples_option
 @json_option
-def analyze(problem, tolerances, semantics, as_json):
+def analyze(problem, tolerances, semantics, samples, as_json):
     """Direct analysis: the worst task-space error of given joint tolerances."""
-    p = _load(problem)
+    p = _load(problem, samples)
     t = tolerance_vector(p.robot, dict(parse_assignment(s) for s in tolerances))
-    Q = p.configurations
-    results = direct_analysis(p.robot, Q, p.envelopes, t, semantics)
+    semantics = p.semantics(semantics)
+    if p.streamed:
+        results = direct_streaming(p.robot, p.sampler, p.envelopes, t, semantics)
+    else:
+        results = direct_analysis(p.robot, p.configurations, p.envelopes, t, semantics)
     if as_json:
         click.echo(json.dumps({
-            "problem": p.name, "semantics": semantics, "configurations": len(Q),
+            "problem": p.name, "semantics": str(semantics), "configurations": p.size,
             "tolerances": dict(zip(p.robot.joint_names, t.tolist(), strict=True)),
             "envelopes": [{
                 "index": r.index, "type": r.envelope.kind, "label": r.envelope.label,
@@ -108,9 +138,8 @@ def analyze(problem, tolerances, semantics, as_json):
                 "limiting_row": r.row, "error": r.error, "allowed": r.allowed,
             } for r in results]}, indent=2))
         return
-    click.echo(f"{p.title}: direct analysis, {semantics} semantics, {len(Q)} configurations")
-    click.echo("tolerances: " + ", ".join(
-        f"{j.name} = {report.quantity(v, j.unit)}" for j, v in zip(p.robot.joints, t, strict=True)))
+    click.echo(f"{p.title}: direct analysis, {semantics} semantics, {p.size:,} configurations")
+    click.echo(_tolerance_line(p, t))
     rows = []
     for r in results:
         show_value = report.length if r.envelope.rows[0] < 3 else report.angle
@@ -124,64 +153,68 @@ def analyze(problem, tolerances, semantics, as_json):
 @cli.command()
 @problem_argument
 @semantics_option_override
+@click.option("--certify", is_flag=True,
+              help="Also search the continuous joint box for configurations the samples "
+                   "missed, and re-solve until none overruns (1 + 1e-6).")
+@samples_option
 @json_option
-def solve(problem, semantics, as_json):
+def solve(problem, semantics, certify, samples, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
-    p = _load(problem)
-    if p.allocation.objective != "ray":
-        _solve_optimal(p, semantics, as_json)
+    p = _load(problem, samples)
+    solution = solve_problem(p, semantics, certify)
+    yields = None
+    if isinstance(solution.semantics, Statistical):
+        # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield
+        Q = p.with_samples(workspace.IN_MEMORY).configurations if p.streamed else p.configurations
+        yields = [yield_report(p.robot, Q, p.envelopes, r.tolerances, solution.semantics)
+                  for r in solution.results]
+    if as_json:
+        click.echo(json.dumps(report.solution_json(p, solution, yields), indent=2))
         return
-    results = solve_rays(p, semantics)
-    groups = p.allocation.groups
-    units = [p.robot.joints[joints[0]].unit for joints in groups.members]
+    click.echo(report.solution(p, solution, yields))
+
+
+@cli.command("validate")
+@problem_argument
+@tolerance_option
+@click.option("--uniform", "uniform_samples", type=click.IntRange(min=0), default=0,
+              show_default=True,
+              help="Uniform joint errors inside the box per configuration, besides its vertices.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of --uniform.")
+@samples_option
+@json_option
+def validate_command(problem, tolerances, uniform_samples, seed, samples, as_json):
+    """Nonlinear check: the real errors of given tolerances through the exact kinematics."""
+    p = _load(problem, samples)
+    t = tolerance_vector(p.robot, dict(parse_assignment(s) for s in tolerances))
+    Q = p.configurations
+    results = validate(p.robot, Q, p.envelopes, t, uniform_samples, seed)
     if as_json:
         click.echo(json.dumps({
-            "problem": p.name, "semantics": semantics or p.allocation.semantics,
-            "configurations": len(p.configurations),
-            "results": [{
-                "ratio": r.ratio, "direction": dict(zip(groups.names, r.direction.tolist(),
-                                                        strict=True)),
-                "scale": r.scale, "closed_form_scale": r.closed_form_scale,
-                "tolerances": dict(zip(p.robot.joint_names, r.tolerances.tolist(), strict=True)),
-                "utilisation": r.utilisation,
-                "active": {"envelope": r.active.envelope, "row": r.active.row,
-                           "configuration": r.active.configuration},
+            "problem": p.name, "configurations": len(Q), "uniform_samples": uniform_samples,
+            "seed": seed, "tolerances": dict(zip(p.robot.joint_names, t.tolist(), strict=True)),
+            "envelopes": [{
+                "index": r.index, "type": r.envelope.kind, "label": r.envelope.label,
+                "nonlinear": r.nonlinear, "linear": r.linear,
+                "ratio": None if np.isnan(r.ratio) else r.ratio,
+                "passed": r.nonlinear <= 1 + PASS_SLACK,
+                "worst_configuration_index": r.configuration_index,
+                "worst_configuration": Q[r.configuration_index].tolist(),
+                "worst_dq": r.dq.tolist(), "at_vertex": r.at_vertex,
             } for r in results]}, indent=2))
         return
-    click.echo(f"{p.title}\ninverse analysis, {semantics or p.allocation.semantics} semantics, "
-               f"{len(p.configurations)} configurations")
-    headers = (["k1/k2"] if p.allocation.ratios else []) + [
-        f"{name} ({'mm' if unit == 'm' else 'mrad'})" for name, unit in zip(groups.names, units,
-                                                                          strict=True)]
+    extra = f", {uniform_samples} uniform samples each" if uniform_samples else ""
+    click.echo(f"{p.title}: nonlinear validation, {len(Q):,} configurations x "
+               f"{2 ** int(np.count_nonzero(t))} sign vertices{extra}")
+    click.echo(_tolerance_line(p, t))
     rows = []
     for r in results:
-        values = [f"{v * 1e3:.6g}" for v in r.group_tolerances]
-        a = r.active
-        active = f"[{a.envelope}] {a.row or 'norm'} at sample {a.configuration}"
-        rows.append(([f"{r.ratio:g}"] if r.ratio is not None else []) + values + [active])
-    click.echo(report.table(headers + ["limited by"], rows))
-
-
-def _solve_optimal(p: Problem, semantics, as_json: bool) -> None:
-    result = solve_optimal(p, semantics)
-    setup = p.allocation
-    if as_json:
-        costs = result.joint_costs
-        click.echo(json.dumps({
-            "problem": p.name, "objective": result.objective,
-            "semantics": semantics or setup.semantics, "configurations": len(p.configurations),
-            "tolerances": dict(zip(p.robot.joint_names, result.tolerances.tolist(), strict=True)),
-            "costs": None if costs is None else dict(zip(p.robot.joint_names, costs.tolist(),
-                                                         strict=True)),
-            "total_cost": result.total_cost, "utilisation": result.utilisation,
-            "envelopes": [{"index": e.envelope, "utilisation": e.utilisation,
-                           "active": {"envelope": e.where.envelope, "row": e.where.row,
-                                      "configuration": e.where.configuration},
-                           "saving_per_percent": e.saving_per_percent}
-                          for e in result.envelopes],
-            "at_bound": result.at_bound}, indent=2))
-        return
-    click.echo(report.optimal(p, result, semantics or setup.semantics))
+        signs = "".join("0" if v == 0 else "+" if v > 0 else "-" for v in r.dq)
+        rows.append((r.index, r.envelope.label, f"{r.nonlinear:.4f}", f"{r.linear:.4f}",
+                     f"{r.ratio:.6f}", "pass" if r.nonlinear <= 1 + PASS_SLACK else "FAIL",
+                     r.configuration_index, signs if r.at_vertex else "uniform sample"))
+    click.echo(report.table(("#", "envelope", "nonlinear", "linearised", "ratio", "",
+                             "at sample", "worst dq"), rows))
 
 
 @cli.command("reproduce")

@@ -101,8 +101,9 @@ def feasible_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
     free = allocator.unconstrained_groups()
     if free:
         raise allocator.unbounded_error(free, "a domain needs envelopes that both groups move")
-    if np.any(allocator.t0) and (allocator.semantics == "paper"
-                                 or any(e.euclidean for e in allocator.envelopes)):
+    linear = allocator.semantics in ("worst-case", "abs-bound") and not any(
+        e.euclidean for e in allocator.envelopes)
+    if np.any(allocator.t0) and not linear:  # affine pieces: no closed-form crossings
         return bracketed_domain(allocator, gap)
     G, labels = _quadratics(allocator)
     scale = np.array([G[:, 0, 0].max(), G[:, 1, 1].max()])
@@ -135,7 +136,7 @@ def _quadratics(allocator: Allocator):
         pieces = envelope.pieces(A, allocator.semantics)  # (M, K, r, N)
         M, K, r, _ = pieces.shape
         U, V, W = pieces @ Px, pieces @ Py, pieces @ t0  # (M, K, r)
-        if not envelope.euclidean:
+        if r == 1:
             q = np.stack([U[..., 0], V[..., 0]], axis=-1) / (1 - W)  # (M, K, 2); W < 1
             G = q[..., :, None] * q[..., None, :]
         else:
@@ -145,7 +146,7 @@ def _quadratics(allocator: Allocator):
         for m in range(M):
             for k in range(K):
                 row = None if envelope.euclidean else ROW_NAMES[envelope.rows[k]]
-                labels.append((i, row, m, not envelope.euclidean))
+                labels.append((i, row, m, r == 1))
     return np.concatenate(quadratics), labels
 
 

@@ -12,6 +12,10 @@ the semantics:
   `||A t||` for Euclidean limits. Reproduces the paper's tables; not a bound.
 - ``abs-bound``: eq. (26)'s conservative `|| |A| t ||` for Euclidean limits (for
   per-component limits it equals worst-case).
+- `Statistical` (``statistical``): joint errors random, normal with sigma_j = t_j / z_t or
+  uniform on [-t_j, t_j] (sigma_j = t_j / sqrt 3); a component's error then has standard
+  deviation ||A_i * sigma||, and z_e of them must fit: `z_e ||A_i * sigma|| <= 1`; for a
+  Euclidean limit, `z_e sqrt(E ||e||^2) = z_e ||A * sigma||_F <= 1`. Second-order cones.
 """
 
 import itertools
@@ -23,8 +27,30 @@ import numpy as np
 
 from .errors import InputError
 
-Semantics = Literal["worst-case", "paper", "abs-bound"]
-SEMANTICS: tuple[str, ...] = ("worst-case", "paper", "abs-bound")
+SEMANTICS: tuple[str, ...] = ("worst-case", "paper", "abs-bound", "statistical")
+
+
+@dataclass(frozen=True)
+class Statistical:
+    """Random joint errors: `distribution` of dq_j given t_j, and the z_e errors required."""
+
+    distribution: Literal["normal", "uniform"] = "normal"
+    z_t: float = 3.0  # normal: t_j = z_t sigma_j
+    z_e: float = 3.0  # the task-space requirement is z_e standard deviations
+
+    @property
+    def factor(self) -> float:
+        """z_e sigma_j / t_j: the statistical gauge is factor * ||A_i * t||."""
+        sigma_per_t = 1 / self.z_t if self.distribution == "normal" else 1 / np.sqrt(3)
+        return self.z_e * sigma_per_t
+
+    def __str__(self) -> str:
+        return (f"statistical ({self.distribution}, z_t = {self.z_t:g}, z_e = {self.z_e:g})"
+                if self.distribution == "normal" else
+                f"statistical (uniform, z_e = {self.z_e:g})")
+
+
+Semantics = Literal["worst-case", "paper", "abs-bound"] | Statistical
 ROW_NAMES = ("dx", "dy", "dz", "rx", "ry", "rz")
 PERPENDICULAR = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}  # tool axes spanning the tilt of an axis
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -49,7 +75,9 @@ class Envelope:
 
     def scaled_rows(self, J: np.ndarray) -> np.ndarray:
         """(M, r, N) rows of the Jacobians J (M, 6, N) divided by their allowed values."""
-        A = J[:, list(self.rows), :]
+        first, last = self.rows[0], self.rows[-1]
+        contiguous = list(self.rows) == list(range(first, last + 1))
+        A = J[:, first:last + 1, :] if contiguous else J[:, list(self.rows), :]
         return A / np.asarray(self.limits)[None, :, None]
 
     @property
@@ -61,14 +89,44 @@ class Envelope:
 
         For a Euclidean envelope the limiting row is -1: the whole vector is limited.
         """
+        values, rows = self.utilisations(A, np.asarray(t, dtype=float)[None], semantics)
+        return values[:, 0], rows[:, 0]
+
+    def utilisations(self, A: np.ndarray, T: np.ndarray, semantics: Semantics = "worst-case",
+                     rows: bool = True):
+        """Utilisation of each tolerance vector T[d] (D, N) at each configuration: (M, D),
+        and (unless `rows` is False) the limiting row (M, D), -1 for a Euclidean envelope."""
         _check_semantics(semantics)
-        t = np.asarray(t, dtype=float)
-        if self.euclidean:
-            values = np.concatenate([self._norm(A[s:s + CHUNK], t, semantics)
-                                     for s in range(0, A.shape[0], CHUNK)])
-            return values, np.full(A.shape[0], -1)
-        per_row = np.abs(A @ t) if semantics == "paper" else np.abs(A) @ t
-        return per_row.max(axis=1), per_row.argmax(axis=1)
+        M, D = A.shape[0], T.shape[0]
+        whole = np.full((M, D), -1)
+        if isinstance(semantics, Statistical):
+            variances = (A**2) @ (T**2).T  # (M, r, D): squared standard deviations / t-scale
+            if self.euclidean:
+                return semantics.factor * np.sqrt(variances.sum(axis=1)), whole
+            per_row = semantics.factor * np.sqrt(variances)
+        elif not self.euclidean:
+            per_row = np.abs(A @ T.T) if semantics == "paper" else np.abs(A) @ T.T
+        elif semantics == "paper":
+            return np.linalg.norm(A @ T.T, axis=1), whole
+        elif semantics == "abs-bound":
+            return np.linalg.norm(np.abs(A) @ T.T, axis=1), whole
+        else:
+            return self._vertex_norms(A, T), whole
+        return per_row.max(axis=1), per_row.argmax(axis=1) if rows else whole
+
+    def _vertex_norms(self, A: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """max over sign vertices s of ||A diag(s) t|| for each t in T: (M, D)."""
+        active = np.flatnonzero(np.any(T > 0, axis=0) & np.any(A != 0, axis=(0, 1)))
+        signs = sign_vertices(len(active))  # joints that add nothing need no sign
+        K, D = len(signs), len(T)
+        W = (signs[:, None, :] * T[None, :, active]).reshape(K * D, len(active))
+        step = max(1, CHUNK * 16 // (K * D))
+        out = []
+        for start in range(0, A.shape[0], step):
+            E = A[start:start + step][:, :, active] @ W.T  # (m, r, K D)
+            norms = np.sqrt(np.einsum("mrk,mrk->mk", E, E))
+            out.append(norms.reshape(-1, K, D).max(axis=1))
+        return np.concatenate(out) if out else np.zeros((0, D))
 
     def pieces(self, A: np.ndarray, semantics: Semantics) -> np.ndarray:
         """The envelope as maps whose |.| or ||.|| must stay <= 1: (M, P, r', N).
@@ -77,6 +135,11 @@ class Envelope:
         Euclidean worst-case limits. Valid for t >= 0, where |A| t = A' t with A' = |A|.
         """
         _check_semantics(semantics)
+        if isinstance(semantics, Statistical):
+            diagonal = semantics.factor * A[..., None] * np.eye(A.shape[2])  # (M, r, N, N)
+            if self.euclidean:
+                return diagonal.reshape(A.shape[0], 1, -1, A.shape[2])
+            return diagonal
         if not self.euclidean:
             B = A if semantics == "paper" else np.abs(A)
             return B[:, :, None, :]
@@ -90,26 +153,17 @@ class Envelope:
     def constraints(self, A: np.ndarray, semantics: Semantics, T: np.ndarray, t0: np.ndarray,
                     x: cp.Variable) -> list[cp.Constraint]:
         """cvxpy form of `utilisation <= 1` at every configuration for t = t0 + T x >= 0."""
-        moving = np.flatnonzero(np.any(T != 0, axis=1) | (t0 != 0))  # other joints add nothing
+        moving = np.flatnonzero((np.any(T != 0, axis=1) | (t0 != 0))
+                                & np.any(A != 0, axis=(0, 1)))  # other joints add nothing
         P = self.pieces(A[:, :, moving], semantics)
         M, K, r, _ = P.shape
         C = (P @ T[moving]).reshape(M * K, r, -1)  # (MK, r, nx)
         c = (P @ t0[moving]).reshape(M * K, r)
-        if not self.euclidean:
+        if r == 1:
             expr = C[:, 0, :] @ x + c[:, 0]
             return [expr <= 1, expr >= -1] if semantics == "paper" else [expr <= 1]
         rows = cp.vstack([C[:, k, :] @ x + c[:, k] for k in range(r)])
         return [cp.norm(rows, 2, axis=0) <= 1]
-
-    def _norm(self, A: np.ndarray, t: np.ndarray, semantics: Semantics) -> np.ndarray:
-        if semantics == "paper":
-            return np.linalg.norm(A @ t, axis=1)
-        if semantics == "abs-bound":
-            return np.linalg.norm(np.abs(A) @ t, axis=1)
-        active = np.flatnonzero(t > 0)
-        signs = sign_vertices(len(active))
-        errors = np.einsum("mrn,kn->mkr", A[:, :, active] * t[active], signs)
-        return np.linalg.norm(errors, axis=2).max(axis=1)
 
 
 def sign_vertices(count: int) -> np.ndarray:
@@ -124,8 +178,8 @@ def sign_vertices(count: int) -> np.ndarray:
     return np.array([(1.0, *signs) for signs in rest])
 
 
-def _check_semantics(semantics: str) -> None:
-    if semantics not in SEMANTICS:
+def _check_semantics(semantics) -> None:
+    if not isinstance(semantics, Statistical) and semantics not in SEMANTICS[:3]:
         raise InputError("semantics", f"unknown semantics {semantics!r}; "
                                       f"use one of {', '.join(SEMANTICS)}")
 

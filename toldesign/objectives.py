@@ -46,7 +46,8 @@ class OptimalResult:
     at_bound: dict[str, str]  # group -> "lower" | "upper" for process limits that bind
 
 
-def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds) -> OptimalResult:
+def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
+             working_set: bool = True) -> OptimalResult:
     """Minimise the sum over joints of C_g(t_g) subject to every envelope and the bounds."""
     sizes = np.array([len(m) for m in allocator.groups.members])
     d, tau, limits = _program(allocator, bounds)
@@ -55,7 +56,8 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds) -> Op
     reference = abs(sum(sizes[g] * float(costs[g].value(d[g] * ref[g]))
                         for g in range(len(costs))))
     objective = cp.Minimize(cp.sum(cp.hstack(terms)) / reference)
-    per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits, "min-cost")
+    per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits, "min-cost",
+                                           working_set)
     result = _result("min-cost", allocator, d, tau, bounds, per_envelope, reference)
     group_costs = np.array([float(costs[g].value(result.group_tolerances[g]))
                             for g in range(len(costs))])
@@ -64,7 +66,8 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds) -> Op
                             "total_cost": float(joint_costs.sum())})
 
 
-def max_volume(allocator: Allocator, weights: np.ndarray, bounds: Bounds) -> OptimalResult:
+def max_volume(allocator: Allocator, weights: np.ndarray, bounds: Bounds,
+               working_set: bool = True) -> OptimalResult:
     """Maximise sum_j w_j log t_j: the largest (weighted) box of joint errors that fits.
 
     Solved as a weighted geometric mean (second-order cones), which has the same optimum and
@@ -76,7 +79,7 @@ def max_volume(allocator: Allocator, weights: np.ndarray, bounds: Bounds) -> Opt
         warnings.simplefilter("ignore", UserWarning)
         objective = cp.Maximize(cp.geo_mean(tau, p=list(weights * sizes)))
         per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits,
-                                               "max-volume")
+                                               "max-volume", working_set)
     return _result("max-volume", allocator, d, tau, bounds, per_envelope, None)
 
 

@@ -4,7 +4,7 @@ Pydantic lives here, at the edge; everything after `load_problem` is plain Pytho
 """
 
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -167,8 +167,15 @@ class BoundSpec(Strict):
     max: Any = None
 
 
+class StatisticalSpec(Strict):
+    distribution: Literal["normal", "uniform"] = "normal"
+    z_t: float = Field(default=3.0, gt=0)
+    z_e: float = Field(default=3.0, gt=0)
+
+
 class AllocationSpec(Strict):
-    semantics: env.Semantics = "worst-case"
+    semantics: Literal["worst-case", "paper", "abs-bound", "statistical"] = "worst-case"
+    statistical: StatisticalSpec = StatisticalSpec()
     objective: Literal["ray", "min-cost", "max-volume"] = "ray"
     groups: dict[str, list[str]] | None = None
     ratios: list[Annotated[float, Field(gt=0)]] | None = Field(default=None, min_length=1)
@@ -192,6 +199,7 @@ class AllocationSetup:
     """The [allocation] table resolved against the robot, per group where it says so."""
 
     semantics: env.Semantics
+    statistical: env.Statistical  # the parameters "statistical" stands for, here
     objective: str
     groups: Groups
     fixed: np.ndarray
@@ -217,13 +225,48 @@ class Problem:
     def title(self) -> str:
         return self.spec.title or self.robot.name
 
+    def semantics(self, name: str | None = None) -> env.Semantics:
+        """The semantics called `name` (default: the allocation's), with this problem's
+        statistical parameters for "statistical"."""
+        if name is None:
+            return self.allocation.semantics
+        return self.allocation.statistical if name == "statistical" else name
+
+    @property
+    def sampler(self) -> workspace.Sampler:
+        w = self.spec.workspace
+        return workspace.Sampler(self.robot.limits, w.samples or 500, w.method, w.seed)
+
+    @property
+    def size(self) -> int:
+        """How many configurations the workspace has."""
+        if self.explicit_configurations is not None:
+            return len(self.explicit_configurations)
+        return self.sampler.count
+
+    @property
+    def streamed(self) -> bool:
+        """Too many samples to hold at once: solved by screening and streaming verification."""
+        return self.explicit_configurations is None and self.sampler.count > workspace.IN_MEMORY
+
     @cached_property
     def configurations(self) -> np.ndarray:
         """(M, N) sampled (or listed) configurations, SI; the same on every call."""
         if self.explicit_configurations is not None:
             return self.explicit_configurations
-        w = self.spec.workspace
-        return workspace.sample(self.robot.limits, w.samples or 500, w.method, w.seed)
+        if self.streamed:
+            raise InputError("workspace.samples", f"{self.sampler.count:,} configurations are "
+                             f"streamed, not held (at most {workspace.IN_MEMORY:,} are)")
+        return self.sampler.sample()
+
+    def with_samples(self, count: int) -> "Problem":
+        """The same problem with `count` sampled configurations (e.g. from --samples)."""
+        if self.explicit_configurations is not None:
+            raise InputError("--samples", "the problem lists its configurations explicitly")
+        if not 1 <= count <= workspace.MAX_SAMPLES:
+            raise InputError("--samples", f"must be between 1 and {workspace.MAX_SAMPLES:,}")
+        w = self.spec.workspace.model_copy(update={"samples": count})
+        return replace(self, spec=self.spec.model_copy(update={"workspace": w}))
 
 
 def load_problem(path) -> Problem:
@@ -345,8 +388,11 @@ def build_allocation(spec: AllocationSpec, robot: Robot) -> AllocationSetup:
     elif spec.costs:
         raise InputError("allocation.costs", f"costs apply to objective 'min-cost', "
                                              f"not {spec.objective!r}")
-    return AllocationSetup(spec.semantics, spec.objective, groups, fixed, ratios, weights,
-                           costs, _bounds(spec.bounds, groups, robot))
+    statistical = env.Statistical(spec.statistical.distribution, spec.statistical.z_t,
+                                  spec.statistical.z_e)
+    semantics = statistical if spec.semantics == "statistical" else spec.semantics
+    return AllocationSetup(semantics, statistical, spec.objective, groups, fixed, ratios,
+                           weights, costs, _bounds(spec.bounds, groups, robot))
 
 
 def _known_groups(table: dict, groups: Groups, field: str) -> None:

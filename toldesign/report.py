@@ -3,6 +3,8 @@
 import math
 from collections.abc import Sequence
 
+import numpy as np
+
 
 def length(value: float) -> str:
     return f"{value * 1e3:.6g} mm"
@@ -66,11 +68,138 @@ def reproduction(table_one, table_two, overrun_samples: int) -> str:
     ])
 
 
-def optimal(problem, result, semantics: str) -> str:
+def solution(problem, solution, yields=None) -> str:
+    """A solved [allocation]: its table, and what certification, streaming and the
+    statistical yield add."""
+    setup = problem.allocation
+    lines = [problem.title, f"{setup.objective} allocation, {solution.semantics} semantics, "
+                            f"{problem.size:,} configurations"]
+    if setup.objective == "ray":
+        lines.append(rays(problem, solution))
+    else:
+        lines.append(optimal(problem, solution.results[0]))
+        if solution.certified:
+            c = solution.certified[0]
+            lines.append(_certified_sentence(c))
+    if solution.scale:
+        first, passes = solution.scale[0], [s.rounds for s in solution.scale]
+        lines.append(f"streamed {first.configurations:,} configurations in chunks: "
+                     f"{first.candidates:,} candidates after one screening pass; every "
+                     f"configuration verified at each answer ({min(passes)} to {max(passes)} "
+                     "verification passes)")
+    for k, y in enumerate(yields or []):
+        where = f" (k1/k2 = {solution.results[k].ratio:g})" if len(yields) > 1 else ""
+        lines.append(yield_sentence(y) + where)
+    return "\n".join(lines)
+
+
+def rays(problem, solution) -> str:
+    """One row per ratio: the group tolerances and the envelope, row and sample limiting them;
+    with certification, the sampled answer beside the certified one."""
+    groups = problem.allocation.groups
+    units = ["mm" if problem.robot.joints[m[0]].unit == "m" else "mrad" for m in groups.members]
+    ratios = problem.allocation.ratios is not None
+    headers = (["k1/k2"] if ratios else []) + [f"{n} ({u})" for n, u in zip(groups.names, units,
+                                                                           strict=True)]
+    if solution.certified:
+        headers = (headers[:1] if ratios else []) + [
+            f"{h} {kind}" for h in headers[1 if ratios else 0:] for kind in ("sampled",
+                                                                             "certified")]
+        headers += ["sampled tolerances' worst in the box"]
+    rows = []
+    for k, r in enumerate(solution.results):
+        row = [f"{r.ratio:g}"] if r.ratio is not None else []
+        if solution.certified:
+            c = solution.certified[k]
+            for sampled, certified in zip(c.sampled.group_tolerances, r.group_tolerances,
+                                          strict=True):
+                row += [f"{sampled * 1e3:.6g}", f"{certified * 1e3:.6g}"]
+            row.append(f"{max(f.utilisation for f in c.sampled_overrun):.6f}")
+        else:
+            row += [f"{v * 1e3:.6g}" for v in r.group_tolerances]
+        a = r.active
+        rows.append(row + [f"[{a.envelope}] {a.row or 'norm'} at sample {a.configuration}"])
+    text = table(headers + ["limited by"], rows)
+    if solution.certified:
+        added = sum(len(c.added) for c in solution.certified)
+        text += ("\ncertified: no configuration found in the joint box overruns the certified "
+                 f"tolerances by more than 1e-6 ({added} configurations added to the samples). "
+                 "The last column is how far the sampled answer overruns between the samples.")
+    return text
+
+
+def _certified_sentence(c) -> str:
+    worst = max(f.utilisation for f in c.sampled_overrun)
+    return (f"certified: {len(c.added)} configurations from the joint box added to the samples; "
+            f"the sampled answer reached utilisation {worst:.6f} between the samples"
+            + (f" (total cost {c.sampled.total_cost:.6g} sampled, {c.certified.total_cost:.6g}"
+               " certified)" if c.sampled.total_cost is not None else ""))
+
+
+def yield_sentence(y) -> str:
+    w, a = y.workspace, y.worst
+    return (f"yield, {y.statistical}: each component within its limit with probability >= "
+            f"{y.predicted_component:.4%} at every configuration (normal errors); Monte Carlo, "
+            f"all envelopes at once: {w.fraction:.4%} [{w.low:.4%}, {w.high:.4%}] over the "
+            f"workspace, {a.fraction:.4%} [{a.low:.4%}, {a.high:.4%}] at the worst sample "
+            f"({a.draws:,} draws each, 95 % intervals)")
+
+
+def solution_json(problem, solution, yields=None) -> dict:
+    """The JSON form of `solution`, SI units."""
+    names = problem.robot.joint_names
+    groups = problem.allocation.groups
+
+    def tolerances(t):
+        return dict(zip(names, np.asarray(t).tolist(), strict=True))
+
+    def active(a):
+        return {"envelope": a.envelope, "row": a.row, "configuration": a.configuration}
+
+    results = []
+    for k, r in enumerate(solution.results):
+        if problem.allocation.objective == "ray":
+            entry = {"ratio": r.ratio, "direction": dict(zip(groups.names, r.direction.tolist(),
+                                                             strict=True)),
+                     "scale": r.scale, "closed_form_scale": r.closed_form_scale,
+                     "active": active(r.active)}
+        else:
+            costs = r.joint_costs
+            entry = {"objective": r.objective,
+                     "costs": None if costs is None else tolerances(costs),
+                     "total_cost": r.total_cost, "at_bound": r.at_bound,
+                     "envelopes": [{"index": e.envelope, "utilisation": e.utilisation,
+                                    "active": active(e.where),
+                                    "saving_per_percent": e.saving_per_percent}
+                                   for e in r.envelopes]}
+        entry.update(tolerances=tolerances(r.tolerances), utilisation=r.utilisation)
+        if solution.certified:
+            c = solution.certified[k]
+            entry["certification"] = {
+                "sampled_tolerances": tolerances(c.sampled.tolerances),
+                "sampled_worst_in_box": [f.utilisation for f in c.sampled_overrun],
+                "certified_worst_in_box": [f.utilisation for f in c.certified_worst],
+                "added_configurations": c.added.tolist(), "rounds": c.rounds}
+        if yields:
+            y = yields[k]
+            entry["yield"] = {"predicted_component": y.predicted_component,
+                              "workspace": y.workspace.__dict__, "worst": y.worst.__dict__,
+                              "worst_configuration": y.worst_configuration}
+        results.append(entry)
+    out = {"problem": problem.name, "objective": problem.allocation.objective,
+           "semantics": str(solution.semantics),
+           "configurations": problem.size, "results": results}
+    if solution.scale:
+        out["scale"] = [s.__dict__ for s in solution.scale]
+    if problem.allocation.objective != "ray":  # the single optimum, also at the top level
+        out.update({k: v for k, v in results[0].items() if k != "objective"})
+    return out
+
+
+def optimal(problem, result) -> str:
     """A min-cost or max-volume allocation: tolerances, costs, and what limits them."""
     setup = problem.allocation
-    lines = [problem.title, f"{result.objective} allocation, {semantics} semantics, "
-                            f"{len(problem.configurations)} configurations"]
+    lines = []
     rows = []
     grouped = any(len(m) > 1 for m in setup.groups.members)
     for g, (name, joints) in enumerate(zip(setup.groups.names, setup.groups.members,

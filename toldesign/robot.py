@@ -80,6 +80,12 @@ class Robot:
             raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
         return self._evaluate(f"jacobian_{frame}", Q, (6, self.dof))
 
+    def casadi_jacobian(self, frame: Frame = "base") -> ca.Function:
+        """q -> J(q) (6 x N) as a CasADi function, for symbolic use (e.g. exact gradients)."""
+        if frame not in ("base", "tool"):
+            raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
+        return self._functions[f"jacobian_{frame}"]
+
     @property
     def backend(self) -> Literal["compiled", "vm"]:
         """How fk and Jacobians are evaluated: C from the system compiler, or the CasADi VM."""

@@ -1,7 +1,13 @@
-"""Sampled joint configurations: the paper's Monte Carlo workspace, and quasi-random or grid."""
+"""Sampled joint configurations: the paper's Monte Carlo workspace, and quasi-random or grid.
+
+Configurations are generated chunk by chunk, so that millions of them never sit in memory at
+once; `sample` is the same sequence in one array.
+"""
 
 import math
 import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -9,31 +15,68 @@ import numpy as np
 from .errors import InputError
 
 Method = Literal["random", "sobol", "grid"]
-MAX_SAMPLES = 10_000_000
+MAX_SAMPLES = 100_000_000
+CHUNK = 100_000
+IN_MEMORY = 200_000  # larger workspaces are streamed chunk by chunk, never held whole
 
 
 def sample(limits: np.ndarray, count: int, method: Method = "random", seed: int = 0) -> np.ndarray:
     """(M, N) configurations inside the joint box `limits` (N, 2), reproducible from `seed`."""
+    return np.concatenate([Q for _, Q in chunks(limits, count, method, seed)])
+
+
+def chunks(limits: np.ndarray, count: int, method: Method = "random", seed: int = 0,
+           size: int = CHUNK) -> Iterator[tuple[int, np.ndarray]]:
+    """(start index, configurations) in chunks of at most `size`: the sequence of `sample`."""
     if not 1 <= count <= MAX_SAMPLES:
         raise InputError("workspace.samples", f"must be between 1 and {MAX_SAMPLES:,}, got {count}")
     lower, upper = limits[:, 0], limits[:, 1]
     dof = limits.shape[0]
     if method == "random":
-        unit = np.random.default_rng(seed).random((count, dof))
+        rng = np.random.default_rng(seed)
+        draw = lambda n, start: rng.random((n, dof))  # noqa: E731
     elif method == "sobol":
         from scipy.stats import qmc
 
-        with warnings.catch_warnings():  # a count that is no power of two is fine here
-            warnings.simplefilter("ignore", UserWarning)
-            unit = qmc.Sobol(d=dof, scramble=True, seed=seed).random(count)
+        engine = qmc.Sobol(d=dof, scramble=True, seed=seed)
+
+        def draw(n, start):
+            with warnings.catch_warnings():  # a count that is no power of two is fine here
+                warnings.simplefilter("ignore", UserWarning)
+                return engine.random(n)
     elif method == "grid":
         per_axis = math.floor(count ** (1.0 / dof) + 1e-9)
         if per_axis < 2:
             raise InputError("workspace.samples", f"a grid over {dof} joints needs at least "
                                                   f"2**{dof} = {2 ** dof} samples, got {count}")
-        axes = [np.linspace(0.0, 1.0, per_axis)] * dof
-        unit = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dof)
+        count = per_axis**dof
+        axis = np.linspace(0.0, 1.0, per_axis)
+
+        def draw(n, start):
+            index = np.arange(start, start + n)
+            digits = np.stack([(index // per_axis ** (dof - 1 - k)) % per_axis
+                               for k in range(dof)], axis=1)
+            return axis[digits]
     else:
         raise InputError("workspace.method",
                          f"unknown method {method!r}; use random, sobol or grid")
-    return lower + (upper - lower) * unit
+    for start in range(0, count, size):
+        n = min(size, count - start)
+        yield start, lower + (upper - lower) * draw(n, start)
+
+
+@dataclass(frozen=True)
+class Sampler:
+    """A workspace regenerated chunk by chunk: the same configurations as `sample`."""
+
+    limits: np.ndarray
+    count: int
+    method: Method = "random"
+    seed: int = 0
+    chunk: int = CHUNK
+
+    def chunks(self) -> Iterator[tuple[int, np.ndarray]]:
+        return chunks(self.limits, self.count, self.method, self.seed, self.chunk)
+
+    def sample(self) -> np.ndarray:
+        return sample(self.limits, self.count, self.method, self.seed)

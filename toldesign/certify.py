@@ -1,0 +1,150 @@
+"""Continuous-workspace certification: tolerances that hold between the samples too.
+
+After a sampled solve, each envelope's worst configuration over the whole joint box is
+sought by local maximisation (L-BFGS-B with exact CasADi gradients) from the worst samples
+and a few random starts. The envelope's utilisation is a max of smooth pieces; the search
+follows the piece that is worst at its start (a sign vertex, a row) and switches when
+another piece overtakes it. Configurations found above 1 + 1e-6 join the samples and the
+program is solved again, until none is found.
+"""
+
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import minimize
+
+from .envelopes import Envelope, Semantics, sign_vertices
+from .errors import InputError
+from .robot import Robot
+
+TOLERANCE = 1e-6  # a found configuration above 1 + this is a counterexample
+STARTS = 8  # worst samples per envelope to start from, and as many random starts
+SWITCHES = 6  # re-optimisations when another piece becomes the worst
+MAX_ROUNDS = 30
+
+
+@dataclass(frozen=True)
+class WorstFound:
+    envelope: int
+    utilisation: float
+    configuration: np.ndarray
+
+
+@dataclass(frozen=True)
+class Certified:
+    sampled: object  # the result on the samples alone
+    certified: object  # the result once no configuration in the box overruns it
+    sampled_overrun: list[WorstFound]  # the continuous worst case of the sampled tolerances
+    certified_worst: list[WorstFound]  # ... and of the certified ones (<= 1 + TOLERANCE)
+    added: np.ndarray  # the configurations the search added, (K, N)
+    rounds: int
+
+
+def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: Semantics,
+            solve: Callable[[np.ndarray], object], seed: int = 0) -> Certified:
+    """Solve on Q, then on Q plus every counterexample the search finds, until none is."""
+    if semantics not in ("worst-case", "paper", "abs-bound"):
+        raise InputError("semantics", f"certification supports worst-case, paper and "
+                                      f"abs-bound semantics, not {semantics!r}")
+    rng = np.random.default_rng(seed)
+    sampled = result = solve(Q)
+    sampled_overrun = None
+    added = []
+    for round_ in range(1, MAX_ROUNDS + 1):
+        found = [worst_in_box(robot, Q, envelope, i, result.tolerances, semantics, rng)
+                 for i, envelope in enumerate(envelopes)]
+        if sampled_overrun is None:
+            sampled_overrun = found
+        new = [f.configuration for f in found if f.utilisation > 1 + TOLERANCE]
+        if not new:
+            return Certified(sampled, result, sampled_overrun, found,
+                             np.array(added).reshape(-1, robot.dof), round_)
+        added += new
+        Q = np.vstack([Q, new])
+        result = solve(Q)
+    raise RuntimeError(f"certification did not settle in {MAX_ROUNDS} rounds")
+
+
+def worst_in_box(robot: Robot, Q: np.ndarray, envelope: Envelope, index: int, t: np.ndarray,
+                 semantics: Semantics, rng: np.random.Generator) -> WorstFound:
+    """The largest utilisation of `envelope` at t found in the joint box, and where."""
+    A = envelope.scaled_rows(robot.jacobian(Q, envelope.frame))
+    values = envelope.utilisation(A, t, semantics)[0]
+    lo, hi = robot.limits[:, 0], robot.limits[:, 1]
+    starts = np.vstack([Q[np.argsort(values)[::-1][:STARTS]],
+                        lo + (hi - lo) * rng.random((STARTS, robot.dof))])
+    best = WorstFound(index, float(values.max()), Q[int(np.argmax(values))])
+    for q0 in starts:
+        q, u = _climb(robot, envelope, t, semantics, q0)
+        if u > best.utilisation:
+            best = WorstFound(index, u, q)
+    return best
+
+
+def _climb(robot, envelope, t, semantics, q):
+    """Local maximisation from q, re-choosing the worst piece until it stays the same."""
+    f = _objective(robot, envelope.frame)
+    bounds = list(map(tuple, robot.limits))
+    value = _utilisation(robot, envelope, t, semantics, q)
+    for _ in range(SWITCHES):
+        L, S = _piece(robot, envelope, t, semantics, q)
+        res = minimize(_negated, q, args=(f, L, S, t), jac=True, method="L-BFGS-B",
+                       bounds=bounds, options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 200})
+        new_value = _utilisation(robot, envelope, t, semantics, res.x)
+        if new_value <= value * (1 + 1e-12):
+            break
+        q, value = res.x, new_value
+    return q, value
+
+
+def _negated(x, f, L, S, t):
+    value, gradient = f(x, L, S, t)
+    return -float(value), -np.asarray(gradient).ravel()
+
+
+def _jacobian(robot: Robot, frame: str, q: np.ndarray) -> np.ndarray:
+    """J(q) at one configuration, straight from CasADi (no batching overhead)."""
+    return robot.casadi_jacobian(frame)(q).full()
+
+
+def _utilisation(robot, envelope, t, semantics, q) -> float:
+    A = envelope.scaled_rows(_jacobian(robot, envelope.frame, q)[None])
+    return float(envelope.utilisation(A, t, semantics)[0][0])
+
+
+def _piece(robot, envelope: Envelope, t, semantics, q):
+    """(L, S): the smooth piece ||(S * (L J)) t||^2 that is worst at q."""
+    J = _jacobian(robot, envelope.frame, q)
+    rows, limits = list(envelope.rows), np.array(envelope.limits)
+    A = J[rows] / limits[:, None]  # the envelope's scaled rows at q
+    if not envelope.euclidean:  # the component that is worst at q
+        per_row = np.abs(A @ t) if semantics == "paper" else np.abs(A) @ t
+        k = int(np.argmax(per_row))
+        rows, A = [rows[k]], A[[k]]
+        limits = limits[[k]]
+    L = np.zeros((3, 6))
+    L[np.arange(len(rows)), rows] = 1.0 / np.broadcast_to(limits, (len(rows),))
+    S = np.ones((3, robot.dof))
+    if semantics == "abs-bound" or (semantics == "worst-case" and not envelope.euclidean):
+        S[: len(rows)] = np.where(A >= 0, 1.0, -1.0)
+    elif semantics == "worst-case":  # the sign vertex that is worst at q
+        signs = sign_vertices(robot.dof)
+        S[:] = signs[int(np.argmax(np.linalg.norm(A @ (signs * t).T, axis=0)))]
+    return L, S
+
+
+_OBJECTIVES: "weakref.WeakKeyDictionary[Robot, dict]" = weakref.WeakKeyDictionary()
+
+
+def _objective(robot: Robot, frame: str) -> ca.Function:
+    """||(S * (L J(q))) t||^2 and its gradient in q, built once per robot and frame."""
+    built = _OBJECTIVES.setdefault(robot, {})
+    if frame not in built:
+        q = ca.SX.sym("q", robot.dof)
+        L, S, t = ca.SX.sym("L", 3, 6), ca.SX.sym("S", 3, robot.dof), ca.SX.sym("t", robot.dof)
+        value = ca.sumsqr(ca.mtimes(S * ca.mtimes(L, robot.casadi_jacobian(frame)(q)), t))
+        built[frame] = ca.Function("piece", [q, L, S, t], [value, ca.gradient(value, q)])
+    return built[frame]
