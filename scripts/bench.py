@@ -25,6 +25,7 @@ from toldesign.robot import Robot
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEM = ROOT / "problems" / "benhabib1987.toml"
+FIG10 = ROOT / "problems" / "benhabib1987-fig10.toml"
 OLD_CHUNK = 20_000  # the chunk of the plain map + .full() evaluation
 
 
@@ -180,7 +181,119 @@ def bench_compile(args):
     return "Compilation", headers, rows, notes
 
 
-SECTIONS = {"jacobians": bench_jacobians, "compile": bench_compile}
+def _median_seconds(call, repeats: int) -> float:
+    call()  # warm-up: compiled kernels, cvxpy's first canonicalisation
+    seconds = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        call()
+        seconds.append(time.perf_counter() - start)
+    return statistics.median(seconds)
+
+
+def bench_solve(args):
+    """Solve time of one ray (k1/k2 = 0.1) against M, rows already built: the program with
+    every row, the working set, and the closed form, side by side."""
+    from toldesign.allocation import Allocator, Groups
+    from toldesign.workspace import sample
+
+    problem = toldesign.load_problem(FIG10)
+    groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
+    k = np.array([0.1, 1.0])
+    sizes = (1_000, 10_000) if args.quick else (1_000, 10_000, 50_000, 200_000)
+    rows = []
+    for M in sizes:
+        Q = sample(problem.robot.limits, M, "random", 1)
+        allocator = Allocator(problem.robot, Q, problem.envelopes, groups)
+        every = (f"{_median_seconds(lambda a=allocator: a.ray(k, working_set=False), 1):.3f}"
+                 if M <= 50_000 else "-")
+        working = _median_seconds(lambda a=allocator: a.ray(k), args.repeats)
+        closed = _median_seconds(lambda a=allocator: a.closed_form_ray(k), args.repeats)
+        rows.append([f"{M:.0e}", every, f"{working:.3f}", f"{closed:.4f}"])
+    headers = ["M", "all rows, cvxpy + Clarabel (s)", "working set (s)", "closed form (s)"]
+    notes = ["benhabib1987-fig10: 6 joints, pseudocube (3 rows) and pseudocone (sign vertices "
+             "of the 3 revolute joints), worst case; the working-set time includes its check "
+             "of all M rows and the closed form it is checked against. All rows: one solve "
+             "(minutes beyond 5e4); others: medians of the repeats."]
+    return "Solve time against M", headers, rows, notes
+
+
+PIPELINE = """
+import resource, sys, time
+import numpy as np
+import toldesign
+from toldesign.allocation import Groups
+from toldesign.scale import solve_streaming
+from toldesign.workspace import Sampler
+problem = toldesign.load_problem(sys.argv[1])
+groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
+start = time.perf_counter()
+sampler = Sampler(problem.robot.limits, int(sys.argv[2]), "random", 1)
+[(result, report)] = solve_streaming(problem.robot, sampler, problem.envelopes, groups,
+                                     "worst-case", np.zeros(6),
+                                     [lambda a: a.ray(np.array([0.1, 1.0]))])
+print(time.perf_counter() - start, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+      report.candidates, report.rounds, result.utilisation)
+"""
+
+
+def bench_pipeline(args):
+    """End to end in a fresh process per run (sampling, Jacobians, screening, solve,
+    verification), with the process's peak memory."""
+    import subprocess
+
+    sizes = (100_000, 1_000_000) if args.quick else (100_000, 1_000_000, 10_000_000)
+    rows = []
+    for M in sizes:
+        runs = []
+        for _ in range(args.repeats if M < 10_000_000 else max(1, args.repeats // 2)):
+            out = subprocess.run([sys.executable, "-c", PIPELINE, str(FIG10), str(M)],
+                                 capture_output=True, text=True, check=True).stdout.split()
+            runs.append([float(x) for x in out])
+        runs = np.array(runs)
+        rows.append([f"{M:.0e}", f"{np.median(runs[:, 0]):.2f}",
+                     f"{np.max(runs[:, 1]) / 1024:.0f}", f"{runs[0, 2]:.0f}",
+                     f"{runs[0, 3]:.0f}", f"{runs[0, 4]:.9f}"])
+    headers = ["M", "seconds (median)", "peak memory (MB)", "candidates",
+               "verification passes", "utilisation, all M"]
+    notes = ["benhabib1987-fig10, one ray k1/k2 = 0.1, worst case; timed inside the process "
+             "from sampling to the verified answer (imports and problem loading excluded); "
+             "chunks of 1e5 configurations, two threads."]
+    return "End to end, streamed", headers, rows, notes
+
+
+def bench_certify(args):
+    """Certified tolerances of the paper's robot against fresh random configurations."""
+    from toldesign.allocation import Allocator, Groups
+    from toldesign.certify import certify
+    from toldesign.workspace import sample
+
+    problem = toldesign.load_problem(PROBLEM)
+    groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
+    M = 100_000 if args.quick else 1_000_000
+    fresh = sample(problem.robot.limits, M, "random", 424242)
+    check = Allocator(problem.robot, fresh, problem.envelopes, groups)
+    rows = []
+    for k in (100, 1, 0.1, 0.01):
+        ray = np.array([k, 1.0])
+        start = time.perf_counter()
+        run = certify(problem.robot, problem.configurations, problem.envelopes, "worst-case",
+                      lambda Q, ray=ray: Allocator(problem.robot, Q, problem.envelopes,
+                                                   groups).ray(ray))
+        seconds = time.perf_counter() - start
+        rows.append([f"{k:g}", f"{check.utilisation(run.sampled.tolerances)[0]:.6f}",
+                     f"{max(f.utilisation for f in run.sampled_overrun):.6f}",
+                     f"{check.utilisation(run.certified.tolerances)[0]:.9f}",
+                     len(run.added), f"{seconds:.2f}"])
+    headers = ["k1/k2", f"sampled answer on {M:.0e} fresh", "sampled answer, box search",
+               f"certified answer on {M:.0e} fresh", "configurations added", "seconds"]
+    notes = ["benhabib1987 (Table I cube), 500 samples, worst case: the largest utilisation "
+             "each answer reaches; certified answers must stay <= 1 + 1e-6."]
+    return "Certification", headers, rows, notes
+
+
+SECTIONS = {"jacobians": bench_jacobians, "compile": bench_compile, "solve": bench_solve,
+            "pipeline": bench_pipeline, "certify": bench_certify}
 
 
 def main(argv=None) -> None:

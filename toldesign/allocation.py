@@ -96,15 +96,18 @@ class Allocator:
         direction = self.P @ np.asarray(k, dtype=float)
         best, where = np.inf, None
         for i, (envelope, A) in enumerate(zip(self.envelopes, self.rows, strict=True)):
-            pieces = envelope.pieces(A, self.semantics)  # (M, K, r, N)
-            U, W = pieces @ direction, pieces @ self.t0  # (M, K, r)
-            uu, uw, ww = (U * U).sum(-1), (U * W).sum(-1), (W * W).sum(-1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                roots = np.where(uu > 0, (-uw + np.sqrt(np.maximum(uw**2 - uu * (ww - 1), 0)))
-                                 / uu, np.inf)
-            m, piece = np.unravel_index(np.argmin(roots), roots.shape)
-            if roots[m, piece] < best:
-                best, where = float(roots[m, piece]), (i, -1 if envelope.euclidean else piece, m)
+            moving = np.flatnonzero(((direction != 0) | (self.t0 != 0))
+                                    & np.any(A != 0, axis=(0, 1)))  # other joints add nothing
+            if not moving.size:
+                continue
+            step = max(1, 2**16 // envelope.pieces(A[:1, :, moving], self.semantics).shape[1])
+            for start in range(0, len(A), step):  # bounded memory: pieces are M x K x r x N
+                pieces = envelope.pieces(A[start:start + step, :, moving], self.semantics)
+                roots = _roots(pieces @ direction[moving], pieces @ self.t0[moving])
+                m, piece = np.unravel_index(np.argmin(roots), roots.shape)
+                if roots[m, piece] < best:
+                    best = float(roots[m, piece])
+                    where = (i, -1 if envelope.euclidean else piece, start + m)
         if not np.isfinite(best):
             names = [self.robot.joint_names[j] for j in np.flatnonzero(direction)]
             raise UnboundedError(f"no envelope depends on joints {', '.join(names)}: their "
@@ -204,6 +207,14 @@ class Allocator:
                 f"the fixed tolerances of {', '.join(names)} alone overrun envelope "
                 f"{active.envelope} ({self.envelopes[active.envelope].label}) with utilisation "
                 f"{worst:.4g} at sample {active.configuration}: loosen it or tighten them")
+
+
+def _roots(U: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """Smallest positive s with ||U s + W|| = 1 per piece (U, W: (..., r)); inf if U = 0."""
+    uu, uw, ww = (U * U).sum(-1), (U * W).sum(-1), (W * W).sum(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(uu > 0, (-uw + np.sqrt(np.maximum(uw**2 - uu * (ww - 1), 0))) / uu,
+                        np.inf)
 
 
 # Clarabel's default step (0.99 of the way to the cone boundary) can stall ("insufficient

@@ -120,7 +120,7 @@ def feasible_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
     points[-1, 0] = 0.0
     pieces = []
     for k, i in enumerate(active):
-        envelope, row, configuration, linear = labels[i]
+        envelope, row, configuration, linear = labels(i)
         straight = linear or np.linalg.det(G[i]) <= TIE * np.trace(G[i]) ** 2  # rank one
         pieces.append(Piece(points[k], points[k + 1], "line" if straight else "arc", G[i],
                             envelope, row, configuration))
@@ -128,14 +128,16 @@ def feasible_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
 
 
 def _quadratics(allocator: Allocator):
-    """G (n, 2, 2) of every piece, and (envelope, row, configuration, linear) per piece."""
+    """G (n, 2, 2) of every piece, and label(i) -> (envelope, row, configuration, linear)."""
     Px, Py = allocator.P[:, 0], allocator.P[:, 1]
     t0 = allocator.t0
-    quadratics, labels = [], []
+    quadratics, blocks = [], []
     for i, (envelope, A) in enumerate(zip(allocator.envelopes, allocator.rows, strict=True)):
-        pieces = envelope.pieces(A, allocator.semantics)  # (M, K, r, N)
+        moving = np.flatnonzero(((Px != 0) | (Py != 0) | (t0 != 0))
+                                & np.any(A != 0, axis=(0, 1)))  # other joints add nothing
+        pieces = envelope.pieces(A[:, :, moving], allocator.semantics)  # (M, K, r, n)
         M, K, r, _ = pieces.shape
-        U, V, W = pieces @ Px, pieces @ Py, pieces @ t0  # (M, K, r)
+        U, V, W = pieces @ Px[moving], pieces @ Py[moving], pieces @ t0[moving]  # (M, K, r)
         if r == 1:
             q = np.stack([U[..., 0], V[..., 0]], axis=-1) / (1 - W)  # (M, K, 2); W < 1
             G = q[..., :, None] * q[..., None, :]
@@ -143,11 +145,17 @@ def _quadratics(allocator: Allocator):
             B = np.stack([U, V], axis=-1)  # (M, K, r, 2)
             G = np.einsum("mkri,mkrj->mkij", B, B)
         quadratics.append(G.reshape(M * K, 2, 2))
-        for m in range(M):
-            for k in range(K):
-                row = None if envelope.euclidean else ROW_NAMES[envelope.rows[k]]
-                labels.append((i, row, m, r == 1))
-    return np.concatenate(quadratics), labels
+        blocks.append((i, K, r == 1))
+    offsets = np.cumsum([0] + [len(g) for g in quadratics])
+
+    def label(index: int):
+        block = int(np.searchsorted(offsets, index, side="right")) - 1
+        i, K, linear = blocks[block]
+        m, k = divmod(index - int(offsets[block]), K)
+        envelope = allocator.envelopes[i]
+        return i, None if envelope.euclidean else ROW_NAMES[envelope.rows[k]], m, linear
+
+    return np.concatenate(quadratics), label
 
 
 def _upper_envelope(alpha, beta, gamma):
