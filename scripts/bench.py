@@ -200,7 +200,7 @@ def bench_solve(args):
     problem = toldesign.load_problem(FIG10)
     groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
     k = np.array([0.1, 1.0])
-    sizes = (1_000, 10_000) if args.quick else (1_000, 10_000, 50_000, 200_000)
+    sizes = (1_000, 10_000) if args.quick else (1_000, 10_000, 50_000, 200_000, 1_000_000)
     rows = []
     for M in sizes:
         Q = sample(problem.robot.limits, M, "random", 1)
@@ -219,7 +219,7 @@ def bench_solve(args):
 
 
 PIPELINE = """
-import resource, sys, time
+import sys, time
 import numpy as np
 import toldesign
 from toldesign.allocation import Groups
@@ -232,8 +232,11 @@ sampler = Sampler(problem.robot.limits, int(sys.argv[2]), "random", 1)
 [(result, report)] = solve_streaming(problem.robot, sampler, problem.envelopes, groups,
                                      "worst-case", np.zeros(6),
                                      [lambda a: a.ray(np.array([0.1, 1.0]))])
-print(time.perf_counter() - start, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-      report.candidates, report.rounds, result.utilisation)
+seconds = time.perf_counter() - start
+# VmHWM: this process image's peak; ru_maxrss would carry the parent's over fork and exec
+peak = next(int(line.split()[1]) for line in open("/proc/self/status")
+            if line.startswith("VmHWM"))
+print(seconds, peak, report.candidates, report.rounds, result.utilisation)
 """
 
 
