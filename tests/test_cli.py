@@ -23,6 +23,23 @@ def test_list_names_every_bundled_problem():
         assert name in output
 
 
+def test_grid_reports_the_configurations_it_uses(problems):
+    # planar2r: 400 requested on a 2-joint grid is 20 x 20; 500 is 22 x 22 = 484
+    assert "400 configurations" in run("analyze", "planar2r", "-t", "q1=1mrad")
+    assert "484 configurations" in run("analyze", "planar2r", "-t", "q1=1mrad", "--samples",
+                                       "500")
+    assert problems["planar2r"].with_samples(500).size == 484
+
+
+def test_envelope_names_lead_their_labels(tmp_path):
+    from toldesign.bundled import PROBLEMS_DIR
+
+    text = (PROBLEMS_DIR / "planar2r.toml").read_text().replace(
+        'type = "sphere"', 'type = "sphere"\nname = "weld seam"')
+    (tmp_path / "named.toml").write_text(text)
+    assert "[0] weld seam: sphere R = 1 mm" in run("show", str(tmp_path / "named.toml"))
+
+
 def test_show_lists_joints_with_units_and_envelopes():
     output = run("show", "stanford")
     assert "q3     prismatic  0.3048 m  1.27 m" in output  # 12 in .. 50 in, converted

@@ -33,7 +33,7 @@ CASES = {
                              "envelopes[0].radius", "finite"),
     "reversed limits": (BASE.replace('["-150 deg", "150 deg"]', '["150 deg", "-150 deg"]'),
                         "robot.joints[1].limits", "below upper limit"),
-    "unknown unit": (BASE.replace('radius = "1 mm"', 'radius = "1 smoot-ish"'),
+    "unknown unit": (BASE.replace('radius = "1 mm"', 'radius = "1 blorp"'),
                      "envelopes[0].radius", "unknown unit"),
     "wrong dimension": (BASE.replace('radius = "1 mm"', 'radius = "1 deg"'),
                         "envelopes[0].radius", "not a length"),
@@ -43,8 +43,17 @@ CASES = {
                          "envelopes[0]", "unknown envelope type"),
     "joint missing from ets": (BASE.replace("rz(q2) ", ""), "robot.ets", "'q2'"),
     "absurd sample count": (BASE.replace("samples = 400", "samples = 1e12"),
-                            "workspace.samples", ""),
-    "zero samples": (BASE.replace("samples = 400", "samples = 0"), "workspace.samples", ""),
+                            "workspace.samples", "less than or equal to 100000000"),
+    "zero samples": (BASE.replace("samples = 400", "samples = 0"), "workspace.samples",
+                     "greater than or equal to 1"),
+    "negative seed": (BASE.replace('method = "grid"', 'method = "grid"\nseed = -1'),
+                      "workspace.seed", "greater than or equal to 0"),
+    "percent as an angle": (BASE.replace('["-150 deg", "150 deg"]', '["-1 percent", "1 deg"]'),
+                            "robot.joints[1].limits", "not an angle"),
+    "arithmetic in a quantity": (BASE.replace('radius = "1 mm"', 'radius = "9**9**9 mm"'),
+                                 "envelopes[0].radius", "a number and one unit"),
+    "envelope without a type": (BASE.replace('type = "sphere"\n', "", 1), "envelopes[0]",
+                                "needs a `type`"),
     "invalid toml": (BASE + "\n[[[", "bad.toml", "invalid TOML"),
 }
 
@@ -75,7 +84,12 @@ ALLOCATION_CASES = {
     "negative ratio": (ALLOCATION.replace("ratios = [100,", "ratios = [-100,"),
                        "allocation.ratios[0]", "greater than 0"),
     "unknown semantics": (ALLOCATION.replace('semantics = "worst-case"', 'semantics = "nice"'),
-                          "allocation.semantics", ""),
+                          "allocation.semantics", "'worst-case', 'paper', 'abs-bound' or"),
+    "process limits on a ray": (ALLOCATION.replace('objective = "ray"', 'objective = "ray"\n'
+                                                   'bounds = { prismatic = { max = "0.1 mm" } }'),
+                                "allocation.bounds", "apply to objectives 'min-cost'"),
+    "absurd ratio": (ALLOCATION.replace("ratios = [100,", "ratios = [1e300,"),
+                     "allocation.ratios[0]", "less than 1000000000000"),
 }
 COST = (PROBLEMS_DIR / "puma560-cost.toml").read_text().replace(
     'extends = "puma560.toml"', f'extends = "{PROBLEMS_DIR / "puma560.toml"}"')
@@ -127,12 +141,36 @@ def test_unbounded_and_infeasible_specifications_name_the_joints(tmp_path):
     (["-t", "q1"], "--tolerance", "JOINT=VALUE"),
     (["-t", "q1=-1mrad"], "--tolerance q1", "negative"),
     (["-t", "q1=nan"], "--tolerance q1", "finite"),
+    (["-t", "q1=1mrad", "-t", "q1=2mrad"], "--tolerance q1", "given twice"),
+    (["-t", "q1==1mrad"], "--tolerance q1", "a number and one unit"),
+    (["-t", "q1=1percent"], "--tolerance q1", "not an angle"),
+    (["--samples", "0"], "--samples", "not in the range"),
 ])
 def test_bad_tolerance_option(args, field, words):
     result = run("analyze", "planar2r", *args)
     assert result.exit_code == 2
     line = result.stderr.strip()
     assert "\n" not in line and field in line and words in line, line
+
+
+def test_click_usage_errors_are_one_line():
+    for args in (["analyze"], ["analyze", "planar2r", "--semantics", "nice"], ["frobnicate"],
+                 ["reproduce", "someone2020"]):
+        result = run(*args)
+        assert result.exit_code == 2
+        assert result.stderr.startswith("toldesign: error: ") and result.stderr.count("\n") == 1
+
+
+def test_unreadable_extends_is_named(tmp_path):
+    path = tmp_path / "child.toml"
+    path.write_text('extends = "."\n')
+    result = run("show", str(path))
+    assert result.exit_code == 2 and "cannot read it as a text file" in result.stderr
+
+
+def test_validate_refuses_a_streamed_workspace():
+    result = run("validate", "benhabib1987", "-t", "q1=1mm", "--samples", "300000")
+    assert result.exit_code == 2 and "--samples" in result.stderr
 
 
 def test_unknown_problem_and_semantics():

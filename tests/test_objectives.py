@@ -177,6 +177,7 @@ def test_cost_expression_equals_value_and_is_convex(model):
     ("power", 1.0, 1.0, 0.0, ".c"),
     ("michael-siddall", -1.0, 1.0, 1.0, ".a"),
     ("michael-siddall", 1.0, -0.5, 1.0, ".b"),
+    ("reciprocal", -1.0, 1e-3, 0.0, ".a"),
     ("cubic", 1.0, 1.0, 1.0, ".model"),
 ])
 def test_non_convex_or_unknown_costs_are_refused(model, a, b, c, field):

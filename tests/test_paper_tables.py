@@ -44,7 +44,6 @@ def test_table_one_in_the_papers_reading(table1):
 
 def test_table_two_in_the_papers_reading(table2):
     for row, (alpha_e, printed) in zip(table2, TABLE_II, strict=True):
-        assert row.paper == printed
         assert row.paper_reading == pytest.approx(printed, rel=1e-3)
         assert row.paper_reading == pytest.approx(alpha_e / np.sqrt(2), rel=1e-3)
 

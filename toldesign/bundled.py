@@ -11,7 +11,7 @@ PROBLEMS_DIR = next((d for d in (_HERE / "_problems", _HERE.parent / "problems")
 
 
 def bundled_problems() -> dict[str, Path]:
-    return {p.stem: p for p in sorted(PROBLEMS_DIR.glob("*.toml"))}
+    return {p.stem: p for p in sorted(PROBLEMS_DIR.glob("*.toml"), key=lambda p: p.stem)}
 
 
 def resolve(name_or_path: str) -> Path:

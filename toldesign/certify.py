@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .envelopes import Envelope, Semantics, sign_vertices
-from .errors import InputError
+from .errors import InputError, SolverError
 from .robot import Robot
 
 TOLERANCE = 1e-6  # a found configuration above 1 + this is a counterexample
@@ -48,7 +48,7 @@ def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: S
     """Solve on Q, then on Q plus every counterexample the search finds, until none is."""
     if semantics not in ("worst-case", "paper", "abs-bound"):
         raise InputError("semantics", f"certification supports worst-case, paper and "
-                                      f"abs-bound semantics, not {semantics!r}")
+                                      f"abs-bound semantics, not {semantics}")
     rng = np.random.default_rng(seed)
     sampled = result = solve(Q)
     sampled_overrun = None
@@ -65,7 +65,7 @@ def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: S
         added += new
         Q = np.vstack([Q, new])
         result = solve(Q)
-    raise RuntimeError(f"certification did not settle in {MAX_ROUNDS} rounds")
+    raise SolverError(f"certification did not settle in {MAX_ROUNDS} rounds")
 
 
 def worst_in_box(robot: Robot, Q: np.ndarray, envelope: Envelope, index: int, t: np.ndarray,

@@ -12,17 +12,37 @@ from . import reproduce as paper
 from .direct import PASS_SLACK, direct_analysis
 from .domain import feasible_domain
 from .envelopes import SEMANTICS, Statistical
-from .errors import ToldesignError
+from .errors import InputError, ToldesignError
 from .inverse import domain_allocator, solve_problem
 from .problem import Problem, load_problem
 from .scale import direct_streaming
 from .statistics import yield_report
-from .tolerances import parse_assignment, tolerance_vector
+from .tolerances import parse_assignments, tolerance_vector
 from .validate import validate
 
 
 class _Group(click.Group):
-    """Turns every ToldesignError into one line on stderr and exit code 2."""
+    """Turns every ToldesignError, and click's usage errors, into one line on stderr and
+    exit code 2."""
+
+    def main(self, *args, **kwargs):
+        kwargs["standalone_mode"] = False
+        try:
+            code = super().main(*args, **kwargs)  # an exit code, once ctx.exit has run
+            if isinstance(code, int):
+                raise SystemExit(code)
+            return code
+        except click.exceptions.NoArgsIsHelpError as exc:  # bare `toldesign`: the help
+            click.echo(exc.ctx.get_help())
+            raise SystemExit(0) from None
+        except click.UsageError as exc:
+            hint = f" (see `{exc.ctx.command_path} --help`)" if exc.ctx else ""
+            click.echo(f"toldesign: error: {exc.format_message()}{hint}", err=True)
+            raise SystemExit(2) from None
+        except click.exceptions.Exit as exc:
+            raise SystemExit(exc.exit_code) from None
+        except click.Abort:
+            raise SystemExit(1) from None
 
     def invoke(self, ctx):
         try:
@@ -30,7 +50,7 @@ class _Group(click.Group):
         except ToldesignError as exc:
             click.echo(f"toldesign: error: {exc}", err=True)
             ctx.exit(2)
-        except (click.exceptions.Exit, click.ClickException, click.Abort):
+        except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError):
             raise
         except Exception as exc:  # a bug: say so in one line; TOLDESIGN_DEBUG=1 shows where
             if os.environ.get("TOLDESIGN_DEBUG"):
@@ -57,7 +77,9 @@ semantics_option_override = click.option(
     help="Override the problem's [allocation] semantics.")
 semantics_option = click.option(
     "--semantics", type=click.Choice(SEMANTICS), default="worst-case", show_default=True,
-    help="worst-case: exact over the joint-error box; paper: eq. 17 as printed.")
+    help="worst-case: exact over the joint-error box; paper: eq. 17 as printed; abs-bound: "
+         "eq. 26's conservative bound; statistical: random joint errors, [allocation.statistical]."
+)
 
 
 samples_option = click.option(
@@ -99,7 +121,7 @@ def show(problem):
          for j in p.robot.joints]))
     w = p.spec.workspace
     where = (f"{len(w.configurations)} listed configurations" if w.configurations
-             else f"{w.samples or 500} {w.method} samples, seed {w.seed}")
+             else f"{p.size:,} {w.method} samples, seed {w.seed}")
     click.echo(f"\nworkspace: {where}\nenvelopes:")
     for i, e in enumerate(p.envelopes):
         click.echo(f"  [{i}] {e.label}")
@@ -120,7 +142,7 @@ def show(problem):
 def analyze(problem, tolerances, semantics, samples, as_json):
     """Direct analysis: the worst task-space error of given joint tolerances."""
     p = _load(problem, samples)
-    t = tolerance_vector(p.robot, dict(parse_assignment(s) for s in tolerances))
+    t = tolerance_vector(p.robot, parse_assignments(tolerances))
     semantics = p.semantics(semantics)
     if p.streamed:
         results = direct_streaming(p.robot, p.sampler, p.envelopes, t, semantics)
@@ -177,16 +199,20 @@ def solve(problem, semantics, certify, samples, as_json):
 @cli.command("validate")
 @problem_argument
 @tolerance_option
-@click.option("--uniform", "uniform_samples", type=click.IntRange(min=0), default=0,
+@click.option("--uniform", "uniform_samples", type=click.IntRange(0, 10_000), default=0,
               show_default=True,
               help="Uniform joint errors inside the box per configuration, besides its vertices.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of --uniform.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of --uniform.")
 @samples_option
 @json_option
 def validate_command(problem, tolerances, uniform_samples, seed, samples, as_json):
     """Nonlinear check: the real errors of given tolerances through the exact kinematics."""
     p = _load(problem, samples)
-    t = tolerance_vector(p.robot, dict(parse_assignment(s) for s in tolerances))
+    t = tolerance_vector(p.robot, parse_assignments(tolerances))
+    if p.streamed:
+        raise InputError("--samples", f"validate holds its configurations: at most "
+                                      f"{workspace.IN_MEMORY:,}")
     Q = p.configurations
     results = validate(p.robot, Q, p.envelopes, t, uniform_samples, seed)
     if as_json:
@@ -260,7 +286,7 @@ def reproduce_command(study, overrun_samples, figures, as_json):
 def domain(problem, x, y, held, semantics, out, as_json):
     """The exact feasible domain of two joint groups: vertices and active pieces."""
     p = _load(problem)
-    holds = dict(parse_assignment(s, "--hold") for s in held)
+    holds = parse_assignments(held, "--hold")
     t0 = p.allocation.fixed.copy()
     named = [p.robot.joint_names.index(n) for n in holds if n in p.robot.joint_names]
     t0[named] = tolerance_vector(p.robot, holds, field="--hold")[named]
@@ -310,7 +336,8 @@ def domain(problem, x, y, held, semantics, out, as_json):
 def _write_figures(folder: Path, table_two) -> None:
     from . import plot
 
-    nine = (paper.domain_curves(_load("benhabib1987"), "c = 1.0 mm", "C0", printed=True)
+    nine = (paper.domain_curves(_load("benhabib1987"), "c = 1.0 mm", "C0", filled=True,
+                                printed=True)
             + paper.domain_curves(_load("benhabib1987-c05"), "c = 0.5 mm", "C2"))
     cones = tuple((r.worst_case, f"cone alpha_e = {r.alpha_e * 1e3:.4g} mrad (Table II)")
                   for r in table_two)
@@ -325,4 +352,8 @@ def _write_figures(folder: Path, table_two) -> None:
 
 
 def main():
-    cli(prog_name="toldesign")
+    try:
+        cli(prog_name="toldesign")
+    except BrokenPipeError:  # e.g. `toldesign list | head -1`: the reader has gone
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+        raise SystemExit(0) from None

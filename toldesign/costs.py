@@ -68,6 +68,9 @@ def cost_model(model: str, a: float, b: float, c: float, field: str) -> CostMode
         raise InputError(f"{field}.model", f"unknown model {model!r}; use one of "
                                            f"{', '.join(MODELS)}")
     formula = FORMULAS[model]
+    if a < 0:
+        raise InputError(f"{field}.a", f"must be >= 0 in {formula}: a joint cannot cost less "
+                                       "than nothing")
     if model == "michael-siddall":
         if a <= 0:
             raise InputError(f"{field}.a", f"must be > 0 in {formula}: a scales the cost")

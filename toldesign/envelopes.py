@@ -180,7 +180,7 @@ def sign_vertices(count: int) -> np.ndarray:
 
 def _check_semantics(semantics) -> None:
     if not isinstance(semantics, Statistical) and semantics not in SEMANTICS[:3]:
-        raise InputError("semantics", f"unknown semantics {semantics!r}; "
+        raise InputError("semantics", f"unknown semantics {semantics}; "
                                       f"use one of {', '.join(SEMANTICS)}")
 
 

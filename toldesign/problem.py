@@ -105,7 +105,7 @@ class RobotSpec(Strict):
 class WorkspaceSpec(Strict):
     samples: int | None = Field(default=None, ge=1, le=workspace.MAX_SAMPLES)
     method: workspace.Method = "random"
-    seed: int = 0
+    seed: int = Field(default=0, ge=0)
     configurations: list[list[Any]] | None = None
 
     @model_validator(mode="after")
@@ -178,8 +178,9 @@ class AllocationSpec(Strict):
     statistical: StatisticalSpec = StatisticalSpec()
     objective: Literal["ray", "min-cost", "max-volume"] = "ray"
     groups: dict[str, list[str]] | None = None
-    ratios: list[Annotated[float, Field(gt=0)]] | None = Field(default=None, min_length=1)
-    weights: dict[str, Annotated[float, Field(gt=0)]] = {}
+    ratios: list[Annotated[float, Field(gt=1e-12, lt=1e12)]] | None = Field(default=None,
+                                                                           min_length=1)
+    weights: dict[str, Annotated[float, Field(gt=1e-12, lt=1e12)]] = {}
     fixed: dict[str, Any] = {}
     costs: dict[str, CostSpec] = {}
     bounds: dict[str, BoundSpec] = {}
@@ -242,12 +243,12 @@ class Problem:
         """How many configurations the workspace has."""
         if self.explicit_configurations is not None:
             return len(self.explicit_configurations)
-        return self.sampler.count
+        return self.sampler.size
 
     @property
     def streamed(self) -> bool:
         """Too many samples to hold at once: solved by screening and streaming verification."""
-        return self.explicit_configurations is None and self.sampler.count > workspace.IN_MEMORY
+        return self.explicit_configurations is None and self.sampler.size > workspace.IN_MEMORY
 
     @cached_property
     def configurations(self) -> np.ndarray:
@@ -255,7 +256,7 @@ class Problem:
         if self.explicit_configurations is not None:
             return self.explicit_configurations
         if self.streamed:
-            raise InputError("workspace.samples", f"{self.sampler.count:,} configurations are "
+            raise InputError("workspace.samples", f"{self.sampler.size:,} configurations are "
                              f"streamed, not held (at most {workspace.IN_MEMORY:,} are)")
         return self.sampler.sample()
 
@@ -282,6 +283,8 @@ def _read_toml(path: Path, depth: int = 0) -> dict:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise InputError(str(path), "no such problem file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(str(path), f"cannot read it as a text file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(str(path), f"invalid TOML: {exc}") from None
     parent = data.pop("extends", None)
@@ -324,15 +327,18 @@ def build_robot(spec: RobotSpec) -> Robot:
 
 
 def build_envelope(spec) -> env.Envelope:
+    """The envelope of a file's table; its `name`, if any, leads its label."""
     if spec.type == "prism":
-        return env.prism(spec.half_widths, spec.frame)
-    if spec.type == "sphere":
-        return env.sphere(spec.radius, spec.frame)
-    if spec.type == "cone":
-        return env.cone(spec.axis, spec.angle)
-    if spec.type == "pyramid":
-        return env.pyramid(spec.axis, spec.angles)
-    return env.triangle(spec.axis, spec.angle)
+        envelope = env.prism(spec.half_widths, spec.frame)
+    elif spec.type == "sphere":
+        envelope = env.sphere(spec.radius, spec.frame)
+    elif spec.type == "cone":
+        envelope = env.cone(spec.axis, spec.angle)
+    elif spec.type == "pyramid":
+        envelope = env.pyramid(spec.axis, spec.angles)
+    else:
+        envelope = env.triangle(spec.axis, spec.angle)
+    return replace(envelope, label=f"{spec.name}: {envelope.label}") if spec.name else envelope
 
 
 def build_allocation(spec: AllocationSpec, robot: Robot) -> AllocationSetup:
@@ -369,6 +375,9 @@ def build_allocation(spec: AllocationSpec, robot: Robot) -> AllocationSetup:
         if names.index(name) in allocated:
             raise InputError(f"allocation.fixed.{name}", "this joint is also in a group; "
                                                          "fix it or allocate it, not both")
+    if spec.objective == "ray" and spec.bounds:
+        raise InputError("allocation.bounds", "process limits apply to objectives 'min-cost' "
+                                              "and 'max-volume'; a ray scales all groups at once")
     ratios = None if spec.ratios is None else tuple(spec.ratios)
     if ratios is not None and (spec.weights or spec.objective != "ray"):
         raise InputError("allocation.ratios", "ratios sweep rays: use them with "
@@ -407,7 +416,7 @@ def _bounds(table: dict[str, BoundSpec], groups: Groups, robot: Robot) -> Bounds
     for g, (name, joints) in enumerate(zip(groups.names, groups.members, strict=True)):
         if name not in table:
             continue
-        kind = "length" if robot.joints[joints[0]].prismatic else "angle"
+        kind = robot.joints[joints[0]].quantity
         for key, target in (("min", lower), ("max", upper)):
             value = getattr(table[name], key)
             if value is None:
@@ -437,7 +446,7 @@ def _explicit_configurations(spec: WorkspaceSpec, robot: Robot) -> np.ndarray | 
         values = []
         for joint, value in zip(robot.joints, row, strict=True):
             try:
-                values.append(to_si(value, "length" if joint.prismatic else "angle"))
+                values.append(to_si(value, joint.quantity))
             except ValueError as exc:
                 raise InputError(f"{where} ({joint.name})", str(exc)) from None
             if not joint.lower <= values[-1] <= joint.upper:
@@ -459,6 +468,8 @@ def _first_error(exc: ValidationError, prefix: str) -> InputError:
         message = "unknown key (check its spelling against the problem-file format in the README)"
     elif error["type"] == "union_tag_invalid":
         message = f"unknown envelope type; use one of {', '.join(ENVELOPE_TYPES)}"
+    elif error["type"] == "union_tag_not_found":
+        message = f"each envelope needs a `type`: one of {', '.join(ENVELOPE_TYPES)}"
     elif error["type"] == "finite_number":
         message = "must be a finite number, not NaN or infinity"
     return InputError(prefix + (where or "(top level)"), message)

@@ -77,7 +77,8 @@ def solution(problem, solution, yields=None) -> str:
     if setup.objective == "ray":
         lines.append(rays(problem, solution))
     else:
-        lines.append(optimal(problem, solution.results[0]))
+        lines.append(optimal(problem, solution.results[0],
+                             solution.certified[0].sampled if solution.certified else None))
         if solution.certified:
             c = solution.certified[0]
             lines.append(_certified_sentence(c))
@@ -118,13 +119,15 @@ def rays(problem, solution) -> str:
         else:
             row += [f"{v * 1e3:.6g}" for v in r.group_tolerances]
         a = r.active
-        rows.append(row + [f"[{a.envelope}] {a.row or 'norm'} at sample {a.configuration}"])
+        rows.append(row + [f"[{a.envelope}] {a.row or 'norm'} "
+                           f"{where(problem, a.configuration)}"])
     text = table(headers + ["limited by"], rows)
     if solution.certified:
         added = sum(len(c.added) for c in solution.certified)
         text += ("\ncertified: no configuration found in the joint box overruns the certified "
-                 f"tolerances by more than 1e-6 ({added} configurations added to the samples). "
-                 "The last column is how far the sampled answer overruns between the samples.")
+                 f"tolerances by more than 1e-6 ({added} box configurations added to the "
+                 "samples). \"worst in the box\" is how far the sampled answer overruns between "
+                 "the samples.")
     return text
 
 
@@ -196,8 +199,16 @@ def solution_json(problem, solution, yields=None) -> dict:
     return out
 
 
-def optimal(problem, result) -> str:
-    """A min-cost or max-volume allocation: tolerances, costs, and what limits them."""
+def where(problem, configuration: int) -> str:
+    """"at sample m", or "at box configuration k" for one that certification added."""
+    if configuration < problem.size:
+        return f"at sample {configuration}"
+    return f"at box configuration {configuration - problem.size}"
+
+
+def optimal(problem, result, sampled=None) -> str:
+    """A min-cost or max-volume allocation: tolerances, costs, and what limits them; with
+    `sampled` (certification), the sampled answer's tolerances beside."""
     setup = problem.allocation
     lines = []
     rows = []
@@ -207,6 +218,8 @@ def optimal(problem, result) -> str:
         unit = problem.robot.joints[joints[0]].unit
         row = [name, ", ".join(problem.robot.joint_names[j] for j in joints),
                quantity(result.group_tolerances[g], unit)]
+        if sampled is not None:
+            row.insert(2, quantity(sampled.group_tolerances[g], unit))
         if setup.costs is not None:
             row += [setup.costs[g].model, f"{result.joint_costs[joints[0]]:.6g}"]
             if grouped:
@@ -214,6 +227,8 @@ def optimal(problem, result) -> str:
         row.append(result.at_bound.get(name, ""))
         rows.append(row)
     headers = ["group", "joints", "tolerance"]
+    if sampled is not None:
+        headers = ["group", "joints", "sampled", "certified"]
     if setup.costs is not None:
         headers += ["cost model", "cost per joint"] + (["group cost"] if grouped else [])
     lines.append(table(headers + ["process limit"], rows))
@@ -222,9 +237,9 @@ def optimal(problem, result) -> str:
     lines.append("")
     envelope_rows = []
     for e in result.envelopes:
-        where = f"{e.where.row or 'norm'} at sample {e.where.configuration}"
+        at = f"{e.where.row or 'norm'} {where(problem, e.where.configuration)}"
         envelope_rows.append([f"[{e.envelope}] {problem.envelopes[e.envelope].label}",
-                              f"{e.utilisation:.4f}", where,
+                              f"{e.utilisation:.4f}", at,
                               "active" if e.utilisation >= 1 - 1e-6 else "slack"]
                              + ([f"{e.saving_per_percent:.4g}"] if setup.costs else []))
     lines.append(table(["envelope", "utilisation", "worst at", ""]

@@ -6,9 +6,10 @@ import numpy as np
 
 from . import workspace
 from .domain import feasible_domain
-from .inverse import allocator, domain_allocator, solve_rays
+from .inverse import domain_allocator, solve_rays
 from .plot import Curve
 from .problem import Problem
+from .scale import verify
 
 # Table I (c = 1.0 mm pseudocube): k = k1/k2, dq_P* (m), dq_R* (rad), as printed.
 TABLE_I = ((100, 0.00058, 0.00001), (10, 0.00058, 0.00006), (1, 0.00057, 0.00057),
@@ -43,11 +44,13 @@ def table_one(problem: Problem, overrun_samples: int = OVERRUN_SAMPLES) -> list[
         raise ValueError(f"{problem.name} does not sweep Table I's ratios {ratios}")
     paper = solve_rays(problem, "paper")
     exact = solve_rays(problem, "worst-case")
-    fresh = workspace.sample(problem.robot.limits, overrun_samples, "random", OVERRUN_SEED)
-    check = allocator(problem, "worst-case", configurations=fresh)
+    fresh = workspace.Sampler(problem.robot.limits, overrun_samples, "random", OVERRUN_SEED)
+    P = problem.allocation.groups.matrix(problem.robot.dof)
     rows = []
     for (k, dq_p, dq_r), ours, worst in zip(TABLE_I, paper, exact, strict=True):
-        overrun, _ = check.utilisation(check.P @ np.array([dq_p, dq_r]))
+        per_envelope, _, _ = verify(problem.robot, fresh, problem.envelopes,
+                                    P @ np.array([dq_p, dq_r]), "worst-case")
+        overrun = max(w.utilisation for w in per_envelope)
         rows.append(TableOneRow(k, (dq_p, dq_r), _pair(ours.group_tolerances),
                                 _pair(worst.group_tolerances), overrun))
     return rows

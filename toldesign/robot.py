@@ -40,6 +40,11 @@ class Joint:
         """The SI unit of this joint's variable and tolerance."""
         return "m" if self.prismatic else "rad"
 
+    @property
+    def quantity(self) -> Literal["length", "angle"]:
+        """What this joint's values are, for `units.to_si`."""
+        return "length" if self.prismatic else "angle"
+
 
 class Robot:
     """Forward kinematics and Jacobians of an elementary transform chain."""

@@ -64,7 +64,7 @@ def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], g
                                                  semantics, exclude=index)
             if not len(extra_index):
                 out.append((_relabel(result, worst, allocator),
-                            ScaleReport(sampler.count, len(index), round_)))
+                            ScaleReport(sampler.size, len(index), round_)))
                 break
             Q, index = np.vstack([Q, extra_Q]), np.concatenate([index, extra_index])
         else:

@@ -7,6 +7,17 @@ from .robot import Robot
 from .units import to_si
 
 
+def parse_assignments(texts, field: str = "--tolerance") -> dict[str, str]:
+    """{"q1": "0.5mm", ...} from ["q1=0.5mm", ...]; a joint given twice is an error."""
+    values: dict[str, str] = {}
+    for text in texts:
+        name, value = parse_assignment(text, field)
+        if name in values:
+            raise InputError(f"{field} {name}", f"given twice ({values[name]!r} and {value!r})")
+        values[name] = value
+    return values
+
+
 def parse_assignment(text: str, field: str = "--tolerance") -> tuple[str, str]:
     """Split "q1=0.5mm" into ("q1", "0.5mm")."""
     name, sep, value = text.partition("=")
@@ -23,9 +34,8 @@ def tolerance_vector(robot: Robot, values: dict[str, object], field: str = "--to
             raise InputError(_where(field, name), f"the robot has no joint {name!r}; its joints "
                                                 f"are {', '.join(robot.joint_names)}")
         index = robot.joint_names.index(name)
-        kind = "length" if robot.joints[index].prismatic else "angle"
         try:
-            t[index] = to_si(value, kind)
+            t[index] = to_si(value, robot.joints[index].quantity)
         except ValueError as exc:
             raise InputError(_where(field, name), str(exc)) from None
         if t[index] < 0:

@@ -1,15 +1,20 @@
 """Physical quantities in problem files and on the command line, converted to SI floats.
 
-A bare number is SI already (m, rad). A string carries its unit: "1 mm", "0.5 deg",
-"20 arcsec", "0.5mm". Pint is loaded only when a string needs it.
+A bare number is SI already (m, rad). A string is a number and at most one unit name:
+"1 mm", "0.5 deg", "20 arcsec", "0.5mm", "12 inch". Lengths must be lengths and angles
+angles (pint calls radians dimensionless, so "1 percent" would pass as an angle: it does
+not here). No arithmetic is evaluated ("9**9**9 mm" is refused, not computed).
 """
 
 import math
+import re
 from functools import cache
 from typing import Literal
 
 Kind = Literal["length", "angle"]
 _SI = {"length": "meter", "angle": "radian"}
+_QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:nan|inf))"
+                       r"\s*([A-Za-zµμ°'\"]\w*)?\s*$", re.IGNORECASE)
 
 
 @cache
@@ -22,13 +27,13 @@ def _registry():
 def to_si(value: object, kind: Kind) -> float:
     """Return `value` in metres or radians; ValueError with a readable reason otherwise."""
     if isinstance(value, bool):
-        raise ValueError(f"expected a {kind}, got {value!r}")
+        raise ValueError(f"expected {article(kind)}, got {value!r}")
     if isinstance(value, int | float):
         number = float(value)
     elif isinstance(value, str):
         number = _parse(value, kind)
     else:
-        raise ValueError(f"expected a {kind} (a number in SI units or a string like "
+        raise ValueError(f"expected {article(kind)} (a number in SI units or a string like "
                          f"{_example(kind)!r}), got {value!r}")
     if not math.isfinite(number):
         raise ValueError(f"{kind} must be a finite number, got {value!r}")
@@ -36,22 +41,31 @@ def to_si(value: object, kind: Kind) -> float:
 
 
 def _parse(text: str, kind: Kind) -> float:
+    match = _QUANTITY.match(text)
+    if not match:
+        raise ValueError(f"cannot read {text!r} as {article(kind)}: write a number and one "
+                         f"unit, e.g. {_example(kind)!r}")
+    number, unit = float(match.group(1)), match.group(2)
+    if unit is None:
+        return number
     import pint
 
     ureg = _registry()
     try:
-        quantity = ureg.Quantity(text.strip())
-    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError) as exc:
-        raise ValueError(f"unknown unit in {text!r} ({exc})") from None
-    except Exception:
-        raise ValueError(f"cannot read {text!r} as a {kind}; write e.g. "
-                         f"{_example(kind)!r}") from None
-    if not isinstance(quantity, ureg.Quantity) or quantity.unitless:
-        return float(getattr(quantity, "magnitude", quantity))
-    if not quantity.is_compatible_with(_SI[kind]):
-        raise ValueError(f"{text!r} is not {article(kind)} (its unit is {quantity.units:~}); "
+        units = ureg.parse_units(unit)
+    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, ValueError):
+        raise ValueError(f"unknown unit {unit!r} in {text!r}") from None
+    if not _is(units, kind, ureg):
+        raise ValueError(f"{text!r} is not {article(kind)} (its unit is {unit}); "
                          f"write e.g. {_example(kind)!r}")
-    return float(quantity.to(_SI[kind]).magnitude)
+    return float(ureg.Quantity(number, units).to(_SI[kind]).magnitude)
+
+
+def _is(units, kind: Kind, ureg) -> bool:
+    if kind == "length":
+        return units.dimensionality == ureg.meter.dimensionality
+    _, root = ureg.get_root_units(units)
+    return dict(root._units) == {"radian": 1}  # degrees, arcsec, mrad; not percent or mm/m
 
 
 def article(kind: Kind) -> str:

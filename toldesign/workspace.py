@@ -45,10 +45,7 @@ def chunks(limits: np.ndarray, count: int, method: Method = "random", seed: int 
                 warnings.simplefilter("ignore", UserWarning)
                 return engine.random(n)
     elif method == "grid":
-        per_axis = math.floor(count ** (1.0 / dof) + 1e-9)
-        if per_axis < 2:
-            raise InputError("workspace.samples", f"a grid over {dof} joints needs at least "
-                                                  f"2**{dof} = {2 ** dof} samples, got {count}")
+        per_axis = _per_axis(count, dof)
         count = per_axis**dof
         axis = np.linspace(0.0, 1.0, per_axis)
 
@@ -75,8 +72,23 @@ class Sampler:
     seed: int = 0
     chunk: int = CHUNK
 
+    @property
+    def size(self) -> int:
+        """How many configurations there are: for a grid, floor(count^(1/N))^N."""
+        if self.method == "grid":
+            return _per_axis(self.count, self.limits.shape[0]) ** self.limits.shape[0]
+        return self.count
+
     def chunks(self) -> Iterator[tuple[int, np.ndarray]]:
         return chunks(self.limits, self.count, self.method, self.seed, self.chunk)
 
     def sample(self) -> np.ndarray:
         return sample(self.limits, self.count, self.method, self.seed)
+
+
+def _per_axis(count: int, dof: int) -> int:
+    per_axis = math.floor(count ** (1.0 / dof) + 1e-9)
+    if per_axis < 2:
+        raise InputError("workspace.samples", f"a grid over {dof} joints needs at least "
+                                              f"2**{dof} = {2 ** dof} samples, got {count}")
+    return per_axis
