@@ -83,7 +83,9 @@ def test_solve_json_one_result_per_ratio(problems):
     assert [r["ratio"] for r in data["results"]] == [100, 10, 1, 0.1, 0.01, 0.001]
     for got, want in zip(data["results"], expected, strict=True):
         assert list(got["tolerances"].values()) == want.tolerances.tolist()
-        assert got["active"] == {"envelope": want.active.envelope, "row": want.active.row,
+        row = problems["benhabib1987"].envelopes[0].row_names.index(want.active.row)
+        assert got["active"] == {"envelope": want.active.envelope, "row": row,
+                                 "component": want.active.row,
                                  "configuration": want.active.configuration}
         q1, q4 = got["tolerances"]["q1"], got["tolerances"]["q4"]
         assert q1 / q4 == pytest.approx(got["ratio"], rel=1e-12)
@@ -124,7 +126,8 @@ def test_domain_json_matches_the_api(problems):
                                                 "revolute"))
     np.testing.assert_array_equal(data["vertices"], expected.vertices)
     assert [p["envelope"] for p in data["pieces"]] == [p.envelope for p in expected.pieces]
-    assert data["pieces"][-1]["row"] is None and data["pieces"][0]["row"] in ("dx", "dy", "dz")
+    assert data["pieces"][-1]["row"] is None and data["pieces"][0]["row"] in (0, 1, 2)
+    assert data["pieces"][0]["component"] == ("dx", "dy", "dz")[data["pieces"][0]["row"]]
     assert data["pieces"][0]["from"] == data["vertices"][0]
 
 

@@ -312,7 +312,9 @@ def domain(problem, x, y, held, semantics, out, as_json):
             "pieces": [{"from": c.start.tolist(), "to": c.end.tolist(), "kind": c.kind,
                         "quadratic": None if c.quadratic is None else c.quadratic.tolist(),
                         "envelope": c.envelope,
-                        "row": c.row, "configuration": c.configuration}
+                        "row": None if c.row is None
+                        else p.envelopes[c.envelope].row_names.index(c.row),
+                        "component": c.row, "configuration": c.configuration}
                        for c in result.pieces]}, indent=2))
         return
     ux, uy = (p.robot.joints[m[0]].unit for m in solver.groups.members)

@@ -44,11 +44,16 @@ def direct_analysis(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], t,
     for i, envelope in enumerate(envelopes):
         values, rows = envelope.utilisation(envelope.scaled_rows(J[envelope.frame]), t, semantics)
         m = int(np.argmax(values))
-        row = int(rows[m])
-        allowed = envelope.limits[0] if envelope.euclidean else envelope.limits[row]
-        results.append(EnvelopeResult(
-            index=i, envelope=envelope, utilisation=float(values[m]), configuration_index=m,
-            configuration=Q[m].copy(),
-            row=None if envelope.euclidean else ROW_NAMES[envelope.rows[row]],
-            error=float(values[m] * allowed), allowed=float(allowed)))
+        results.append(peak(i, envelope, float(values[m]), int(rows[m]), m, Q[m].copy()))
     return results
+
+
+def peak(index: int, envelope: Envelope, utilisation: float, row: int, configuration_index: int,
+         configuration: np.ndarray) -> EnvelopeResult:
+    """An envelope's peak, with its limiting component named and its error in SI."""
+    allowed = float(envelope.limits[0] if envelope.euclidean else envelope.limits[row])
+    return EnvelopeResult(
+        index=index, envelope=envelope, utilisation=utilisation,
+        configuration_index=configuration_index, configuration=configuration,
+        row=None if envelope.euclidean else ROW_NAMES[envelope.rows[row]],
+        error=utilisation * allowed, allowed=allowed)

@@ -101,11 +101,9 @@ def _program(allocator: Allocator, bounds: Bounds):
 def _scales(allocator: Allocator, bounds: Bounds) -> np.ndarray:
     """The largest tolerance of each group alone (or its upper bound, if that is smaller)."""
     d = np.empty(len(allocator.groups.names))
+    free = set(allocator.unconstrained_groups())
     for g in range(len(d)):
-        k = np.zeros(len(d))
-        k[g] = 1.0
-        alone = (np.inf if g in allocator.unconstrained_groups()
-                 else allocator.closed_form_ray(k)[0])
+        alone = np.inf if g in free else allocator.closed_form_ray(np.eye(len(d))[g])[0]
         d[g] = min(alone, bounds.upper[g])
     return d
 

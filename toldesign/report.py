@@ -157,7 +157,10 @@ def solution_json(problem, solution, yields=None) -> dict:
         return dict(zip(names, np.asarray(t).tolist(), strict=True))
 
     def active(a):
-        return {"envelope": a.envelope, "row": a.row, "configuration": a.configuration}
+        """row: the limiting row's index in the envelope (None: Euclidean, as a whole)."""
+        names = problem.envelopes[a.envelope].row_names
+        return {"envelope": a.envelope, "row": None if a.row is None else names.index(a.row),
+                "component": a.row, "configuration": a.configuration}
 
     results = []
     for k, r in enumerate(solution.results):

@@ -16,8 +16,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .allocation import VIOLATION, Active, Allocator, Groups, RayResult
-from .direct import EnvelopeResult, jacobians
-from .envelopes import ROW_NAMES, Envelope, Semantics
+from .direct import EnvelopeResult, jacobians, peak
+from .envelopes import Envelope, Semantics
 from .errors import SolverError
 from .objectives import OptimalResult
 from .robot import Robot
@@ -166,12 +166,5 @@ def direct_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], 
                      semantics: Semantics = "worst-case") -> list[EnvelopeResult]:
     """The direct analysis over a streamed workspace: one pass, bounded memory."""
     worst, _, _ = verify(robot, sampler, envelopes, t, semantics, exclude=None)
-    results = []
-    for i, (envelope, w) in enumerate(zip(envelopes, worst, strict=True)):
-        allowed = envelope.limits[0] if envelope.euclidean else envelope.limits[w.row]
-        results.append(EnvelopeResult(
-            index=i, envelope=envelope, utilisation=w.utilisation,
-            configuration_index=w.configuration, configuration=w.q,
-            row=None if envelope.euclidean else ROW_NAMES[envelope.rows[w.row]],
-            error=w.utilisation * allowed, allowed=float(allowed)))
-    return results
+    return [peak(i, envelope, w.utilisation, w.row, w.configuration, w.q)
+            for i, (envelope, w) in enumerate(zip(envelopes, worst, strict=True))]
