@@ -25,21 +25,23 @@ COSTS = [cost_model("reciprocal", 1.0, 2e-4, 0, "p"), cost_model("power", 0.5, 1
 NO_BOUNDS = Bounds(np.zeros(2), np.full(2, np.inf))
 
 
+def _held(problem, count, method, seed, chunk):
+    """The problem, a chunked sampler of its workspace, and an allocator holding every row."""
+    sampler = Sampler(problem.robot.limits, count, method, seed, chunk=chunk)
+    return problem, sampler, Allocator(problem.robot, sampler.sample(), problem.envelopes,
+                                       GROUPS)
+
+
 @pytest.fixture(scope="module")
 def cube(problems):
-    """The paper's robot and Table I cube over 50 000 configurations, held in memory."""
-    problem = problems["benhabib1987"]
-    sampler = Sampler(problem.robot.limits, 50_000, "random", 11, chunk=12_000)
-    allocator = Allocator(problem.robot, sampler.sample(), problem.envelopes, GROUPS)
-    return problem, sampler, allocator
+    """The paper's robot and Table I cube over 50 000 configurations, in 5 chunks."""
+    return _held(problems["benhabib1987"], 50_000, "random", 11, 12_000)
 
 
 @pytest.fixture(scope="module")
 def cube_and_cone(problems):
-    problem = problems["benhabib1987-fig10"]
-    sampler = Sampler(problem.robot.limits, 10_000, "sobol", 5, chunk=3_000)
-    allocator = Allocator(problem.robot, sampler.sample(), problem.envelopes, GROUPS)
-    return problem, sampler, allocator
+    """Fig. 10's cube and cone over 10 000 Sobol configurations, in 4 chunks."""
+    return _held(problems["benhabib1987-fig10"], 10_000, "sobol", 5, 3_000)
 
 
 @pytest.mark.parametrize("which", ["cube", "cube_and_cone"])
