@@ -105,3 +105,16 @@ def test_chunks_are_the_same_sequence(method):
     parts = np.concatenate([Q for _, Q in workspace.chunks(limits, 1000, method, 7, size=97)])
     np.testing.assert_array_equal(whole, parts)
     assert np.all((whole >= limits[:, 0]) & (whole <= limits[:, 1]))
+
+
+def test_progress_reports_every_chunk_of_each_pass(problems):
+    problem = problems["planar2r"]
+    sampler = Sampler(problem.robot.limits, 2_500, "random", 2, chunk=1_000)
+    calls = []
+    solve_streaming(problem.robot, sampler, problem.envelopes, Groups.each_joint(problem.robot),
+                    "worst-case", np.zeros(2), [lambda a: a.ray(np.ones(2))],
+                    progress=lambda stage, done, total: calls.append((stage, done, total)))
+    assert calls[:3] == [("screening", 1000, 2500), ("screening", 2000, 2500),
+                         ("screening", 2500, 2500)]
+    assert calls[3:] == [("verifying", 1000, 2500), ("verifying", 2000, 2500),
+                         ("verifying", 2500, 2500)]

@@ -88,6 +88,21 @@ samples_option = click.option(
          "200,000 are streamed in bounded memory).")
 
 
+def _progress():
+    """Progress of streamed passes on a terminal's stderr (nothing when it is not one)."""
+    if not click.get_text_stream("stderr").isatty():
+        return None
+
+    def show(stage: str, done: int, total: int) -> None:
+        end = "\n" if done >= total else ""
+        click.echo(f"\r{stage}: {done:,} of {total:,} configurations ({done / total:.0%})",
+                   err=True, nl=False)
+        if end:
+            click.echo(err=True)
+
+    return show
+
+
 def _tolerance_line(p: Problem, t) -> str:
     return "tolerances: " + ", ".join(f"{j.name} = {report.quantity(v, j.unit)}"
                                       for j, v in zip(p.robot.joints, t, strict=True))
@@ -145,7 +160,7 @@ def analyze(problem, tolerances, semantics, samples, as_json):
     t = tolerance_vector(p.robot, parse_assignments(tolerances))
     semantics = p.semantics(semantics)
     if p.streamed:
-        results = direct_streaming(p.robot, p.sampler, p.envelopes, t, semantics)
+        results = direct_streaming(p.robot, p.sampler, p.envelopes, t, semantics, _progress())
     else:
         results = direct_analysis(p.robot, p.configurations, p.envelopes, t, semantics)
     if as_json:
@@ -183,7 +198,7 @@ def analyze(problem, tolerances, semantics, samples, as_json):
 def solve(problem, semantics, certify, samples, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
     p = _load(problem, samples)
-    solution = solve_problem(p, semantics, certify)
+    solution = solve_problem(p, semantics, certify, _progress())
     yields = None
     if isinstance(solution.semantics, Statistical):
         # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield

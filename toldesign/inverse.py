@@ -13,7 +13,7 @@ from .envelopes import Semantics
 from .errors import InputError
 from .objectives import OptimalResult, max_volume, min_cost
 from .problem import Problem
-from .scale import ScaleReport, solve_streaming
+from .scale import Progress, ScaleReport, solve_streaming
 
 
 def allocator(problem: Problem, semantics: Semantics | None = None,
@@ -35,7 +35,7 @@ class Solution:
 
 
 def solve_problem(problem: Problem, semantics: Semantics | None = None,
-                  certify: bool = False) -> Solution:
+                  certify: bool = False, progress: Progress | None = None) -> Solution:
     """Solve the problem's [allocation] over its workspace: held in memory, or streamed when
     it is larger than workspace.IN_MEMORY; with `certify`, over the continuous joint box."""
     semantics = problem.semantics(semantics)
@@ -52,7 +52,7 @@ def solve_problem(problem: Problem, semantics: Semantics | None = None,
         return Solution(semantics, [c.certified for c in runs], certified=runs)
     if problem.streamed:
         runs = solve_streaming(problem.robot, problem.sampler, problem.envelopes,
-                               setup.groups, semantics, setup.fixed, solvers)
+                               setup.groups, semantics, setup.fixed, solvers, progress)
         return Solution(semantics, [r for r, _ in runs], scale=[s for _, s in runs])
     solver = allocator(problem, semantics)
     return Solution(semantics, [f(solver) for f in solvers])

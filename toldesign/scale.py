@@ -27,6 +27,7 @@ PROBES = 6  # probe tolerance vectors for screening
 KEEP = 8  # configurations kept per chunk, envelope and probe
 ADD = 64  # violated configurations added per chunk and envelope in a verification pass
 MAX_ROUNDS = 20
+Progress = Callable[[str, int, int], None]  # (stage, configurations done, of how many)
 PROBE_SAMPLE = 2000  # configurations of the first chunk that set the probes' scale
 WORKERS = 2
 
@@ -50,10 +51,12 @@ class ScaleReport:
 
 def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], groups: Groups,
                     semantics: Semantics, fixed: np.ndarray,
-                    solves: list[Callable[[Allocator], RayResult | OptimalResult]]):
+                    solves: list[Callable[[Allocator], RayResult | OptimalResult]],
+                    progress: Progress | None = None):
     """Each of `solves` (e.g. `lambda a: a.ray(k)`) over every configuration of `sampler`,
-    from one shared screening pass: a list of (result, ScaleReport)."""
-    screened = _screen(robot, sampler, envelopes, groups, semantics, fixed)
+    from one shared screening pass: a list of (result, ScaleReport). `progress(stage, done,
+    total)` is called after every chunk."""
+    screened = _screen(robot, sampler, envelopes, groups, semantics, fixed, progress)
     out = []
     for solve in solves:
         Q, index = screened
@@ -61,7 +64,7 @@ def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], g
             allocator = Allocator(robot, Q, envelopes, groups, semantics, fixed)
             result = solve(allocator)
             worst, extra_Q, extra_index = verify(robot, sampler, envelopes, result.tolerances,
-                                                 semantics, exclude=index)
+                                                 semantics, exclude=index, progress=progress)
             if not len(extra_index):
                 out.append((_relabel(result, worst, allocator),
                             ScaleReport(sampler.size, len(index), round_)))
@@ -73,7 +76,8 @@ def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], g
 
 
 def verify(robot: Robot, sampler: Sampler, envelopes: list[Envelope], t: np.ndarray,
-           semantics: Semantics, exclude: np.ndarray | None = None):
+           semantics: Semantics, exclude: np.ndarray | None = None,
+           progress: Progress | None = None):
     """Every configuration checked at t: per envelope its worst, and the violated
     configurations (worst first, at most ADD per chunk and envelope) not in `exclude`."""
     def check(start, Q):
@@ -92,7 +96,7 @@ def verify(robot: Robot, sampler: Sampler, envelopes: list[Envelope], t: np.ndar
     known = set() if exclude is None else set(exclude.tolist())
     best = [Envelopewise(-1.0, -1, -1) for _ in envelopes]
     added_Q, added_index = [np.empty((0, robot.dof))], [np.empty(0, dtype=int)]
-    for worst, Q, index in _each_chunk(sampler, check):
+    for worst, Q, index in _each_chunk(sampler, check, progress, "verifying"):
         best = [w if w.utilisation > b.utilisation else b for w, b in zip(worst, best,
                                                                           strict=True)]
         added_Q.append(Q)
@@ -100,7 +104,7 @@ def verify(robot: Robot, sampler: Sampler, envelopes: list[Envelope], t: np.ndar
     return best, np.vstack(added_Q), np.concatenate(added_index)
 
 
-def _screen(robot, sampler, envelopes, groups, semantics, fixed):
+def _screen(robot, sampler, envelopes, groups, semantics, fixed, progress=None):
     """Candidates: per chunk, the configurations worst for each probe tolerance vector."""
     first = next(iter(sampler.chunks()))[1][:PROBE_SAMPLE]
     probes = _probes(Allocator(robot, first, envelopes, groups, semantics, fixed))
@@ -116,21 +120,31 @@ def _screen(robot, sampler, envelopes, groups, semantics, fixed):
         chosen = sorted(chosen)
         return Q[chosen], start + np.array(chosen, dtype=int)
 
-    kept = list(_each_chunk(sampler, keep))
+    kept = list(_each_chunk(sampler, keep, progress, "screening"))
     return np.vstack([Q for Q, _ in kept]), np.concatenate([i for _, i in kept])
 
 
-def _each_chunk(sampler: Sampler, work):
+def _each_chunk(sampler: Sampler, work, progress: Progress | None = None, stage: str = ""):
     """work(start, Q) for every chunk, in order, WORKERS at a time: numpy releases the GIL,
     so the two cores share the rows and norms; at most WORKERS + 1 chunks are held."""
+    done = 0
+
+    def finished(future):
+        nonlocal done
+        result, size = future.result()
+        done += size
+        if progress is not None:
+            progress(stage, done, sampler.size)
+        return result
+
     with ThreadPoolExecutor(WORKERS) as pool:
         pending = deque()
         for start, Q in sampler.chunks():
-            pending.append(pool.submit(work, start, Q))
+            pending.append(pool.submit(lambda s, q: (work(s, q), len(q)), start, Q))
             if len(pending) > WORKERS:
-                yield pending.popleft().result()
+                yield finished(pending.popleft())
         while pending:
-            yield pending.popleft().result()
+            yield finished(pending.popleft())
 
 
 def _probes(first: Allocator) -> np.ndarray:
@@ -163,8 +177,10 @@ def _at(allocator: Allocator, envelope: int, worst: Envelopewise) -> Active:
 
 
 def direct_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], t: np.ndarray,
-                     semantics: Semantics = "worst-case") -> list[EnvelopeResult]:
+                     semantics: Semantics = "worst-case",
+                     progress: Progress | None = None) -> list[EnvelopeResult]:
     """The direct analysis over a streamed workspace: one pass, bounded memory."""
-    worst, _, _ = verify(robot, sampler, envelopes, t, semantics, exclude=None)
+    worst, _, _ = verify(robot, sampler, envelopes, t, semantics, exclude=None,
+                         progress=progress)
     return [peak(i, envelope, w.utilisation, w.row, w.configuration, w.q)
             for i, (envelope, w) in enumerate(zip(envelopes, worst, strict=True))]
