@@ -168,6 +168,15 @@ def test_unreadable_extends_is_named(tmp_path):
     assert result.exit_code == 2 and "cannot read it as a text file" in result.stderr
 
 
+def test_figure_into_a_missing_folder_is_refused(tmp_path):
+    result = run("domain", "stanford", "--x", "q2", "--y", "q3", "--out",
+                 str(tmp_path / "missing" / "d.png"))
+    assert result.exit_code == 2 and "--out: no folder" in result.stderr
+    assert not (tmp_path / "missing").exists()
+    result = run("domain", "stanford", "--x", "q2", "--y", "q3", "--out", str(tmp_path / "d.pdf"))
+    assert result.exit_code == 2 and "a .png or .svg" in result.stderr
+
+
 def test_validate_refuses_a_streamed_workspace():
     result = run("validate", "benhabib1987", "-t", "q1=1mm", "--samples", "300000")
     assert result.exit_code == 2 and "--samples" in result.stderr

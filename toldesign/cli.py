@@ -353,6 +353,10 @@ def domain(problem, x, y, held, semantics, out, as_json):
 def _write_figures(folder: Path, table_two) -> None:
     from . import plot
 
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError("--figures", f"cannot make folder {str(folder)!r} ({exc})") from None
     nine = (paper.domain_curves(_load("benhabib1987"), "c = 1.0 mm", "C0", filled=True,
                                 printed=True)
             + paper.domain_curves(_load("benhabib1987-c05"), "c = 0.5 mm", "C2"))
@@ -362,9 +366,9 @@ def _write_figures(folder: Path, table_two) -> None:
                               "C0", filled=True)
     for suffix in (".png", ".svg"):
         plot.draw(nine, ("m", "rad"), "Fig. 9: feasible joint-tolerance domains, exact",
-                  folder / f"fig9{suffix}", levels=cones)
+                  folder / f"fig9{suffix}", levels=cones, field="--figures")
         plot.draw(ten, ("m", "rad"), "Fig. 10: c = 1.0 mm and alpha_e = 0.008725 rad, exact",
-                  folder / f"fig10{suffix}")
+                  folder / f"fig10{suffix}", field="--figures")
     click.echo(f"wrote {folder}/fig9.png, fig9.svg, fig10.png, fig10.svg", err=True)
 
 

@@ -27,11 +27,11 @@ class Curve:
     color: str | None = None
 
 
-def _pyplot():
+def _pyplot(field: str):
     try:
         import matplotlib
     except ImportError:
-        raise InputError("--out", "figures need matplotlib: "
+        raise InputError(field, "figures need matplotlib: "
                                   "pip install 'toldesign[plot]'") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -40,12 +40,14 @@ def _pyplot():
 
 
 def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
-         levels: tuple[tuple[float, str], ...] = ()) -> None:
+         levels: tuple[tuple[float, str], ...] = (), field: str = "--out") -> None:
     """Write the figure to `path` (.png or .svg): axes in mm / mrad; `levels` are horizontal
     lines (y value SI, label), e.g. limits that do not depend on x."""
     if path.suffix not in (".png", ".svg"):
-        raise InputError("--out", f"write a .png or .svg file, not {path.name!r}")
-    plt = _pyplot()
+        raise InputError(field, f"write a .png or .svg file, not {path.name!r}")
+    if not path.parent.is_dir():
+        raise InputError(field, f"no folder {str(path.parent)!r} to write {path.name!r} into")
+    plt = _pyplot(field)
     factor = np.array([1e3, 1e3])  # m -> mm, rad -> mrad
     shown = {"m": "mm", "rad": "mrad"}
     fig, ax = plt.subplots(figsize=(7, 5.5))
@@ -78,6 +80,5 @@ def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
     ax.legend(fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130)
     plt.close(fig)
