@@ -9,11 +9,15 @@ rounding (1e-15 seen) and far below any real misplacement of a vertex.
 
 import numpy as np
 import pytest
+from conftest import random_configurations
 
+from toldesign import envelopes as env
+from toldesign import ets
 from toldesign.allocation import Allocator, Groups
 from toldesign.domain import feasible_domain, polygon_radius
 from toldesign.envelopes import Statistical
 from toldesign.errors import UnboundedError
+from toldesign.robot import Joint, Robot
 
 CASES = {
     # name: (problem, groups, semantics, held tolerances of the other joints)
@@ -180,3 +184,19 @@ def test_held_euclidean_domain_is_bracketed_and_exact_otherwise(problems):
     free = feasible_domain(Allocator(*args))
     assert free.outer is None and free.gap == 0
     assert held.vertices[:, 1].max() < free.vertices[:, 1].max()  # holding q5 costs room
+
+
+def test_unbounded_combination_is_refused_not_drawn():
+    """dx = dq1 - dq2 (a reviewer's robot): in the paper's signed reading the direction
+    dq1 = dq2 moves nothing, so ray and domain are unbounded; round-off in the other rows
+    (sin 180 deg ~ 1e-16) must not pass for a limit."""
+    names, prismatic = ["q1", "q2", "q3"], [True] * 3
+    robot = Robot("neg", [Joint(n, "prismatic", 0, 1) for n in names],
+                  ets.parse_ets("tx(q1) rz(180 deg) tx(q2) ty(q3)", names, prismatic))
+    Q = random_configurations(robot, 10, seed=1)
+    allocator = Allocator(robot, Q, [env.prism((1e-3,) * 3, "base")],
+                          Groups(("a", "b"), ((0,), (1,))), "paper")
+    with pytest.raises(UnboundedError, match="along the direction k"):
+        allocator.ray(np.array([1.0, 1.0]))
+    with pytest.raises(UnboundedError, match="unbounded along the direction"):
+        feasible_domain(allocator)

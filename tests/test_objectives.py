@@ -15,7 +15,7 @@ from scipy.optimize import minimize, nnls
 from toldesign import envelopes as env
 from toldesign.allocation import Allocator, Groups
 from toldesign.costs import MODELS, CostModel, cost_model
-from toldesign.errors import InfeasibleError, InputError, UnboundedError
+from toldesign.errors import InfeasibleError, InputError, SolverError, UnboundedError
 from toldesign.objectives import Bounds, max_volume, min_cost
 
 
@@ -204,3 +204,21 @@ def test_unbounded_joint_without_upper_bound_is_named(problems):
     bounded = min_cost(allocator, costs, Bounds(np.zeros(2), np.array([1e-3, np.inf])))
     assert bounded.group_tolerances[0] == pytest.approx(1e-3, rel=1e-6)  # at its upper bound
     assert bounded.at_bound == {"prismatic": "upper"}
+
+
+def test_steep_and_flat_costs_are_solved_or_refused(problems):
+    """A reviewer's cases on the planar 2R: a Michael-Siddall cost t^-60 (the objective
+    spans ~1e170 over the box; once normalised at the first solution's cost the optimum is
+    found: something must bind, since every cost falls as tolerances loosen), and an
+    exponential cost too flat (c = 1e-9 per rad) to locate: refused, not returned."""
+    problem = problems["planar2r"]
+    allocator = Allocator(problem.robot, problem.configurations[:100], problem.envelopes,
+                          Groups.each_joint(problem.robot))
+    no_bounds = Bounds(np.zeros(2), np.full(2, np.inf))
+    steep = [cost_model("michael-siddall", 1.0, 60.0, 0.0, "q1"),
+             cost_model("reciprocal", 1.0, 1e-3, 0.0, "q2")]
+    result = min_cost(allocator, steep, no_bounds)
+    assert max(e.utilisation for e in result.envelopes) == pytest.approx(1, rel=1e-6)
+    flat = [cost_model("exponential", 0.0, 1.0, 1e-9, "q")] * 2
+    with pytest.raises(SolverError, match="too flat or too steep"):
+        min_cost(allocator, flat, no_bounds)

@@ -51,3 +51,20 @@ def test_yield_at_the_worst_configuration_is_two_phi_z(problems):
     assert report.worst.low <= expected <= report.worst.high
     # rz = dq1 + dq2 at every configuration of a planar arm: the workspace yield is the same
     assert report.workspace.low <= expected <= report.workspace.high
+
+
+def test_euclidean_yield_meets_markov_not_the_component_bound(problems):
+    """A cone (two rotation components) at z_e = 1: Markov guarantees 1 - 1/z_e^2 = 0; two
+    isotropic components would give 1 - exp(-1) = 0.632 < 2 Phi(1) - 1 = 0.683, so the
+    component figure must not be claimed for it (a reviewer measured 0.6325 here)."""
+    problem = problems["benhabib1987-fig10"]
+    statistical = Statistical("normal", z_t=3.0, z_e=1.0)
+    envelopes = [problem.envelopes[1]]  # the cone
+    allocator = Allocator(problem.robot, problem.configurations, envelopes,
+                          Groups(("revolute",), ((3, 4, 5),)), statistical)
+    t = allocator.ray(np.array([1.0])).tolerances
+    report = yield_report(problem.robot, problem.configurations, envelopes, t, statistical,
+                          draws=100_000, seed=4)
+    assert report.predicted_euclidean == 0.0
+    assert report.worst.high < report.predicted_component  # below 2 Phi(1) - 1 = 0.683
+    assert report.worst.low > 1 - np.exp(-1.0) - 0.02  # near the isotropic 0.632

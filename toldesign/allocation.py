@@ -86,7 +86,7 @@ class Allocator:
         for i, (envelope, A) in enumerate(zip(self.envelopes, self.rows, strict=True)):
             values, rows = envelope.utilisation(A, t, self.semantics)
             m = int(np.argmax(values))
-            if values[m] > best:
+            if where is None or not values[m] <= best:  # NaN wins: it must be seen
                 best, where = float(values[m]), (i, int(rows[m]), m)
         i, row, m = where
         return best, self.active(i, row, m)
@@ -110,9 +110,10 @@ class Allocator:
                     where = (i, -1 if envelope.euclidean else piece, start + m)
         if not np.isfinite(best):
             names = [self.robot.joint_names[j] for j in np.flatnonzero(direction)]
-            raise UnboundedError(f"no envelope depends on joints {', '.join(names)}: their "
-                                 "tolerance is unbounded; add an envelope they move, or give "
-                                 "them fixed tolerances instead")
+            raise UnboundedError(f"no envelope limits joints {', '.join(names)} along the "
+                                 f"direction k = {np.asarray(k).tolist()}: their tolerances are "
+                                 "unbounded there; add an envelope that does, or hold them at "
+                                 "fixed tolerances")
         return best, self.active(*where)
 
     def solve_program(self, objective, x: cp.Variable, T: np.ndarray, extra: list, what: str,
@@ -210,11 +211,12 @@ class Allocator:
 
 
 def _roots(U: np.ndarray, W: np.ndarray) -> np.ndarray:
-    """Smallest positive s with ||U s + W|| = 1 per piece (U, W: (..., r)); inf if U = 0."""
+    """Smallest positive s with ||U s + W|| = 1 per piece (U, W: (..., r)); inf where the
+    piece does not grow along the ray (||U|| below UNBOUNDED_GAIN: round-off, not a limit)."""
     uu, uw, ww = (U * U).sum(-1), (U * W).sum(-1), (W * W).sum(-1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(uu > 0, (-uw + np.sqrt(np.maximum(uw**2 - uu * (ww - 1), 0))) / uu,
-                        np.inf)
+        return np.where(uu > UNBOUNDED_GAIN**2,
+                        (-uw + np.sqrt(np.maximum(uw**2 - uu * (ww - 1), 0))) / uu, np.inf)
 
 
 # Clarabel's default step (0.99 of the way to the cone boundary) can stall ("insufficient
@@ -235,6 +237,9 @@ def solve(problem: cp.Problem, what: str) -> None:
                 problem.solve(solver=cp.CLARABEL, max_step_fraction=step, **ACCURACY)
             except cp.error.SolverError:
                 continue
+            except ValueError as exc:  # cvxpy refuses NaN or infinite data
+                raise SolverError(f"the {what} program has unusable data ({exc}); a cost or "
+                                  "an envelope overflows at these scales") from None
         if problem.status in (cp.OPTIMAL, cp.INFEASIBLE, cp.UNBOUNDED):
             break
     if problem.status == cp.UNBOUNDED:

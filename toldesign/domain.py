@@ -22,11 +22,12 @@ import numpy as np
 
 from .allocation import Allocator
 from .envelopes import ROW_NAMES
-from .errors import InputError
+from .errors import InputError, UnboundedError
 
 MAX_BRACKET_POINTS = 20_000
 
 TIE = 1e-12  # relative: pieces this close at a point are tied there
+UNBOUNDED_GAUGE = 1e-18  # squared gauge, in axis-intercept units: no limit in that direction
 
 
 @dataclass(frozen=True)
@@ -76,8 +77,8 @@ class Domain:
         angle = np.arctan2(d[1], d[0])
         for piece in self.pieces:
             if angle <= np.arctan2(piece.end[1], piece.end[0]) + 1e-15:
-                return float(1.0 / np.sqrt(d @ piece.quadratic @ d))
-        return float(1.0 / np.sqrt(d @ self.pieces[-1].quadratic @ d))
+                return _radius(piece.quadratic, d)
+        return _radius(self.pieces[-1].quadratic, d)
 
 
 def polygon_radius(vertices: np.ndarray, d: np.ndarray) -> float:
@@ -111,6 +112,15 @@ def feasible_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
     a, b, c = G[:, 0, 0] * X * X, G[:, 0, 1] * X * Y, G[:, 1, 1] * Y * Y
     alpha, beta, gamma = (a + c) / 2, (a - c) / 2, b
     breaks, active = _upper_envelope(alpha, beta, gamma)
+    for a, b, i in zip(breaks[:-1], breaks[1:], active, strict=True):
+        lowest = _lowest(alpha[i], beta[i], gamma[i], a, b)
+        if lowest < UNBOUNDED_GAUGE:  # no piece grows along some direction
+            phi = _lowest_angle(alpha[i], beta[i], gamma[i], a, b)
+            d = np.array([np.cos(phi / 2) * X, np.sin(phi / 2) * Y])
+            direction = np.round(d / np.linalg.norm(d), 6)
+            raise UnboundedError(f"the domain of {' and '.join(allocator.groups.names)} is "
+                                 f"unbounded along the direction {direction} (SI): no "
+                                 "envelope limits that combination")
     angles = np.array(breaks) / 2
     radii = [1 / np.sqrt(alpha[i] + beta[i] * np.cos(2 * t) + gamma[i] * np.sin(2 * t))
              for i, t in zip(active + [active[-1]], angles, strict=True)]
@@ -170,7 +180,7 @@ def _upper_envelope(alpha, beta, gamma):
         dA, dB, dC = alpha - alpha[current], beta - beta[current], gamma - gamma[current]
         R = np.hypot(dB, dC)
         crossing = (R > TIE) & (np.abs(dA) < R)
-        with np.errstate(invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
             gap = np.arccos(np.clip(-dA / R, -1, 1))
             rise = np.arctan2(dC, dB) - gap  # where piece j overtakes the current one
             ahead = np.mod(rise - phi, 2 * np.pi)
@@ -250,3 +260,21 @@ def _apex(first, second):
     d = apex / np.linalg.norm(apex)
     chord = polygon_radius(np.vstack([b0, b1]), d)
     return apex, float(np.linalg.norm(apex) / chord - 1) if np.isfinite(chord) else 0.0
+
+
+def _radius(G: np.ndarray, d: np.ndarray) -> float:
+    squared = float(d @ G @ d)
+    return float(1.0 / np.sqrt(squared)) if squared > 0 else float("inf")
+
+
+def _lowest_angle(alpha, beta, gamma, a, b) -> float:
+    """Where alpha + beta cos(phi) + gamma sin(phi) is lowest on [a, b]."""
+    bottom = np.arctan2(gamma, beta) + np.pi  # the sinusoid's minimum
+    candidates = [a, b] + [bottom + 2 * np.pi * k for k in (-1, 0, 1)
+                           if a <= bottom + 2 * np.pi * k <= b]
+    return min(candidates, key=lambda phi: alpha + beta * np.cos(phi) + gamma * np.sin(phi))
+
+
+def _lowest(alpha, beta, gamma, a, b) -> float:
+    phi = _lowest_angle(alpha, beta, gamma, a, b)
+    return alpha + beta * np.cos(phi) + gamma * np.sin(phi)

@@ -13,9 +13,10 @@ import numpy as np
 
 from .allocation import AGREEMENT, Active, Allocator
 from .costs import CostModel
-from .errors import InfeasibleError, SolverError
+from .errors import InfeasibleError, InputError, SolverError
 
 ACTIVE = 1e-6  # relative: a constraint within this of its limit is active
+RENORMALISE = 6  # re-solves with the objective rescaled at the last solution
 
 
 @dataclass(frozen=True)
@@ -52,13 +53,30 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
     sizes = np.array([len(m) for m in allocator.groups.members])
     d, tau, limits = _program(allocator, bounds)
     ref = _start(bounds, d)
-    terms = [sizes[g] * costs[g].expression(tau[g], d[g], ref[g]) for g in range(len(costs))]
-    reference = abs(sum(sizes[g] * float(costs[g].value(d[g] * ref[g]))
-                        for g in range(len(costs))))
-    objective = cp.Minimize(cp.sum(cp.hstack(terms)) / reference)
-    per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits, "min-cost",
-                                           working_set)
+
+    def total(x):
+        with np.errstate(over="ignore", under="ignore"):  # judged as inf or 0 below
+            return sum(sizes[g] * float(costs[g].value(d[g] * x[g])) for g in range(len(costs)))
+
+    for _ in range(RENORMALISE):  # the solver sees the objective in units of its optimum
+        reference = abs(total(ref))
+        if not np.isfinite(reference) or reference == 0:
+            raise InputError("allocation.costs", f"the costs are {reference:g} at tolerances "
+                             f"{_listing(d * ref)}: rescale their coefficients")
+        terms = [sizes[g] * costs[g].expression(tau[g], d[g], ref[g]) for g in range(len(costs))]
+        objective = cp.Minimize(cp.sum(cp.hstack(terms)) / reference)
+        per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits,
+                                               "min-cost", working_set)
+        found = np.maximum(tau.value, 1e-300)
+        if abs(total(found)) >= 0.5 * reference:
+            break
+        ref = found
     result = _result("min-cost", allocator, d, tau, bounds, per_envelope, reference)
+    if not result.at_bound and max(e.utilisation for e in result.envelopes) < 1 - ACTIVE:
+        raise SolverError("no envelope and no process limit is active at the min-cost "
+                          "solution, so it is not the optimum (every cost falls as tolerances "
+                          "loosen): the costs are too flat or too steep for the solver here; "
+                          "rescale their coefficients")
     group_costs = np.array([float(costs[g].value(result.group_tolerances[g]))
                             for g in range(len(costs))])
     joint_costs = allocator.P @ group_costs
@@ -160,3 +178,7 @@ def _check_bounds(allocator: Allocator, bounds: Bounds) -> None:
         f"the lower bounds alone overrun envelope {active.envelope} ({envelope.label}): "
         f"utilisation {worst:.4g} at sample {active.configuration}; the largest shares are "
         f"{', '.join(names)}. Lower those bounds or loosen the envelope")
+
+
+def _listing(t: np.ndarray) -> str:
+    return "[" + ", ".join(f"{v:.3g}" for v in t) + "]"

@@ -90,7 +90,7 @@ def solution(problem, solution, yields=None) -> str:
                      "verification passes)")
     for k, y in enumerate(yields or []):
         where = f" (k1/k2 = {solution.results[k].ratio:g})" if len(yields) > 1 else ""
-        lines.append(yield_sentence(y) + where)
+        lines.append(yield_sentence(y, problem.envelopes) + where)
     return "\n".join(lines)
 
 
@@ -139,13 +139,19 @@ def _certified_sentence(c) -> str:
                " certified)" if c.sampled.total_cost is not None else ""))
 
 
-def yield_sentence(y) -> str:
+def yield_sentence(y, envelopes) -> str:
     w, a = y.workspace, y.worst
-    return (f"yield, {y.statistical}: each component within its limit with probability >= "
-            f"{y.predicted_component:.4%} at every configuration (normal errors); Monte Carlo, "
-            f"all envelopes at once: {w.fraction:.4%} [{w.low:.4%}, {w.high:.4%}] over the "
-            f"workspace, {a.fraction:.4%} [{a.low:.4%}, {a.high:.4%}] at the worst sample "
-            f"({a.draws:,} draws each, 95 % intervals)")
+    guarantees = []
+    if any(not e.euclidean for e in envelopes):
+        guarantees.append(f"each per-component limit holds with probability >= "
+                          f"{y.predicted_component:.4%} (normal errors)")
+    if any(e.euclidean for e in envelopes):
+        guarantees.append(f"each Euclidean limit with >= {y.predicted_euclidean:.2%} "
+                          "(Markov's bound)")
+    return (f"yield, {y.statistical}: at every configuration {' and '.join(guarantees)}; "
+            f"Monte Carlo, all envelopes at once: {w.fraction:.4%} [{w.low:.4%}, "
+            f"{w.high:.4%}] over the workspace, {a.fraction:.4%} [{a.low:.4%}, {a.high:.4%}] "
+            f"at the worst sample ({a.draws:,} draws each, 95 % intervals)")
 
 
 def solution_json(problem, solution, yields=None) -> dict:
@@ -189,6 +195,7 @@ def solution_json(problem, solution, yields=None) -> dict:
         if yields:
             y = yields[k]
             entry["yield"] = {"predicted_component": y.predicted_component,
+                              "predicted_euclidean": y.predicted_euclidean,
                               "workspace": y.workspace.__dict__, "worst": y.worst.__dict__,
                               "worst_configuration": y.worst_configuration}
         results.append(entry)
