@@ -2,6 +2,7 @@
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import click
@@ -90,7 +91,7 @@ samples_option = click.option(
 
 def _progress():
     """Progress of streamed passes on a terminal's stderr (nothing when it is not one)."""
-    if not click.get_text_stream("stderr").isatty():
+    if not sys.stderr.isatty():
         return None
 
     def show(stage: str, done: int, total: int) -> None:
