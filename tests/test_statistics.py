@@ -68,3 +68,15 @@ def test_euclidean_yield_meets_markov_not_the_component_bound(problems):
     assert report.predicted_euclidean == 0.0
     assert report.worst.high < report.predicted_component  # below 2 Phi(1) - 1 = 0.683
     assert report.worst.low > 1 - np.exp(-1.0) - 0.02  # near the isotropic 0.632
+
+
+def test_solve_problem_reports_a_yield_per_result(problems):
+    from toldesign.inverse import solve_problem
+
+    solution = solve_problem(problems["benhabib1987-fig10"], "statistical")
+    assert len(solution.yields) == len(solution.results) == 6
+    for y in solution.yields:
+        assert y.predicted_component == pytest.approx(2 * norm.cdf(3.0) - 1, rel=1e-12)
+        assert y.predicted_euclidean == pytest.approx(1 - 1 / 9, rel=1e-12)
+        assert y.worst.fraction <= y.workspace.high  # the worst sample is no better than all
+    assert solve_problem(problems["benhabib1987-fig10"]).yields is None

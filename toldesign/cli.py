@@ -12,12 +12,11 @@ from . import bundled, report, workspace
 from . import reproduce as paper
 from .direct import PASS_SLACK, direct_analysis
 from .domain import feasible_domain
-from .envelopes import SEMANTICS, Statistical
+from .envelopes import SEMANTICS
 from .errors import InputError, ToldesignError
 from .inverse import domain_allocator, solve_problem
 from .problem import Problem, load_problem
 from .scale import direct_streaming
-from .statistics import yield_report
 from .tolerances import parse_assignments, tolerance_vector
 from .validate import validate
 
@@ -200,16 +199,10 @@ def solve(problem, semantics, certify, samples, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
     p = _load(problem, samples)
     solution = solve_problem(p, semantics, certify, _progress())
-    yields = None
-    if isinstance(solution.semantics, Statistical):
-        # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield
-        Q = p.with_samples(workspace.IN_MEMORY).configurations if p.streamed else p.configurations
-        yields = [yield_report(p.robot, Q, p.envelopes, r.tolerances, solution.semantics)
-                  for r in solution.results]
     if as_json:
-        click.echo(json.dumps(report.solution_json(p, solution, yields), indent=2))
+        click.echo(json.dumps(report.solution_json(p, solution), indent=2))
         return
-    click.echo(report.solution(p, solution, yields))
+    click.echo(report.solution(p, solution))
 
 
 @cli.command("validate")

@@ -1,7 +1,7 @@
 """Runs a problem's [allocation] (rays per ratio, or an optimum), and sets up 2-D domains."""
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -9,11 +9,12 @@ from . import workspace
 from .allocation import Allocator, Groups, RayResult
 from .certify import Certified
 from .certify import certify as certify_box
-from .envelopes import Semantics
+from .envelopes import Semantics, Statistical
 from .errors import InputError
 from .objectives import OptimalResult, max_volume, min_cost
 from .problem import Problem
 from .scale import Progress, ScaleReport, solve_streaming
+from .statistics import YieldReport, yield_report
 
 
 def allocator(problem: Problem, semantics: Semantics | None = None,
@@ -32,13 +33,27 @@ class Solution:
     results: list[RayResult | OptimalResult]
     certified: list[Certified] | None = None  # with --certify: sampled beside certified
     scale: list[ScaleReport] | None = None  # streamed workspaces: screening and verification
+    yields: list[YieldReport] | None = None  # statistical semantics: per result
 
 
 def solve_problem(problem: Problem, semantics: Semantics | None = None,
                   certify: bool = False, progress: Progress | None = None) -> Solution:
     """Solve the problem's [allocation] over its workspace: held in memory, or streamed when
-    it is larger than workspace.IN_MEMORY; with `certify`, over the continuous joint box."""
-    semantics = problem.semantics(semantics)
+    it is larger than workspace.IN_MEMORY; with `certify`, over the continuous joint box;
+    under statistical semantics, with each result's yield."""
+    solution = _solve(problem, problem.semantics(semantics), certify, progress)
+    if not isinstance(solution.semantics, Statistical):
+        return solution
+    # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield
+    Q = (problem.with_samples(workspace.IN_MEMORY).configurations if problem.streamed
+         else problem.configurations)
+    yields = [yield_report(problem.robot, Q, problem.envelopes, r.tolerances,
+                           solution.semantics) for r in solution.results]
+    return replace(solution, yields=yields)
+
+
+def _solve(problem: Problem, semantics: Semantics, certify: bool,
+           progress: Progress | None) -> Solution:
     setup = problem.allocation
     solvers = _solvers(problem)
     if certify:

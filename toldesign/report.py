@@ -68,7 +68,7 @@ def reproduction(table_one, table_two, overrun_samples: int) -> str:
     ])
 
 
-def solution(problem, solution, yields=None) -> str:
+def solution(problem, solution) -> str:
     """A solved [allocation]: its table, and what certification, streaming and the
     statistical yield add."""
     setup = problem.allocation
@@ -88,7 +88,8 @@ def solution(problem, solution, yields=None) -> str:
                      f"{first.candidates:,} candidates after one screening pass; every "
                      f"configuration verified at each answer ({min(passes)} to {max(passes)} "
                      "verification passes)")
-    for k, y in enumerate(yields or []):
+    yields = solution.yields or []
+    for k, y in enumerate(yields):
         where = f" (k1/k2 = {solution.results[k].ratio:g})" if len(yields) > 1 else ""
         lines.append(yield_sentence(y, problem.envelopes) + where)
     return "\n".join(lines)
@@ -154,7 +155,7 @@ def yield_sentence(y, envelopes) -> str:
             f"at the worst sample ({a.draws:,} draws each, 95 % intervals)")
 
 
-def solution_json(problem, solution, yields=None) -> dict:
+def solution_json(problem, solution) -> dict:
     """The JSON form of `solution`, SI units."""
     names = problem.robot.joint_names
     groups = problem.allocation.groups
@@ -192,8 +193,8 @@ def solution_json(problem, solution, yields=None) -> dict:
                 "sampled_worst_in_box": [f.utilisation for f in c.sampled_overrun],
                 "certified_worst_in_box": [f.utilisation for f in c.certified_worst],
                 "added_configurations": c.added.tolist(), "rounds": c.rounds}
-        if yields:
-            y = yields[k]
+        if solution.yields:
+            y = solution.yields[k]
             entry["yield"] = {"predicted_component": y.predicted_component,
                               "predicted_euclidean": y.predicted_euclidean,
                               "workspace": y.workspace.__dict__, "worst": y.worst.__dict__,
