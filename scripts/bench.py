@@ -19,9 +19,9 @@ import casadi as ca
 import numpy as np
 
 import toldesign
-from toldesign import compiled
-from toldesign.report import table
-from toldesign.robot import Robot
+from toldesign.app.report import table
+from toldesign.kinematics import compiled
+from toldesign.kinematics.robot import Robot
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEM = ROOT / "problems" / "benhabib1987.toml"
@@ -194,8 +194,9 @@ def _median_seconds(call, repeats: int) -> float:
 def bench_solve(args):
     """Solve time of one ray (k1/k2 = 0.1) against M, rows already built: the program with
     every row, the working set, and the closed form, side by side."""
-    from toldesign.allocation import Allocator, Groups
-    from toldesign.workspace import sample
+    from toldesign.kinematics.workspace import sample
+    from toldesign.model.groups import Groups
+    from toldesign.synthesis.allocator import Allocator
 
     problem = toldesign.load_problem(FIG10)
     groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
@@ -222,9 +223,9 @@ PIPELINE = """
 import sys, time
 import numpy as np
 import toldesign
-from toldesign.allocation import Groups
-from toldesign.scale import solve_streaming
-from toldesign.workspace import Sampler
+from toldesign.model.groups import Groups
+from toldesign.synthesis.scale import solve_streaming
+from toldesign.kinematics.workspace import Sampler
 problem = toldesign.load_problem(sys.argv[1])
 groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
 start = time.perf_counter()
@@ -267,9 +268,10 @@ def bench_pipeline(args):
 
 def bench_certify(args):
     """Certified tolerances of the paper's robot against fresh random configurations."""
-    from toldesign.allocation import Allocator, Groups
-    from toldesign.certify import certify
-    from toldesign.workspace import sample
+    from toldesign.kinematics.workspace import sample
+    from toldesign.model.groups import Groups
+    from toldesign.synthesis.allocator import Allocator
+    from toldesign.synthesis.certify import certify
 
     problem = toldesign.load_problem(PROBLEM)
     groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))

@@ -1,7 +1,8 @@
 """Golden outputs of the command line: record them, or compare the current code with them.
 
-`python scripts/golden.py record` runs every command of tests/golden/commands.txt in-process
-and writes what it printed (stdout, stderr, exit code) to tests/golden/outputs.json;
+`python scripts/golden.py record [NAME ...]` runs every command of tests/golden/commands.txt
+(or only those named, keeping the others' records) in-process and writes what it printed
+(stdout, stderr, exit code) to tests/golden/outputs.json;
 tests/test_golden.py runs the same commands and compares: text exactly, JSON numbers to a
 relative 1e-9. Record only when an output is meant to change, and say which in the commit.
 Each line of commands.txt is `name: arguments` (shell words); `#` starts a comment.
@@ -52,13 +53,23 @@ def run(cli, args: list[str]) -> dict:
 
 
 def main() -> None:
-    if sys.argv[1:] != ["record"]:
+    if sys.argv[1:2] != ["record"]:
         raise SystemExit(__doc__)
     os.environ["COLUMNS"] = "100"
-    from toldesign.cli import cli
+    from toldesign.app.cli import cli
 
+    names = sys.argv[2:]
+    known = commands()
+    unknown = sorted(set(names) - set(known))
+    if unknown:
+        raise SystemExit(f"not in {COMMANDS}: {', '.join(unknown)}")
+    old = json.loads(OUTPUTS.read_text()) if names else {}
     outputs = {}
-    for name, args in commands().items():
+    for name, args in known.items():
+        if names and name not in names:
+            if name in old:
+                outputs[name] = old[name]
+            continue
         outputs[name] = run(cli, args)
         print(f"{name}: exit {outputs[name]['exit_code']}", file=sys.stderr)
     OUTPUTS.write_text(json.dumps(outputs, indent=1) + "\n")

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from toldesign.bundled import bundled_problems
-from toldesign.problem import load_problem
+from toldesign.model.bundled import bundled_problems
+from toldesign.model.loader import load_problem
 
 BUNDLED = sorted(bundled_problems())
 

@@ -13,11 +13,13 @@ import pytest
 from conftest import random_configurations
 from test_direct import ALL_TYPES
 
-from toldesign.allocation import Allocator, Groups
-from toldesign.direct import jacobians
-from toldesign.envelopes import Statistical
+from toldesign.analysis.direct import jacobians
 from toldesign.errors import InfeasibleError, UnboundedError
-from toldesign.inverse import solve_rays
+from toldesign.model.groups import Groups
+from toldesign.model.semantics import Statistical, as_semantics
+from toldesign.synthesis.allocator import Allocator
+from toldesign.synthesis.constraints import envelope_constraints
+from toldesign.synthesis.inverse import solve_rays
 
 SEMANTICS = ("worst-case", "paper", "abs-bound", Statistical(), Statistical("uniform", z_e=2.0))
 
@@ -42,7 +44,8 @@ def test_constraint_and_numeric_utilisation_agree(problems, envelope, semantics)
     A = envelope.scaled_rows(jacobians(robot, Q, [envelope])[envelope.frame])
     rng = np.random.default_rng(0)
     x = cp.Variable(robot.dof)
-    constraints = envelope.constraints(A, semantics, np.eye(robot.dof), np.zeros(robot.dof), x)
+    constraints = envelope_constraints(envelope, A, as_semantics(semantics), np.eye(robot.dof),
+                                       np.zeros(robot.dof), x)
     for _ in range(5):
         t = rng.uniform(0.1, 1.0, robot.dof)
         u = envelope.utilisation(A, t, semantics)[0].max()

@@ -9,11 +9,12 @@ evidence the issue asks for; the bench runs 1e6 of them, the test 2e5.
 import numpy as np
 import pytest
 
-from toldesign import workspace
-from toldesign.allocation import Allocator, Groups
-from toldesign.certify import TOLERANCE, certify, worst_in_box
 from toldesign.errors import InputError
-from toldesign.inverse import solve_problem
+from toldesign.kinematics import workspace
+from toldesign.model.groups import Groups
+from toldesign.synthesis.allocator import Allocator
+from toldesign.synthesis.certify import TOLERANCE, certify, worst_in_box
+from toldesign.synthesis.inverse import solve_problem
 
 GROUPS = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
 
@@ -76,5 +77,5 @@ def test_certify_through_the_problem_api(problems):
 def test_certify_refuses_statistical_and_streamed(problems):
     with pytest.raises(InputError, match="semantics"):
         solve_problem(problems["benhabib1987"], "statistical", certify=True)
-    with pytest.raises(InputError, match="--certify"):
+    with pytest.raises(InputError, match="^certify: "):
         solve_problem(problems["benhabib1987"].with_samples(300_000), certify=True)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from toldesign.bundled import bundled_problems
-from toldesign.cli import cli
-from toldesign.direct import direct_analysis
+from toldesign.analysis.direct import direct_analysis
+from toldesign.app.cli import cli
+from toldesign.model.bundled import bundled_problems
 
 
 def run(*args):
@@ -32,7 +32,7 @@ def test_grid_reports_the_configurations_it_uses(problems):
 
 
 def test_envelope_names_lead_their_labels(tmp_path):
-    from toldesign.bundled import PROBLEMS_DIR
+    from toldesign.model.bundled import PROBLEMS_DIR
 
     text = (PROBLEMS_DIR / "planar2r.toml").read_text().replace(
         'type = "sphere"', 'type = "sphere"\nname = "weld seam"')
@@ -76,7 +76,7 @@ def test_analyze_table_shows_units_and_verdict(problems):
 
 
 def test_solve_json_one_result_per_ratio(problems):
-    from toldesign.inverse import solve_rays
+    from toldesign.synthesis.inverse import solve_rays
 
     data = json.loads(run("solve", "benhabib1987", "--json"))
     expected = solve_rays(problems["benhabib1987"])
@@ -117,8 +117,8 @@ def test_reproduce_table_reads_at_a_glance():
 
 
 def test_domain_json_matches_the_api(problems):
-    from toldesign.domain import feasible_domain
-    from toldesign.inverse import domain_allocator
+    from toldesign.synthesis.domain import feasible_domain
+    from toldesign.synthesis.inverse import domain_allocator
 
     data = json.loads(run("domain", "benhabib1987-fig10", "--x", "prismatic", "--y", "revolute",
                           "--json"))
@@ -143,7 +143,7 @@ def test_domain_and_reproduce_write_figures(tmp_path):
 def test_min_cost_worked_example(problems):
     """The README's reading of puma560-cost: the arm joints are tight, the shoulder (q2,
     longest lever arm, dearest) tightest; the cube is active, the cone slack."""
-    from toldesign.inverse import solve_optimal
+    from toldesign.synthesis.inverse import solve_optimal
 
     data = json.loads(run("solve", "puma560-cost", "--json"))
     result = solve_optimal(problems["puma560-cost"])
@@ -160,7 +160,7 @@ def test_min_cost_worked_example(problems):
 
 
 def test_max_volume_objective_from_a_file(tmp_path):
-    from toldesign.bundled import PROBLEMS_DIR
+    from toldesign.model.bundled import PROBLEMS_DIR
 
     text = (PROBLEMS_DIR / "benhabib1987.toml").read_text().replace(
         'objective = "ray"', 'objective = "max-volume"').replace(

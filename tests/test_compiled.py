@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from conftest import BUNDLED, random_configurations
 
-import toldesign.robot as robot_module
-from toldesign import compiled
-from toldesign.robot import Robot
+import toldesign.kinematics.robot as robot_module
+from toldesign.kinematics import compiled
+from toldesign.kinematics.robot import Robot
 
 HAVE_COMPILER = compiled.compiler() is not None
 needs_compiler = pytest.mark.skipif(not HAVE_COMPILER, reason="no C compiler")

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from conftest import random_configurations
 
-from toldesign import envelopes as env
-from toldesign.direct import direct_analysis, jacobians
+from toldesign.analysis.direct import direct_analysis, jacobians
+from toldesign.model import envelopes as env
 
 ALL_TYPES = [
     env.prism((1e-3, 2e-3, 0.5e-3), "tool"),

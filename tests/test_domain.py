@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 from conftest import random_configurations
 
-from toldesign import envelopes as env
-from toldesign import ets
-from toldesign.allocation import Allocator, Groups
-from toldesign.domain import feasible_domain, polygon_radius
-from toldesign.envelopes import Statistical
 from toldesign.errors import UnboundedError
-from toldesign.robot import Joint, Robot
+from toldesign.kinematics import ets
+from toldesign.kinematics.robot import Joint, Robot
+from toldesign.model import envelopes as env
+from toldesign.model.groups import Groups
+from toldesign.model.semantics import Statistical
+from toldesign.synthesis.allocator import Allocator
+from toldesign.synthesis.domain import feasible_domain, polygon_radius
 
 CASES = {
     # name: (problem, groups, semantics, held tolerances of the other joints)

@@ -43,7 +43,7 @@ def close(new, old, where: str = "") -> list[str]:
 
 @pytest.fixture(scope="module")
 def cli():
-    from toldesign.cli import cli
+    from toldesign.app.cli import cli
 
     return cli
 

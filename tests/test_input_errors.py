@@ -6,8 +6,8 @@ import sys
 import pytest
 from click.testing import CliRunner
 
-from toldesign.bundled import PROBLEMS_DIR
-from toldesign.cli import cli
+from toldesign.app.cli import cli
+from toldesign.model.bundled import PROBLEMS_DIR
 
 BASE = (PROBLEMS_DIR / "planar2r.toml").read_text()
 

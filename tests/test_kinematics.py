@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 from conftest import BUNDLED, random_configurations
 
-from toldesign import ets
-from toldesign.robot import Joint, Robot
+from toldesign.kinematics import ets
+from toldesign.kinematics.robot import Joint, Robot
+from toldesign.model.loader import read_problem_file
+from toldesign.model.schema import ProblemFile
 
 H = 1e-6
 
@@ -79,7 +81,8 @@ def _modified_link(theta, d, a, alpha):
 @pytest.mark.parametrize("name", ["puma560", "stanford", "cobra600"])
 def test_standard_dh_matches_link_matrices(problems, name):
     problem = problems[name]
-    robot, spec = problem.robot, problem.spec.robot
+    robot = problem.robot
+    spec = ProblemFile.model_validate(read_problem_file(problem.path)).robot  # the file's table
     tool = np.eye(4)
     tool[:3, 3] = spec.tool.xyz
     for q in random_configurations(robot, 5, seed=11):
@@ -135,7 +138,7 @@ def test_arbitrary_axis_joints():
 
 
 def test_batched_matches_single_and_spans_chunks(problems, monkeypatch):
-    import toldesign.robot as robot_module
+    import toldesign.kinematics.robot as robot_module
 
     robot = problems["puma560"].robot
     monkeypatch.setattr(robot_module, "CHUNK", 7)  # force several chunks, one ragged

@@ -12,11 +12,13 @@ import pytest
 from conftest import random_configurations
 from scipy.optimize import minimize, nnls
 
-from toldesign import envelopes as env
-from toldesign.allocation import Allocator, Groups
-from toldesign.costs import MODELS, CostModel, cost_model
 from toldesign.errors import InfeasibleError, InputError, SolverError, UnboundedError
-from toldesign.objectives import Bounds, max_volume, min_cost
+from toldesign.model import envelopes as env
+from toldesign.model.costs import MODELS, Reciprocal, cost_model
+from toldesign.model.groups import Bounds, Groups
+from toldesign.synthesis.allocator import Allocator
+from toldesign.synthesis.cost_expressions import cost_expression
+from toldesign.synthesis.objectives import max_volume, min_cost
 
 
 def pieces_and_gradients(allocator, T):
@@ -162,7 +164,7 @@ def test_cost_expression_equals_value_and_is_convex(model):
     cost = cost_model(model, 3.0, b, c, "x")
     tau = cp.Variable(pos=True)
     for d in (1e-4, 3e-3):
-        expression = cost.expression(tau, d)
+        expression = cost_expression(cost, tau, d)
         assert expression.is_convex()
         for value in (0.2, 1.0, 1.7):
             tau.value = value
@@ -187,7 +189,7 @@ def test_non_convex_or_unknown_costs_are_refused(model, a, b, c, field):
 
 
 def test_infeasible_lower_bound_names_joint_and_envelope(small):
-    costs = [CostModel("reciprocal", 0, 1e-4)] * 2
+    costs = [Reciprocal(0, 1e-4)] * 2
     bounds = Bounds(np.array([2e-3, 0.0]), np.full(2, np.inf))  # 2 mm prismatic, 1 mm cube
     with pytest.raises(InfeasibleError, match=r"envelope 0 .*q\d \(") as info:
         min_cost(small, costs, bounds)
@@ -198,7 +200,7 @@ def test_unbounded_joint_without_upper_bound_is_named(problems):
     problem = problems["benhabib1987-cone-0.5deg"]
     groups = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
     allocator = Allocator(problem.robot, problem.configurations, problem.envelopes, groups)
-    costs = [CostModel("reciprocal", 0, 1e-4)] * 2
+    costs = [Reciprocal(0, 1e-4)] * 2
     with pytest.raises(UnboundedError, match="q1, q2, q3"):
         min_cost(allocator, costs, Bounds(np.zeros(2), np.full(2, np.inf)))
     bounded = min_cost(allocator, costs, Bounds(np.zeros(2), np.array([1e-3, np.inf])))

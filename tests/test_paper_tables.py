@@ -18,7 +18,7 @@ Tolerances, and why:
 import numpy as np
 import pytest
 
-from toldesign.reproduce import TABLE_I, TABLE_II, table_one, table_two
+from toldesign.app.reproduce import TABLE_I, TABLE_II, table_one, table_two
 
 FINDINGS_OVERRUN = {100: 1.006, 1: 1.067, 0.1: 1.317, 0.01: 1.101}
 

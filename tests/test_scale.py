@@ -12,13 +12,15 @@ flat along the boundary, so a displacement d changes it by O(d^2); costs that ag
 import numpy as np
 import pytest
 
-from toldesign import workspace
-from toldesign.allocation import Allocator, Groups
-from toldesign.costs import cost_model
-from toldesign.direct import direct_analysis
-from toldesign.objectives import Bounds, max_volume, min_cost
-from toldesign.scale import direct_streaming, solve_streaming
-from toldesign.workspace import Sampler
+from toldesign.analysis.direct import direct_analysis
+from toldesign.analysis.streaming import direct_streaming
+from toldesign.kinematics import workspace
+from toldesign.kinematics.workspace import Sampler
+from toldesign.model.costs import cost_model
+from toldesign.model.groups import Bounds, Groups
+from toldesign.synthesis.allocator import Allocator
+from toldesign.synthesis.objectives import max_volume, min_cost
+from toldesign.synthesis.scale import solve_streaming
 
 GROUPS = Groups(("prismatic", "revolute"), ((0, 1, 2), (3, 4, 5)))
 COSTS = [cost_model("reciprocal", 1.0, 2e-4, 0, "p"), cost_model("power", 0.5, 1e-4, 1.5, "r")]

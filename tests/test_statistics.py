@@ -10,10 +10,11 @@ import pytest
 from conftest import random_configurations
 from scipy.stats import norm
 
-from toldesign import envelopes as env
-from toldesign.allocation import Allocator, Groups
-from toldesign.envelopes import Statistical
-from toldesign.statistics import joint_errors, yield_report
+from toldesign.analysis.statistics import joint_errors, yield_report
+from toldesign.model import envelopes as env
+from toldesign.model.groups import Groups
+from toldesign.model.semantics import Statistical
+from toldesign.synthesis.allocator import Allocator
 
 
 @pytest.mark.parametrize("statistical", [Statistical(), Statistical("normal", 2.0, 3.0),
@@ -71,7 +72,7 @@ def test_euclidean_yield_meets_markov_not_the_component_bound(problems):
 
 
 def test_solve_problem_reports_a_yield_per_result(problems):
-    from toldesign.inverse import solve_problem
+    from toldesign.synthesis.inverse import solve_problem
 
     solution = solve_problem(problems["benhabib1987-fig10"], "statistical")
     assert len(solution.yields) == len(solution.results) == 6

@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from toldesign import envelopes as env
-from toldesign import workspace
-from toldesign.direct import direct_analysis
-from toldesign.validate import (
+from toldesign.analysis.direct import direct_analysis
+from toldesign.analysis.validate import (
     SMALL_ANGLE,
     box_vertices,
     nonlinear_utilisation,
     rotation_vector,
     validate,
 )
+from toldesign.kinematics import workspace
+from toldesign.model import envelopes as env
 
 # |nonlinear / linear - 1| <= C max(t) at linearised utilisation 1. The second-order Taylor
 # term of fk, (1/2) dq^T H dq, against the first-order J dq: the curvature H is made of the

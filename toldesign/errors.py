@@ -1,16 +1,22 @@
 """Errors a user can act on: each names what is wrong and, where it can, how to fix it.
 
-The CLI turns every `ToldesignError` into one line on stderr and exit code 2; anything else
-escaping is a bug in toldesign.
+The core names its own parameters (`samples`, `x`, `held`, `problem.workspace.samples`), never
+a command-line flag; the CLI maps them to its options. The CLI turns every `ToldesignError`
+into one line on stderr and exit code 2; anything else escaping is a bug in toldesign.
 """
+
+__all__ = ["InfeasibleError", "InputError", "SolverError", "ToldesignError", "UnboundedError"]
 
 
 class ToldesignError(Exception):
     """Base class of every error toldesign reports to its user."""
 
 
-class InputError(ToldesignError):
-    """A problem file, option or argument is malformed; `field` names where."""
+class InputError(ToldesignError, ValueError):
+    """A problem file, option or argument is malformed; `field` names where.
+
+    Also a `ValueError`, so that code expecting one from a bad argument catches it.
+    """
 
     def __init__(self, field: str, message: str):
         self.field = field

@@ -11,6 +11,10 @@ import re
 from functools import cache
 from typing import Literal
 
+from .errors import InputError
+
+__all__ = ["Kind", "article", "to_si"]
+
 Kind = Literal["length", "angle"]
 _SI = {"length": "meter", "angle": "radian"}
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:nan|inf))"
@@ -25,25 +29,32 @@ def _registry():
 
 
 def to_si(value: object, kind: Kind) -> float:
-    """Return `value` in metres or radians; ValueError with a readable reason otherwise."""
+    """Return `value` in metres or radians.
+
+    Raises `InputError` (a `ValueError`) with no field and a readable reason otherwise: the
+    caller knows which field it was and says so.
+
+    >>> to_si("20 arcsec", "angle")
+    9.69627362123e-05
+    """
     if isinstance(value, bool):
-        raise ValueError(f"expected {article(kind)}, got {value!r}")
+        raise InputError("", f"expected {article(kind)}, got {value!r}")
     if isinstance(value, int | float):
         number = float(value)
     elif isinstance(value, str):
         number = _parse(value, kind)
     else:
-        raise ValueError(f"expected {article(kind)} (a number in SI units or a string like "
+        raise InputError("", f"expected {article(kind)} (a number in SI units or a string like "
                          f"{_example(kind)!r}), got {value!r}")
     if not math.isfinite(number):
-        raise ValueError(f"{kind} must be a finite number, got {value!r}")
+        raise InputError("", f"{kind} must be a finite number, got {value!r}")
     return number
 
 
 def _parse(text: str, kind: Kind) -> float:
     match = _QUANTITY.match(text)
     if not match:
-        raise ValueError(f"cannot read {text!r} as {article(kind)}: write a number and one "
+        raise InputError("", f"cannot read {text!r} as {article(kind)}: write a number and one "
                          f"unit, e.g. {_example(kind)!r}")
     number, unit = float(match.group(1)), match.group(2)
     if unit is None:
@@ -54,9 +65,9 @@ def _parse(text: str, kind: Kind) -> float:
     try:
         units = ureg.parse_units(unit)
     except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, ValueError):
-        raise ValueError(f"unknown unit {unit!r} in {text!r}") from None
+        raise InputError("", f"unknown unit {unit!r} in {text!r}") from None
     if not _is(units, kind, ureg):
-        raise ValueError(f"{text!r} is not {article(kind)} (its unit is {unit}); "
+        raise InputError("", f"{text!r} is not {article(kind)} (its unit is {unit}); "
                          f"write e.g. {_example(kind)!r}")
     return float(ureg.Quantity(number, units).to(_SI[kind]).magnitude)
 

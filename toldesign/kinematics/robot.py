@@ -9,6 +9,7 @@ or tool coordinates.
 """
 
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Literal
@@ -16,8 +17,12 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from . import compiled
+from ..errors import InputError
+from ..units import to_si
+from . import compiled, ets
 from .ets import Elementary
+
+__all__ = ["Frame", "Joint", "Robot", "prismatic", "revolute"]
 
 Frame = Literal["base", "tool"]
 CHUNK = 10_000  # configurations per mapped call: bounds the size of each mapped function
@@ -26,6 +31,8 @@ BUFFERS = 16  # mapped functions (one per distinct call size) kept with their bu
 
 @dataclass(frozen=True)
 class Joint:
+    """A joint variable: its name, type and limits [lower, upper] (SI: m or rad)."""
+
     name: str
     type: Literal["revolute", "prismatic"]
     lower: float
@@ -46,16 +53,93 @@ class Joint:
         return "length" if self.prismatic else "angle"
 
 
-class Robot:
-    """Forward kinematics and Jacobians of an elementary transform chain."""
+def revolute(name: str, lower, upper) -> Joint:
+    """A revolute joint; limits in rad or as strings with units, e.g. ``"-160 deg"``."""
+    return _joint(name, "revolute", lower, upper)
 
-    def __init__(self, name: str, joints: list[Joint], chain: list[Elementary]):
+
+def prismatic(name: str, lower, upper) -> Joint:
+    """A prismatic joint; limits in m or as strings with units, e.g. ``"300 mm"``."""
+    return _joint(name, "prismatic", lower, upper)
+
+
+def _joint(name: str, kind: str, lower, upper) -> Joint:
+    quantity = "length" if kind == "prismatic" else "angle"
+    values = []
+    for which, value in (("lower", lower), ("upper", upper)):
+        try:
+            values.append(to_si(value, quantity))
+        except InputError as exc:
+            raise InputError(f"joint {name} {which} limit", exc.message) from None
+    if not values[0] < values[1]:
+        raise InputError(f"joint {name} limits", f"lower limit {values[0]:g} must be below "
+                                                 f"upper limit {values[1]:g}")
+    return Joint(name, kind, *values)
+
+
+class Robot:
+    """Forward kinematics and Jacobians of an elementary transform chain.
+
+    Build one from an ETS string (`Robot.from_ets`) or a DH table (`Robot.from_dh`), or
+    directly from a list of `ets.Elementary` transforms.
+    """
+
+    def __init__(self, name: str, joints: list[Joint], chain: list[Elementary],
+                 source: str = ""):
         self.name = name
+        self.source = source  # where the kinematics come from
         self.joints = list(joints)
         self.chain = list(chain)
         self._functions = _compile(self.chain, len(self.joints))
         self._buffers: dict[tuple[str, int], tuple] = {}  # least recently used first
         self._lock = threading.Lock()  # the buffers are shared state
+
+    @classmethod
+    def from_ets(cls, text: str, joints: Sequence[Joint], *, base=None, tool=None,
+                 name: str = "robot", source: str = "") -> "Robot":
+        """A robot from an elementary transform string, e.g. ``"tx(q1) rz(q2 + 90 deg)"``.
+
+        Each joint of `joints` appears once, in order: a prismatic joint in a translation,
+        a revolute one in a rotation. Constants are SI or carry units (``tz(100 mm)``).
+        `base` and `tool` are fixed poses before and after the chain: an ``xyz`` triple or
+        ``(xyz, rpy)``, with R = Rz(yaw) Ry(pitch) Rx(roll).
+
+        >>> robot = Robot.from_ets("rz(q1) tx(0.4) rz(q2) tx(0.3)",
+        ...                        [revolute("q1", -3, 3), revolute("q2", -3, 3)])
+        >>> robot.fk([0.0, 0.0])[:3, 3].round(6).tolist()
+        [0.7, 0.0, 0.0]
+        """
+        joints = list(joints)
+        chain = ets.parse_ets(text, [j.name for j in joints], [j.prismatic for j in joints],
+                              field="ets")
+        return cls(name, joints, _pose(base, "base") + chain + _pose(tool, "tool"), source)
+
+    @classmethod
+    def from_dh(cls, joints: Sequence[Joint], parameters: Sequence, *,
+                convention: Literal["standard", "modified"] = "standard", base=None,
+                tool=None, name: str = "robot", source: str = "") -> "Robot":
+        """A robot from a DH table: one row (a, alpha, d, theta) per joint, SI or with units.
+
+        Standard DH links are rz(theta) tz(d) tx(a) rx(alpha), modified (Craig) ones
+        tx(a) rx(alpha) rz(theta) tz(d); the joint variable adds to theta (revolute) or d
+        (prismatic). A row may also be a mapping with keys a, alpha, d, theta (missing: 0).
+
+        >>> robot = Robot.from_dh([revolute("q1", -3, 3), revolute("q2", -3, 3)],
+        ...                       [(0.4, 0, 0, 0), (0.3, 0, 0, 0)])
+        >>> robot.ets
+        'rz(q1) tx(0.4) rz(q2) tx(0.3)'
+        """
+        joints = list(joints)
+        if len(parameters) != len(joints):
+            raise InputError("parameters", f"{len(parameters)} DH rows for {len(joints)} joints")
+        if convention not in ("standard", "modified"):
+            raise InputError("convention", f"use 'standard' or 'modified', not {convention!r}")
+        link = ets.standard_dh if convention == "standard" else ets.modified_dh
+        chain = []
+        for i, (joint, row) in enumerate(zip(joints, parameters, strict=True)):
+            a, alpha, d, theta = _dh_row(row, f"parameters[{i}]")
+            chain += link(a, alpha, d, theta, i, joint.prismatic)
+        return cls(name, joints, _pose(base, "base") + chain + _pose(tool, "tool"), source)
 
     @property
     def dof(self) -> int:
@@ -81,14 +165,12 @@ class Robot:
 
     def jacobian(self, Q, frame: Frame = "base") -> np.ndarray:
         """Geometric Jacobian at the tool point: Q (N,) -> (6, N); Q (M, N) -> (M, 6, N)."""
-        if frame not in ("base", "tool"):
-            raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
+        _check_frame(frame)
         return self._evaluate(f"jacobian_{frame}", Q, (6, self.dof))
 
     def casadi_jacobian(self, frame: Frame = "base") -> ca.Function:
         """q -> J(q) (6 x N) as a CasADi function, for symbolic use (e.g. exact gradients)."""
-        if frame not in ("base", "tool"):
-            raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
+        _check_frame(frame)
         return self._functions[f"jacobian_{frame}"]
 
     @property
@@ -101,7 +183,7 @@ class Robot:
         single = Q.ndim == 1
         Q = np.ascontiguousarray(np.atleast_2d(Q))
         if Q.ndim != 2 or Q.shape[1] != self.dof:
-            raise ValueError(f"configurations must have shape (M, {self.dof}), got {Q.shape}")
+            raise InputError("configurations", f"must have shape (M, {self.dof}), got {Q.shape}")
         out = np.empty((Q.shape[0], *shape))
         with self._lock:
             for start in range(0, Q.shape[0], CHUNK):
@@ -140,6 +222,43 @@ class Robot:
         if loaded is None:
             return vm, "vm"
         return dict(zip(vm, loaded, strict=True)), "compiled"
+
+
+def _check_frame(frame: str) -> None:
+    if frame not in ("base", "tool"):
+        raise InputError("frame", f"must be 'base' or 'tool', got {frame!r}")
+
+
+def _pose(pose, field: str) -> list[Elementary]:
+    """The transforms of a fixed pose given as xyz, or (xyz, rpy), or None."""
+    if pose is None:
+        return []
+    pose = list(pose)
+    xyz, rpy = (pose, (0, 0, 0)) if len(pose) == 3 else (pose + [None])[:2]
+    try:
+        xyz = [to_si(v, "length") for v in xyz]
+        rpy = [to_si(v, "angle") for v in rpy]
+        if len(xyz) != 3 or len(rpy) != 3:
+            raise InputError("", "give xyz (three lengths) or (xyz, rpy)")
+    except (InputError, TypeError) as exc:
+        raise InputError(field, getattr(exc, "message", "give xyz (three lengths) or "
+                                                        "(xyz, rpy)")) from None
+    return ets.pose(tuple(xyz), tuple(rpy))
+
+
+def _dh_row(row, field: str) -> tuple[float, float, float, float]:
+    names = ("a", "alpha", "d", "theta")
+    values = ({k: row.get(k, 0.0) for k in names} if hasattr(row, "get")
+              else dict(zip(names, row, strict=False)))
+    if not hasattr(row, "get") and len(row) != 4:
+        raise InputError(field, f"a DH row is (a, alpha, d, theta), got {len(row)} values")
+    out = []
+    for key in names:
+        try:
+            out.append(to_si(values[key], "length" if key in ("a", "d") else "angle"))
+        except InputError as exc:
+            raise InputError(f"{field}.{key}", exc.message) from None
+    return tuple(out)
 
 
 def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:

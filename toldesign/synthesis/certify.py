@@ -16,9 +16,12 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import minimize
 
-from .envelopes import Envelope, Semantics, sign_vertices
-from .errors import InputError, SolverError
-from .robot import Robot
+from ..errors import InputError, SolverError
+from ..kinematics.robot import Robot
+from ..model.envelopes import Envelope
+from ..model.semantics import Semantics, as_semantics
+
+__all__ = ["Certified", "WorstFound", "certify", "worst_in_box"]
 
 TOLERANCE = 1e-6  # a found configuration above 1 + this is a counterexample
 STARTS = 8  # worst samples per envelope to start from, and as many random starts
@@ -42,11 +45,19 @@ class Certified:
     added: np.ndarray  # the configurations the search added, (K, N)
     rounds: int
 
+    def to_dict(self, joint_names) -> dict:
+        return {"sampled_tolerances": dict(zip(joint_names, self.sampled.tolerances.tolist(),
+                                               strict=True)),
+                "sampled_worst_in_box": [f.utilisation for f in self.sampled_overrun],
+                "certified_worst_in_box": [f.utilisation for f in self.certified_worst],
+                "added_configurations": self.added.tolist(), "rounds": self.rounds}
+
 
 def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: Semantics,
             solve: Callable[[np.ndarray], object], seed: int = 0) -> Certified:
     """Solve on Q, then on Q plus every counterexample the search finds, until none is."""
-    if semantics not in ("worst-case", "paper", "abs-bound"):
+    semantics = as_semantics(semantics)
+    if not semantics.certifiable:
         raise InputError("semantics", f"certification supports worst-case, paper and "
                                       f"abs-bound semantics, not {semantics}")
     rng = np.random.default_rng(seed)
@@ -71,6 +82,7 @@ def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: S
 def worst_in_box(robot: Robot, Q: np.ndarray, envelope: Envelope, index: int, t: np.ndarray,
                  semantics: Semantics, rng: np.random.Generator) -> WorstFound:
     """The largest utilisation of `envelope` at t found in the joint box, and where."""
+    semantics = as_semantics(semantics)
     A = envelope.scaled_rows(robot.jacobian(Q, envelope.frame))
     values = envelope.utilisation(A, t, semantics)[0]
     lo, hi = robot.limits[:, 0], robot.limits[:, 1]
@@ -115,24 +127,18 @@ def _utilisation(robot, envelope, t, semantics, q) -> float:
     return float(envelope.utilisation(A, t, semantics)[0][0])
 
 
-def _piece(robot, envelope: Envelope, t, semantics, q):
+def _piece(robot, envelope: Envelope, t, semantics: Semantics, q):
     """(L, S): the smooth piece ||(S * (L J)) t||^2 that is worst at q."""
     J = _jacobian(robot, envelope.frame, q)
-    rows, limits = list(envelope.rows), np.array(envelope.limits)
-    A = J[rows] / limits[:, None]  # the envelope's scaled rows at q
-    if not envelope.euclidean:  # the component that is worst at q
-        per_row = np.abs(A @ t) if semantics == "paper" else np.abs(A) @ t
-        k = int(np.argmax(per_row))
-        rows, A = [rows[k]], A[[k]]
-        limits = limits[[k]]
+    limits = np.array(envelope.limits)
+    A = J[list(envelope.rows)] / limits[:, None]  # the envelope's scaled rows at q
+    used, signs = semantics.smooth_piece(envelope, A, t)
+    rows = [envelope.rows[k] for k in used]
     L = np.zeros((3, 6))
-    L[np.arange(len(rows)), rows] = 1.0 / np.broadcast_to(limits, (len(rows),))
+    L[np.arange(len(rows)), rows] = 1.0 / (limits[used] if not envelope.euclidean
+                                           else np.full(len(rows), limits[0]))
     S = np.ones((3, robot.dof))
-    if semantics == "abs-bound" or (semantics == "worst-case" and not envelope.euclidean):
-        S[: len(rows)] = np.where(A >= 0, 1.0, -1.0)
-    elif semantics == "worst-case":  # the sign vertex that is worst at q
-        signs = sign_vertices(robot.dof)
-        S[:] = signs[int(np.argmax(np.linalg.norm(A @ (signs * t).T, axis=0)))]
+    S[: len(rows)] = signs
     return L, S
 
 

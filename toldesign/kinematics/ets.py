@@ -10,8 +10,10 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
-from .errors import InputError
-from .units import article, to_si
+from ..errors import InputError
+from ..units import article, to_si
+
+__all__ = ["AXES", "Elementary", "modified_dh", "parse_ets", "pose", "standard_dh"]
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 

@@ -12,7 +12,10 @@ from typing import Literal
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
+
+__all__ = ["CHUNK", "IN_MEMORY", "MAX_SAMPLES", "Method", "Sampler", "Workspace", "chunks",
+           "sample"]
 
 Method = Literal["random", "sobol", "grid"]
 MAX_SAMPLES = 100_000_000
@@ -84,6 +87,65 @@ class Sampler:
 
     def sample(self) -> np.ndarray:
         return sample(self.limits, self.count, self.method, self.seed)
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Where the envelopes must hold: `samples` configurations drawn by `method` from `seed`
+    inside the joint limits, or an explicit list (`configurations`, (M, N) SI).
+
+    >>> Workspace.random(500, seed=1987)
+    Workspace(samples=500, method='random', seed=1987, configurations=None)
+    """
+
+    samples: int | None = 500
+    method: Method = "random"
+    seed: int = 0
+    configurations: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.configurations is None:
+            if not isinstance(self.samples, int) or not 1 <= self.samples <= MAX_SAMPLES:
+                raise InputError("samples", f"must be between 1 and {MAX_SAMPLES:,}, "
+                                            f"got {self.samples!r}")
+            if self.method not in ("random", "sobol", "grid"):
+                raise InputError("method", f"unknown method {self.method!r}; use random, "
+                                           "sobol or grid")
+            if not isinstance(self.seed, int) or self.seed < 0:
+                raise InputError("seed", f"must be a whole number >= 0, got {self.seed!r}")
+
+    @classmethod
+    def random(cls, samples: int, seed: int = 0) -> "Workspace":
+        """Uniform random configurations (the paper's Monte Carlo workspace)."""
+        return cls(samples, "random", seed)
+
+    @classmethod
+    def sobol(cls, samples: int, seed: int = 0) -> "Workspace":
+        """A scrambled Sobol sequence: more even than random samples."""
+        return cls(samples, "sobol", seed)
+
+    @classmethod
+    def grid(cls, samples: int) -> "Workspace":
+        """A full grid of floor(samples^(1/N)) values per joint."""
+        return cls(samples, "grid", 0)
+
+    @classmethod
+    def listed(cls, configurations) -> "Workspace":
+        """Exactly these configurations, (M, N) in SI."""
+        Q = np.atleast_2d(np.asarray(configurations, dtype=float))
+        if Q.ndim != 2 or not len(Q) or not np.all(np.isfinite(Q)):
+            raise InputError("configurations", "give a non-empty (M, N) array of finite values")
+        return cls(None, "random", 0, Q)
+
+    def sampler(self, limits: np.ndarray) -> "Sampler":
+        """The sampled configurations inside `limits` (N, 2), regenerated chunk by chunk."""
+        return Sampler(limits, self.samples, self.method, self.seed)
+
+    def with_samples(self, count: int) -> "Workspace":
+        """The same sampling with `count` configurations."""
+        if self.configurations is not None:
+            raise InputError("samples", "the workspace lists its configurations explicitly")
+        return Workspace(count, self.method, self.seed)
 
 
 def _per_axis(count: int, dof: int) -> int:

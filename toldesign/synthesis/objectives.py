@@ -11,20 +11,16 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from .allocation import AGREEMENT, Active, Allocator
-from .costs import CostModel
-from .errors import InfeasibleError, InputError, SolverError
+from ..errors import InfeasibleError, InputError, SolverError
+from ..model.costs import CostModel
+from ..model.groups import Bounds
+from .allocator import AGREEMENT, Active, Allocator
+from .cost_expressions import cost_expression
+
+__all__ = ["EnvelopeShadow", "OptimalResult", "max_volume", "min_cost"]
 
 ACTIVE = 1e-6  # relative: a constraint within this of its limit is active
 RENORMALISE = 6  # re-solves with the objective rescaled at the last solution
-
-
-@dataclass(frozen=True)
-class Bounds:
-    """Per group [lower, upper] process limits on the tolerance, SI; 0 and inf if none."""
-
-    lower: np.ndarray
-    upper: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -33,6 +29,11 @@ class EnvelopeShadow:
     utilisation: float
     where: Active
     saving_per_percent: float  # first-order saving if the envelope is loosened by 1 %
+
+    def to_dict(self, envelopes) -> dict:
+        return {"index": self.envelope, "utilisation": self.utilisation,
+                "active": self.where.to_dict(envelopes),
+                "saving_per_percent": self.saving_per_percent}
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,16 @@ class OptimalResult:
     utilisation: float
     envelopes: list[EnvelopeShadow]
     at_bound: dict[str, str]  # group -> "lower" | "upper" for process limits that bind
+
+    def to_dict(self, joint_names, envelopes) -> dict:
+        def by_joint(values):
+            return dict(zip(joint_names, np.asarray(values).tolist(), strict=True))
+
+        return {"objective": self.objective,
+                "costs": None if self.joint_costs is None else by_joint(self.joint_costs),
+                "total_cost": self.total_cost, "at_bound": self.at_bound,
+                "envelopes": [e.to_dict(envelopes) for e in self.envelopes],
+                "tolerances": by_joint(self.tolerances), "utilisation": self.utilisation}
 
 
 def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
@@ -63,7 +74,8 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
         if not np.isfinite(reference) or reference == 0:
             raise InputError("allocation.costs", f"the costs are {reference:g} at tolerances "
                              f"{_listing(d * ref)}: rescale their coefficients")
-        terms = [sizes[g] * costs[g].expression(tau[g], d[g], ref[g]) for g in range(len(costs))]
+        terms = [sizes[g] * cost_expression(costs[g], tau[g], d[g], ref[g])
+                 for g in range(len(costs))]
         objective = cp.Minimize(cp.sum(cp.hstack(terms)) / reference)
         per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits,
                                                "min-cost", working_set)

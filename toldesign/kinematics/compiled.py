@@ -25,6 +25,8 @@ from pathlib import Path
 
 import casadi as ca
 
+__all__ = ["cache_dir", "compiler", "load"]
+
 FLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared")
 TIMEOUT = 120  # seconds for one compiler run
 

@@ -20,9 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .allocation import Allocator
-from .envelopes import ROW_NAMES
-from .errors import InputError, UnboundedError
+from ..errors import InputError, UnboundedError
+from ..model.envelopes import ROW_NAMES
+from .allocator import Allocator
+
+__all__ = ["Domain", "Piece", "bracketed_domain", "feasible_domain", "polygon_radius"]
 
 MAX_BRACKET_POINTS = 20_000
 
@@ -39,6 +41,14 @@ class Piece:
     envelope: int
     row: str | None  # None: a Euclidean envelope as a whole
     configuration: int
+
+    def to_dict(self, envelopes) -> dict:
+        return {"from": self.start.tolist(), "to": self.end.tolist(), "kind": self.kind,
+                "quadratic": None if self.quadratic is None else self.quadratic.tolist(),
+                "envelope": self.envelope,
+                "row": None if self.row is None
+                else envelopes[self.envelope].row_names.index(self.row),
+                "component": self.row, "configuration": self.configuration}
 
 
 @dataclass(frozen=True)
@@ -96,14 +106,18 @@ def polygon_radius(vertices: np.ndarray, d: np.ndarray) -> float:
 
 def feasible_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
     """The domain of the allocator's two groups, other joints at its fixed tolerances: exact,
-    or bracketed within relative `gap` where held tolerances make Euclidean pieces affine."""
+    or bracketed within relative `gap` where held tolerances make Euclidean pieces affine.
+
+    Every piece bounds v = (x, y) by a gauge sqrt(v' G v) <= 1, so along d(theta) the
+    boundary radius is 1 / sqrt(max_i d' G_i d), the upper envelope of sinusoids
+    alpha_i + beta_i cos(2 theta) + gamma_i sin(2 theta), swept with closed-form crossings.
+    """
     if len(allocator.groups.names) != 2:
         raise InputError("groups", "a 2-D domain needs exactly two groups")
     free = allocator.unconstrained_groups()
     if free:
         raise allocator.unbounded_error(free, "a domain needs envelopes that both groups move")
-    linear = allocator.semantics in ("worst-case", "abs-bound") and not any(
-        e.euclidean for e in allocator.envelopes)
+    linear = all(allocator.semantics.linear_pieces(e) for e in allocator.envelopes)
     if np.any(allocator.t0) and not linear:  # affine pieces: no closed-form crossings
         return bracketed_domain(allocator, gap)
     G, labels = _quadratics(allocator)

@@ -4,12 +4,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import workspace
-from .domain import feasible_domain
-from .inverse import domain_allocator, solve_rays
-from .plot import Curve
-from .problem import Problem
-from .scale import verify
+from ..analysis.streaming import verify
+from ..errors import InputError
+from ..kinematics import workspace
+from ..model.problem import Problem
+from ..synthesis.inverse import solve_rays
+
+__all__ = ["OVERRUN_SAMPLES", "TABLE_I", "TABLE_II", "Reproduction", "TableOneRow",
+           "TableTwoRow", "reproduce", "table_one", "table_two"]
 
 # Table I (c = 1.0 mm pseudocube): k = k1/k2, dq_P* (m), dq_R* (rad), as printed.
 TABLE_I = ((100, 0.00058, 0.00001), (10, 0.00058, 0.00006), (1, 0.00057, 0.00057),
@@ -41,7 +43,7 @@ def table_one(problem: Problem, overrun_samples: int = OVERRUN_SAMPLES) -> list[
     """Table I from `problem` (its groups: prismatic, revolute; its ratios: the table's k)."""
     ratios = [k for k, _, _ in TABLE_I]
     if problem.allocation.ratios != tuple(ratios):
-        raise ValueError(f"{problem.name} does not sweep Table I's ratios {ratios}")
+        raise InputError("problem", f"{problem.name} does not sweep Table I's ratios {ratios}")
     paper = solve_rays(problem, "paper")
     exact = solve_rays(problem, "worst-case")
     fresh = workspace.Sampler(problem.robot.limits, overrun_samples, "random", OVERRUN_SEED)
@@ -62,7 +64,8 @@ def table_two(cones: list[Problem]) -> list[TableTwoRow]:
     for (alpha_e, dq_r), problem in zip(TABLE_II, cones, strict=True):
         if [e.kind for e in problem.envelopes] != ["cone"] or not np.isclose(
                 problem.envelopes[0].limits[0], alpha_e, rtol=1e-12):
-            raise ValueError(f"{problem.name} is not Table II's cone alpha_e = {alpha_e}")
+            raise InputError("problem", f"{problem.name} is not Table II's cone "
+                                        f"alpha_e = {alpha_e}")
         (ours,), (worst,) = solve_rays(problem, "paper"), solve_rays(problem, "worst-case")
         rows.append(TableTwoRow(alpha_e, dq_r, float(ours.group_tolerances[0]),
                                 float(worst.group_tolerances[0])))
@@ -73,19 +76,31 @@ def _pair(values) -> tuple[float, float]:
     return float(values[0]), float(values[1])
 
 
-def domain_curves(problem: Problem, label: str, color: str, filled: bool = False,
-                  printed: bool = False) -> list[Curve]:
-    """The exact worst-case domain with its ray-sweep points, and the paper-reading boundary."""
-    curves = []
-    for semantics in ("worst-case", "paper"):
-        domain = feasible_domain(domain_allocator(problem, "prismatic", "revolute",
-                                                  semantics=semantics))
-        points = np.array([r.group_tolerances for r in solve_rays(problem, semantics)])
-        paper = semantics == "paper"
-        curves.append(Curve(
-            domain, f"{label}, {'paper reading' if paper else 'exact worst case'}",
-            filled=filled and not paper, dashed=paper, points=None if paper else points,
-            points_label="" if paper else "ray sweep k1/k2 = 100 .. 0.001",
-            markers={"Table I as printed": [(p, r) for _, p, r in TABLE_I]}
-            if printed and paper else {}, color=color))
-    return curves
+@dataclass(frozen=True)
+class Reproduction:
+    """Tables I and II side by side with the paper: printed, its reading, exact."""
+
+    table_one: list[TableOneRow]
+    table_two: list[TableTwoRow]
+    overrun_samples: int
+
+    def to_dict(self) -> dict:
+        pair = ("dq_p", "dq_r")
+        return {
+            "overrun_samples": self.overrun_samples,
+            "table1": [{"k": r.k, "paper": dict(zip(pair, r.paper, strict=True)),
+                        "paper_reading": dict(zip(pair, r.paper_reading, strict=True)),
+                        "worst_case": dict(zip(pair, r.worst_case, strict=True)),
+                        "paper_overrun": r.paper_overrun} for r in self.table_one],
+            "table2": [{"alpha_e": r.alpha_e, "paper": {"dq_r": r.paper},
+                        "paper_reading": {"dq_r": r.paper_reading},
+                        "worst_case": {"dq_r": r.worst_case}} for r in self.table_two]}
+
+
+def reproduce(overrun_samples: int = OVERRUN_SAMPLES) -> Reproduction:
+    """Tables I and II on the bundled paper problems."""
+    from ..model.loader import load_problem
+
+    one = table_one(load_problem("benhabib1987"), overrun_samples)
+    two = table_two([load_problem(f"benhabib1987-cone-{a}deg") for a in ("0.1", "0.2", "0.5")])
+    return Reproduction(one, two, overrun_samples)

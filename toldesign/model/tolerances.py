@@ -2,12 +2,14 @@
 
 import numpy as np
 
-from .errors import InputError
-from .robot import Robot
-from .units import to_si
+from ..errors import InputError
+from ..kinematics.robot import Robot
+from ..units import to_si
+
+__all__ = ["parse_assignment", "parse_assignments", "tolerance_vector"]
 
 
-def parse_assignments(texts, field: str = "--tolerance") -> dict[str, str]:
+def parse_assignments(texts, field: str = "tolerances") -> dict[str, str]:
     """{"q1": "0.5mm", ...} from ["q1=0.5mm", ...]; a joint given twice is an error."""
     values: dict[str, str] = {}
     for text in texts:
@@ -18,7 +20,7 @@ def parse_assignments(texts, field: str = "--tolerance") -> dict[str, str]:
     return values
 
 
-def parse_assignment(text: str, field: str = "--tolerance") -> tuple[str, str]:
+def parse_assignment(text: str, field: str = "tolerances") -> tuple[str, str]:
     """Split "q1=0.5mm" into ("q1", "0.5mm")."""
     name, sep, value = text.partition("=")
     if not sep or not name.strip() or not value.strip():
@@ -26,7 +28,7 @@ def parse_assignment(text: str, field: str = "--tolerance") -> tuple[str, str]:
     return name.strip(), value.strip()
 
 
-def tolerance_vector(robot: Robot, values: dict[str, object], field: str = "--tolerance"):
+def tolerance_vector(robot: Robot, values: dict[str, object], field: str = "tolerances"):
     """(N,) tolerances in SI for the named joints; joints not named get 0 (exact)."""
     t = np.zeros(robot.dof)
     for name, value in values.items():
@@ -36,13 +38,13 @@ def tolerance_vector(robot: Robot, values: dict[str, object], field: str = "--to
         index = robot.joint_names.index(name)
         try:
             t[index] = to_si(value, robot.joints[index].quantity)
-        except ValueError as exc:
-            raise InputError(_where(field, name), str(exc)) from None
+        except InputError as exc:
+            raise InputError(_where(field, name), exc.message) from None
         if t[index] < 0:
             raise InputError(_where(field, name), "a tolerance cannot be negative")
     return t
 
 
 def _where(field: str, name: str) -> str:
-    """"--tolerance q1" for an option, "allocation.fixed.q1" for a file."""
-    return f"{field} {name}" if field.startswith("-") else f"{field}.{name}"
+    """"tolerances q1" for an argument, "allocation.fixed.q1" for a file's table."""
+    return f"{field}.{name}" if "." in field else f"{field} {name}"

@@ -15,9 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import norm
 
+from ..kinematics.robot import Robot
+from ..model.envelopes import Envelope
+from ..model.semantics import Statistical
 from .direct import jacobians
-from .envelopes import Envelope, Statistical
-from .robot import Robot
+
+__all__ = ["Yield", "YieldReport", "joint_errors", "yield_report"]
 
 
 @dataclass(frozen=True)
@@ -26,6 +29,10 @@ class Yield:
     low: float  # Wilson 95 % interval
     high: float
     draws: int
+
+    def to_dict(self) -> dict:
+        return {"fraction": self.fraction, "low": self.low, "high": self.high,
+                "draws": self.draws}
 
 
 @dataclass(frozen=True)
@@ -36,6 +43,12 @@ class YieldReport:
     workspace: Yield  # all envelopes at once, configurations drawn from the samples
     worst: Yield  # all envelopes at once, at the configuration of highest utilisation
     worst_configuration: int
+
+    def to_dict(self) -> dict:
+        return {"predicted_component": self.predicted_component,
+                "predicted_euclidean": self.predicted_euclidean,
+                "workspace": self.workspace.to_dict(), "worst": self.worst.to_dict(),
+                "worst_configuration": self.worst_configuration}
 
 
 def yield_report(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], t: np.ndarray,

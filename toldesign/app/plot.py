@@ -6,18 +6,23 @@ is drawn.
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .domain import Domain
-from .errors import InputError
+from ..errors import InputError
+
+if TYPE_CHECKING:
+    from ..synthesis.domain import Domain
+
+__all__ = ["Curve", "draw"]
 
 
 @dataclass
 class Curve:
     """One domain on a figure: its boundary, and optionally points and a fill."""
 
-    domain: Domain
+    domain: "Domain"
     label: str
     filled: bool = False
     dashed: bool = False
@@ -40,7 +45,7 @@ def _pyplot(field: str):
 
 
 def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
-         levels: tuple[tuple[float, str], ...] = (), field: str = "--out") -> None:
+         levels: tuple[tuple[float, str], ...] = (), field: str = "out") -> None:
     """Write the figure to `path` (.png or .svg): axes in mm / mrad; `levels` are horizontal
     lines (y value SI, label), e.g. limits that do not depend on x."""
     if path.suffix not in (".png", ".svg"):

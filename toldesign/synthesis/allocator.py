@@ -16,34 +16,21 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from .direct import jacobians
-from .envelopes import ROW_NAMES, Envelope, Semantics
-from .errors import InfeasibleError, SolverError, UnboundedError
-from .robot import Robot
+from ..analysis.direct import jacobians
+from ..analysis.streaming import VIOLATION
+from ..errors import InfeasibleError, SolverError, UnboundedError
+from ..kinematics.robot import Robot
+from ..model.envelopes import ROW_NAMES, Envelope
+from ..model.groups import Groups
+from ..model.semantics import Semantics, as_semantics
+from .constraints import envelope_constraints
+
+__all__ = ["AGREEMENT", "Active", "Allocator", "RayResult", "solve"]
 
 AGREEMENT = 1e-6  # relative: cvxpy vs closed form, and the allowed utilisation overrun
 UNBOUNDED_GAIN = 1e-9  # a joint whose scaled rows stay below this may move 1e9 m or rad
-VIOLATION = 1e-9  # relative: a configuration over 1 + this joins the working set
 WORKING_SET_ROUNDS = 50
 WORKING_SET_GROWTH = 64  # configurations added per envelope and round, worst first
-
-
-@dataclass(frozen=True)
-class Groups:
-    """Joints sharing one tolerance: `members[g]` are joint indices of group `names[g]`."""
-
-    names: tuple[str, ...]
-    members: tuple[tuple[int, ...], ...]
-
-    def matrix(self, dof: int) -> np.ndarray:
-        P = np.zeros((dof, len(self.names)))
-        for g, joints in enumerate(self.members):
-            P[list(joints), g] = 1.0
-        return P
-
-    @classmethod
-    def each_joint(cls, robot: Robot) -> "Groups":
-        return cls(tuple(robot.joint_names), tuple((j,) for j in range(robot.dof)))
 
 
 @dataclass(frozen=True)
@@ -54,9 +41,18 @@ class Active:
     row: str | None  # None: a Euclidean envelope, limited as a whole
     configuration: int
 
+    def to_dict(self, envelopes: list[Envelope]) -> dict:
+        """row: the limiting row's index in the envelope (None: Euclidean, as a whole)."""
+        names = envelopes[self.envelope].row_names
+        return {"envelope": self.envelope,
+                "row": None if self.row is None else names.index(self.row),
+                "component": self.row, "configuration": self.configuration}
+
 
 @dataclass(frozen=True)
 class RayResult:
+    """The allocation along one ray t = t0 + P k s (paper cases 1 and 2)."""
+
     direction: np.ndarray  # k per group
     ratio: float | None  # k1 / k2 for two groups
     scale: float  # s = dq_e from the convex program
@@ -66,14 +62,22 @@ class RayResult:
     utilisation: float  # the largest over all envelopes and configurations: 1 at the optimum
     active: Active
 
+    def to_dict(self, joint_names, group_names, envelopes) -> dict:
+        return {"ratio": self.ratio,
+                "direction": dict(zip(group_names, self.direction.tolist(), strict=True)),
+                "scale": self.scale, "closed_form_scale": self.closed_form_scale,
+                "active": self.active.to_dict(envelopes),
+                "tolerances": dict(zip(joint_names, self.tolerances.tolist(), strict=True)),
+                "utilisation": self.utilisation}
+
 
 class Allocator:
     """The envelopes' scaled rows over sampled configurations, built once, solved many times."""
 
     def __init__(self, robot: Robot, Q: np.ndarray, envelopes: list[Envelope], groups: Groups,
-                 semantics: Semantics = "worst-case", fixed: np.ndarray | None = None):
+                 semantics: Semantics | str = "worst-case", fixed: np.ndarray | None = None):
         self.robot, self.Q, self.envelopes = robot, Q, envelopes
-        self.groups, self.semantics = groups, semantics
+        self.groups, self.semantics = groups, as_semantics(semantics)
         self.t0 = np.zeros(robot.dof) if fixed is None else np.asarray(fixed, dtype=float)
         self.P = groups.matrix(robot.dof)
         J = jacobians(robot, Q, envelopes)
@@ -129,7 +133,7 @@ class Allocator:
         working = [self._seeds(i, T) if working_set else np.arange(M)
                    for i in range(len(self.envelopes))]
         for _ in range(WORKING_SET_ROUNDS):
-            per_envelope = [e.constraints(A[idx], self.semantics, T, self.t0, x)
+            per_envelope = [envelope_constraints(e, A[idx], self.semantics, T, self.t0, x)
                             for e, A, idx in zip(self.envelopes, self.rows, working, strict=True)]
             solve(cp.Problem(objective, sum(per_envelope, []) + extra), what)
             t = self.t0 + T @ np.maximum(x.value, 0.0)

@@ -21,12 +21,20 @@ alongside (`Envelope.utilisation`, worst-case semantics), so the two can be comp
 import itertools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .envelopes import AXIS_INDEX, PERPENDICULAR, Envelope
-from .errors import InputError
-from .robot import Robot
+from ..errors import InputError
+from ..kinematics.robot import Robot
+from ..model.envelopes import AXIS_INDEX, PERPENDICULAR, Envelope
+from .direct import PASS_SLACK
+
+if TYPE_CHECKING:
+    from ..model.problem import Problem
+
+__all__ = ["MAX_JOINTS", "Validation", "ValidationResult", "box_vertices",
+           "nonlinear_utilisation", "rotation_vector", "validate", "validate_problem"]
 
 MAX_JOINTS = 12  # 2**12 = 4096 sign vertices per configuration is the most we evaluate
 EVALUATIONS = 2**17  # fk evaluations per chunk (by default): ~2000 configurations x 64 vertices
@@ -54,10 +62,64 @@ class ValidationResult:
         """nonlinear / linear; nan when the envelope sees no linearised error."""
         return self.nonlinear / self.linear if self.linear > 0 else math.nan
 
+    @property
+    def passed(self) -> bool:
+        return self.nonlinear <= 1 + PASS_SLACK
+
+    def to_dict(self, Q: np.ndarray) -> dict:
+        """SI; `Q` the configurations validated, to name the worst one."""
+        return {"index": self.index, "type": self.envelope.kind, "label": self.envelope.label,
+                "nonlinear": self.nonlinear, "linear": self.linear,
+                "ratio": None if np.isnan(self.ratio) else self.ratio, "passed": self.passed,
+                "worst_configuration_index": self.configuration_index,
+                "worst_configuration": Q[self.configuration_index].tolist(),
+                "worst_dq": self.dq.tolist(), "at_vertex": self.at_vertex}
+
+
+@dataclass(frozen=True)
+class Validation:
+    """A problem's nonlinear validation of tolerances t: every envelope's worst, both ways."""
+
+    problem: "Problem"
+    tolerances: np.ndarray
+    uniform_samples: int
+    seed: int
+    envelopes: list[ValidationResult]
+
+    @property
+    def passed(self) -> bool:
+        return all(e.passed for e in self.envelopes)
+
+    def to_dict(self) -> dict:
+        p = self.problem
+        Q = p.configurations
+        return {"problem": p.name, "configurations": len(Q),
+                "uniform_samples": self.uniform_samples, "seed": self.seed,
+                "tolerances": dict(zip(p.robot.joint_names, self.tolerances.tolist(),
+                                       strict=True)),
+                "envelopes": [e.to_dict(Q) for e in self.envelopes]}
+
+
+def validate_problem(problem: "Problem", t: np.ndarray, uniform_samples: int = 0,
+                     seed: int = 0) -> Validation:
+    """`validate` over the problem's configurations, which must be held in memory."""
+    from ..kinematics.workspace import IN_MEMORY
+
+    if problem.streamed:
+        raise InputError("samples", f"validate holds its configurations: at most "
+                                    f"{IN_MEMORY:,}")
+    results = validate(problem.robot, problem.configurations, problem.envelopes, t,
+                       uniform_samples, seed)
+    return Validation(problem, t, uniform_samples, seed, results)
+
 
 def validate(robot: Robot, Q, envelopes: list[Envelope], t, uniform_samples: int = 0,
              seed: int = 0, chunk: int | None = None) -> list[ValidationResult]:
     """Worst nonlinear and linearised utilisation of every envelope over the configurations Q.
+
+    The nonlinear error of a joint error dq at q is measured on fk(q + dq) against fk(q):
+    the position difference (tool or base frame) and the rotation vector log(R(q)^T
+    R(q + dq)); the linearised one is the exact worst case of J(q) dq over the box.
 
     Q (M, N) configurations; t (N,) joint tolerances (m or rad); at each configuration every
     sign vertex of the box |dq| <= t and `uniform_samples` uniform draws inside it (numpy

@@ -1,9 +1,19 @@
-"""Human-readable numbers and tables for the CLI: lengths in mm, angles in mrad."""
+"""Human-readable numbers and tables for the CLI: lengths in mm, angles in mrad.
+
+One function per result: `problem`, `analysis`, `solution`, `validation`, `domain`,
+`reproduction`; each takes the result object (whose `to_dict()` is the JSON form).
+"""
 
 import math
 from collections.abc import Sequence
 
-import numpy as np
+from ..analysis.direct import Analysis
+from ..analysis.validate import Validation
+from ..model.problem import Problem
+from .reproduce import Reproduction
+
+__all__ = ["analysis", "angle", "domain", "length", "limit", "problem", "quantity",
+           "reproduction", "solution", "table", "validation"]
 
 
 def length(value: float) -> str:
@@ -33,8 +43,90 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     return "\n".join(lines)
 
 
-def reproduction(table_one, table_two, overrun_samples: int) -> str:
+def problem(p: Problem) -> str:
+    """The robot, its joints, the workspace, envelopes and allocation (`toldesign show`)."""
+    lines = [f"{p.title}\n  robot: {p.robot.name}  ({p.robot.source or 'no source given'})",
+             f"  chain: {p.robot.ets}\n",
+             table(("joint", "type", "lower", "upper"),
+                   [(j.name, j.type, limit(j.lower, j.unit), limit(j.upper, j.unit))
+                    for j in p.robot.joints])]
+    w = p.workspace
+    where = (f"{len(w.configurations)} listed configurations" if w.configurations is not None
+             else f"{p.size:,} {w.method} samples, seed {w.seed}")
+    lines.append(f"\nworkspace: {where}\nenvelopes:")
+    lines += [f"  [{i}] {e.label}" for i, e in enumerate(p.envelopes)]
+    a = p.allocation
+    groups = "; ".join(f"{name} = {', '.join(p.robot.joint_names[j] for j in joints)}"
+                       for name, joints in zip(a.groups.names, a.groups.members, strict=True))
+    lines.append(f"allocation: {a.objective}, {a.semantics} semantics; groups: {groups}")
+    if a.ratios:
+        lines.append(f"  ratios k1/k2: {', '.join(f'{r:g}' for r in a.ratios)}")
+    return "\n".join(lines)
+
+
+def _tolerance_line(p: Problem, t) -> str:
+    return "tolerances: " + ", ".join(f"{j.name} = {quantity(v, j.unit)}"
+                                      for j, v in zip(p.robot.joints, t, strict=True))
+
+
+def analysis(a: Analysis) -> str:
+    """Each envelope's worst error, its limit and utilisation, pass or FAIL, and where."""
+    p = a.problem
+    rows = []
+    for r in a.envelopes:
+        show_value = length if r.envelope.rows[0] < 3 else angle
+        rows.append((r.index, r.envelope.label, r.row or "norm", show_value(r.error),
+                     show_value(r.allowed), f"{r.utilisation:.4f}", "pass" if r.passed else "FAIL",
+                     r.configuration_index))
+    return "\n".join([
+        f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} configurations",
+        _tolerance_line(p, a.tolerances),
+        table(("#", "envelope", "component", "worst error", "allowed", "utilisation", "",
+               "at sample"), rows)])
+
+
+def validation(v: Validation) -> str:
+    """Each envelope's nonlinear and linearised worst utilisation, and the joint error."""
+    p, t = v.problem, v.tolerances
+    extra = f", {v.uniform_samples} uniform samples each" if v.uniform_samples else ""
+    vertices = 2 ** sum(1 for value in t if value != 0)
+    rows = []
+    for r in v.envelopes:
+        signs = "".join("0" if x == 0 else "+" if x > 0 else "-" for x in r.dq)
+        rows.append((r.index, r.envelope.label, f"{r.nonlinear:.4f}", f"{r.linear:.4f}",
+                     f"{r.ratio:.6f}", "pass" if r.passed else "FAIL",
+                     r.configuration_index, signs if r.at_vertex else "uniform sample"))
+    return "\n".join([
+        f"{p.title}: nonlinear validation, {len(p.configurations):,} configurations x "
+        f"{vertices} sign vertices{extra}",
+        _tolerance_line(p, t),
+        table(("#", "envelope", "nonlinear", "linearised", "ratio", "", "at sample",
+               "worst dq"), rows)])
+
+
+def domain(d) -> str:
+    """The boundary's pieces, counter-clockwise from the x axis, each with what limits it."""
+    p, solver, result = d.problem, d.allocator, d.domain
+    ux, uy = (p.robot.joints[m[0]].unit for m in solver.groups.members)
+    lines = [f"{p.title}\nfeasible domain of {d.x} and {d.y}, {solver.semantics} semantics, "
+             f"{len(p.configurations)} configurations; boundary counter-clockwise from the "
+             f"{d.x} axis"]
+    rows = [(k, quantity(c.start[0], ux), quantity(c.start[1], uy), quantity(c.end[0], ux),
+             quantity(c.end[1], uy), c.kind, f"[{c.envelope}] {c.row or 'norm'}",
+             c.configuration) for k, c in enumerate(result.pieces)]
+    lines.append(table(("#", f"from {d.x}", f"from {d.y}", f"to {d.x}", f"to {d.y}", "piece",
+                        "envelope", "at sample"), rows))
+    if result.outer is not None:
+        lines.append(f"held tolerances make the Euclidean pieces affine: the boundary is "
+                     f"bracketed between an inner and an outer polygon of "
+                     f"{len(result.vertices)} vertices, within a relative gap of "
+                     f"{result.gap:.2g}")
+    return "\n".join(lines)
+
+
+def reproduction(r: Reproduction) -> str:
     """Tables I and II beside the paper's printed values, with what the overrun means."""
+    table_one, table_two, overrun_samples = r.table_one, r.table_two, r.overrun_samples
     one = table(
         ("k = k1/k2", "dq_P paper", "paper reading", "worst case", "dq_R paper",
          "paper reading", "worst case", "paper overrun"),
@@ -68,9 +160,10 @@ def reproduction(table_one, table_two, overrun_samples: int) -> str:
     ])
 
 
-def solution(problem, solution) -> str:
+def solution(solution) -> str:
     """A solved [allocation]: its table, and what certification, streaming and the
     statistical yield add."""
+    problem = solution.problem
     setup = problem.allocation
     lines = [problem.title, f"{setup.objective} allocation, {solution.semantics} semantics, "
                             f"{problem.size:,} configurations"]
@@ -155,61 +248,6 @@ def yield_sentence(y, envelopes) -> str:
             f"at the worst sample ({a.draws:,} draws each, 95 % intervals)")
 
 
-def solution_json(problem, solution) -> dict:
-    """The JSON form of `solution`, SI units."""
-    names = problem.robot.joint_names
-    groups = problem.allocation.groups
-
-    def tolerances(t):
-        return dict(zip(names, np.asarray(t).tolist(), strict=True))
-
-    def active(a):
-        """row: the limiting row's index in the envelope (None: Euclidean, as a whole)."""
-        names = problem.envelopes[a.envelope].row_names
-        return {"envelope": a.envelope, "row": None if a.row is None else names.index(a.row),
-                "component": a.row, "configuration": a.configuration}
-
-    results = []
-    for k, r in enumerate(solution.results):
-        if problem.allocation.objective == "ray":
-            entry = {"ratio": r.ratio, "direction": dict(zip(groups.names, r.direction.tolist(),
-                                                             strict=True)),
-                     "scale": r.scale, "closed_form_scale": r.closed_form_scale,
-                     "active": active(r.active)}
-        else:
-            costs = r.joint_costs
-            entry = {"objective": r.objective,
-                     "costs": None if costs is None else tolerances(costs),
-                     "total_cost": r.total_cost, "at_bound": r.at_bound,
-                     "envelopes": [{"index": e.envelope, "utilisation": e.utilisation,
-                                    "active": active(e.where),
-                                    "saving_per_percent": e.saving_per_percent}
-                                   for e in r.envelopes]}
-        entry.update(tolerances=tolerances(r.tolerances), utilisation=r.utilisation)
-        if solution.certified:
-            c = solution.certified[k]
-            entry["certification"] = {
-                "sampled_tolerances": tolerances(c.sampled.tolerances),
-                "sampled_worst_in_box": [f.utilisation for f in c.sampled_overrun],
-                "certified_worst_in_box": [f.utilisation for f in c.certified_worst],
-                "added_configurations": c.added.tolist(), "rounds": c.rounds}
-        if solution.yields:
-            y = solution.yields[k]
-            entry["yield"] = {"predicted_component": y.predicted_component,
-                              "predicted_euclidean": y.predicted_euclidean,
-                              "workspace": y.workspace.__dict__, "worst": y.worst.__dict__,
-                              "worst_configuration": y.worst_configuration}
-        results.append(entry)
-    out = {"problem": problem.name, "objective": problem.allocation.objective,
-           "semantics": str(solution.semantics),
-           "configurations": problem.size, "results": results}
-    if solution.scale:
-        out["scale"] = [s.__dict__ for s in solution.scale]
-    if problem.allocation.objective != "ray":  # the single optimum, also at the top level
-        out.update({k: v for k, v in results[0].items() if k != "objective"})
-    return out
-
-
 def where(problem, configuration: int) -> str:
     """"at sample m", or "at box configuration k" for one that certification added."""
     if configuration < problem.size:
@@ -232,7 +270,7 @@ def optimal(problem, result, sampled=None) -> str:
         if sampled is not None:
             row.insert(2, quantity(sampled.group_tolerances[g], unit))
         if setup.costs is not None:
-            row += [setup.costs[g].model, f"{result.joint_costs[joints[0]]:.6g}"]
+            row += [setup.costs[g].name, f"{result.joint_costs[joints[0]]:.6g}"]
             if grouped:
                 row.append(f"{result.joint_costs[list(joints)].sum():.6g}")
         row.append(result.at_bound.get(name, ""))

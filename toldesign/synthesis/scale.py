@@ -8,45 +8,41 @@ the all-configurations optimum: the candidates' program is a relaxation whose so
 satisfies every row. Memory is O(chunk + candidates) at any M.
 """
 
-from collections import deque
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .allocation import VIOLATION, Active, Allocator, Groups, RayResult
-from .direct import EnvelopeResult, jacobians, peak
-from .envelopes import Envelope, Semantics
-from .errors import SolverError
+from ..analysis.direct import jacobians
+from ..analysis.streaming import Envelopewise, Progress, each_chunk, verify
+from ..errors import SolverError
+from ..kinematics.robot import Robot
+from ..kinematics.workspace import Sampler
+from ..model.envelopes import Envelope
+from ..model.groups import Groups
+from ..model.semantics import Semantics
+from .allocator import Active, Allocator, RayResult
 from .objectives import OptimalResult
-from .robot import Robot
-from .workspace import Sampler
+
+__all__ = ["ScaleReport", "solve_streaming"]
 
 PROBES = 6  # probe tolerance vectors for screening
 KEEP = 8  # configurations kept per chunk, envelope and probe
-ADD = 64  # violated configurations added per chunk and envelope in a verification pass
 MAX_ROUNDS = 20
-Progress = Callable[[str, int, int], None]  # (stage, configurations done, of how many)
 PROBE_SAMPLE = 2000  # configurations of the first chunk that set the probes' scale
-WORKERS = 2
-
-
-@dataclass(frozen=True)
-class Envelopewise:
-    """One envelope's largest utilisation over all configurations, and where."""
-
-    utilisation: float
-    row: int
-    configuration: int
-    q: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
 class ScaleReport:
+    """How a streamed workspace was solved: its size, the candidates screened, the passes."""
+
     configurations: int
     candidates: int
     rounds: int
+
+    def to_dict(self) -> dict:
+        return {"configurations": self.configurations, "candidates": self.candidates,
+                "rounds": self.rounds}
 
 
 def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], groups: Groups,
@@ -75,35 +71,6 @@ def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], g
     return out
 
 
-def verify(robot: Robot, sampler: Sampler, envelopes: list[Envelope], t: np.ndarray,
-           semantics: Semantics, exclude: np.ndarray | None = None,
-           progress: Progress | None = None):
-    """Every configuration checked at t: per envelope its worst, and the violated
-    configurations (worst first, at most ADD per chunk and envelope) not in `exclude`."""
-    def check(start, Q):
-        J = jacobians(robot, Q, envelopes)
-        worst, violated = [], set()
-        for envelope in envelopes:
-            values, rows = envelope.utilisation(envelope.scaled_rows(J[envelope.frame]), t,
-                                                semantics)
-            m = int(np.argmax(values))
-            worst.append(Envelopewise(float(values[m]), int(rows[m]), start + m, Q[m].copy()))
-            over = np.flatnonzero(values > 1 + VIOLATION)
-            violated.update(over[np.argsort(values[over])[::-1][:ADD]].tolist())
-        fresh = [m for m in sorted(violated) if start + m not in known]
-        return worst, Q[fresh], start + np.array(fresh, dtype=int)
-
-    known = set() if exclude is None else set(exclude.tolist())
-    best = [Envelopewise(-1.0, -1, -1) for _ in envelopes]
-    added_Q, added_index = [np.empty((0, robot.dof))], [np.empty(0, dtype=int)]
-    for worst, Q, index in _each_chunk(sampler, check, progress, "verifying"):
-        best = [w if w.utilisation > b.utilisation else b for w, b in zip(worst, best,
-                                                                          strict=True)]
-        added_Q.append(Q)
-        added_index.append(index)
-    return best, np.vstack(added_Q), np.concatenate(added_index)
-
-
 def _screen(robot, sampler, envelopes, groups, semantics, fixed, progress=None):
     """Candidates: per chunk, the configurations worst for each probe tolerance vector."""
     first = next(iter(sampler.chunks()))[1][:PROBE_SAMPLE]
@@ -120,31 +87,8 @@ def _screen(robot, sampler, envelopes, groups, semantics, fixed, progress=None):
         chosen = sorted(chosen)
         return Q[chosen], start + np.array(chosen, dtype=int)
 
-    kept = list(_each_chunk(sampler, keep, progress, "screening"))
+    kept = list(each_chunk(sampler, keep, progress, "screening"))
     return np.vstack([Q for Q, _ in kept]), np.concatenate([i for _, i in kept])
-
-
-def _each_chunk(sampler: Sampler, work, progress: Progress | None = None, stage: str = ""):
-    """work(start, Q) for every chunk, in order, WORKERS at a time: numpy releases the GIL,
-    so the two cores share the rows and norms; at most WORKERS + 1 chunks are held."""
-    done = 0
-
-    def finished(future):
-        nonlocal done
-        result, size = future.result()
-        done += size
-        if progress is not None:
-            progress(stage, done, sampler.size)
-        return result
-
-    with ThreadPoolExecutor(WORKERS) as pool:
-        pending = deque()
-        for start, Q in sampler.chunks():
-            pending.append(pool.submit(lambda s, q: (work(s, q), len(q)), start, Q))
-            if len(pending) > WORKERS:
-                yield finished(pending.popleft())
-        while pending:
-            yield finished(pending.popleft())
 
 
 def _probes(first: Allocator) -> np.ndarray:
@@ -176,11 +120,3 @@ def _at(allocator: Allocator, envelope: int, worst: Envelopewise) -> Active:
     return replace(named, configuration=worst.configuration)
 
 
-def direct_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], t: np.ndarray,
-                     semantics: Semantics = "worst-case",
-                     progress: Progress | None = None) -> list[EnvelopeResult]:
-    """The direct analysis over a streamed workspace: one pass, bounded memory."""
-    worst, _, _ = verify(robot, sampler, envelopes, t, semantics, exclude=None,
-                         progress=progress)
-    return [peak(i, envelope, w.utilisation, w.row, w.configuration, w.q)
-            for i, (envelope, w) in enumerate(zip(envelopes, worst, strict=True))]

@@ -1,0 +1,266 @@
+"""The `toldesign` command line: thin wrappers that load, call the public API, and print.
+
+Text comes from `report`, JSON from each result's `to_dict()`; the core's errors name its
+parameters (`samples`, `held`, ...), which `_flag` maps to this command line's options.
+"""
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from ..errors import InputError, ToldesignError
+from ..model import bundled
+from ..model.loader import load_problem
+from ..model.problem import Problem
+from ..model.semantics import SEMANTICS
+from ..model.tolerances import parse_assignments
+from . import report
+from . import reproduce as paper
+
+__all__ = ["cli", "main"]
+
+# the core's parameter names -> this command line's options
+FLAGS = {"problem": "PROBLEM", "samples": "--samples", "certify": "--certify", "x": "--x",
+         "y": "--y", "held": "--hold", "tolerances": "--tolerance", "out": "--out",
+         "figures": "--figures"}
+
+
+def _flag(exc: ToldesignError) -> ToldesignError:
+    """The error with its field named as the command line's option, where it is one."""
+    if not isinstance(exc, InputError):
+        return exc
+    head, sep, rest = exc.field.partition(" ")
+    if head not in FLAGS:
+        return exc
+    return InputError(FLAGS[head] + sep + rest, exc.message)
+
+
+class _Group(click.Group):
+    """Turns every ToldesignError, and click's usage errors, into one line on stderr and
+    exit code 2."""
+
+    def main(self, *args, **kwargs):
+        kwargs["standalone_mode"] = False
+        try:
+            code = super().main(*args, **kwargs)  # an exit code, once ctx.exit has run
+            if isinstance(code, int):
+                raise SystemExit(code)
+            return code
+        except click.exceptions.NoArgsIsHelpError as exc:  # bare `toldesign`: the help
+            click.echo(exc.ctx.get_help())
+            raise SystemExit(0) from None
+        except click.UsageError as exc:
+            hint = f" (see `{exc.ctx.command_path} --help`)" if exc.ctx else ""
+            click.echo(f"toldesign: error: {exc.format_message()}{hint}", err=True)
+            raise SystemExit(2) from None
+        except click.exceptions.Exit as exc:
+            raise SystemExit(exc.exit_code) from None
+        except click.Abort:
+            raise SystemExit(1) from None
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except ToldesignError as exc:
+            click.echo(f"toldesign: error: {_flag(exc)}", err=True)
+            ctx.exit(2)
+        except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError):
+            raise
+        except Exception as exc:  # a bug: say so in one line; TOLDESIGN_DEBUG=1 shows where
+            if os.environ.get("TOLDESIGN_DEBUG"):
+                raise
+            click.echo(f"toldesign: internal error ({type(exc).__name__}: {exc}); please "
+                       "report it, with TOLDESIGN_DEBUG=1 for the traceback", err=True)
+            ctx.exit(1)
+
+
+@click.group(cls=_Group)
+@click.version_option(package_name="toldesign")
+def cli():
+    """Joint-tolerance design for robot manipulators (Benhabib, Fenton & Goldenberg 1987)."""
+
+
+problem_argument = click.argument("problem", metavar="PROBLEM")
+json_option = click.option("--json", "as_json", is_flag=True, help="Print JSON (SI units).")
+tolerance_option = click.option(
+    "--tolerance", "-t", "tolerances", multiple=True, metavar="JOINT=VALUE",
+    help="A joint tolerance, e.g. q1=0.5mm or q4=20arcsec (bare numbers: m, rad). "
+         "Joints not given are exact (0).")
+semantics_option_override = click.option(
+    "--semantics", type=click.Choice(SEMANTICS), default=None,
+    help="Override the problem's [allocation] semantics.")
+semantics_option = click.option(
+    "--semantics", type=click.Choice(SEMANTICS), default="worst-case", show_default=True,
+    help="worst-case: exact over the joint-error box; paper: eq. 17 as printed; abs-bound: "
+         "eq. 26's conservative bound; statistical: random joint errors, [allocation.statistical]."
+)
+
+
+samples_option = click.option(
+    "--samples", type=click.IntRange(1), default=None,
+    help="Sample this many configurations instead of [workspace].samples (more than "
+         "200,000 are streamed in bounded memory).")
+
+
+def _progress():
+    """Progress of streamed passes on a terminal's stderr (nothing when it is not one)."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(stage: str, done: int, total: int) -> None:
+        end = "\n" if done >= total else ""
+        click.echo(f"\r{stage}: {done:,} of {total:,} configurations ({done / total:.0%})",
+                   err=True, nl=False)
+        if end:
+            click.echo(err=True)
+
+    return show
+
+
+def _load(name_or_path: str, samples: int | None = None) -> Problem:
+    problem = load_problem(name_or_path)
+    return problem if samples is None else problem.with_samples(samples)
+
+
+def _print_json(data: dict) -> None:
+    click.echo(json.dumps(data, indent=2))
+
+
+@cli.command("list")
+@json_option
+def list_problems(as_json):
+    """List the bundled problems."""
+    problems = [load_problem(path) for path in bundled.bundled_problems().values()]
+    if as_json:
+        _print_json({"problems": [{"name": p.name, "joints": p.robot.dof, "title": p.title,
+                                   "robot": p.robot.name, "source": p.robot.source}
+                                  for p in problems]})
+        return
+    click.echo(report.table(("name", "joints", "title"),
+                            [(p.name, p.robot.dof, p.title) for p in problems]))
+
+
+@cli.command()
+@problem_argument
+@json_option
+def show(problem, as_json):
+    """Show a problem's robot, joints, workspace and envelopes."""
+    p = _load(problem)
+    if as_json:
+        _print_json(p.to_dict())
+        return
+    click.echo(report.problem(p))
+
+
+@cli.command()
+@problem_argument
+@tolerance_option
+@semantics_option
+@samples_option
+@json_option
+def analyze(problem, tolerances, semantics, samples, as_json):
+    """Direct analysis: the worst task-space error of given joint tolerances."""
+    p = _load(problem, samples)
+    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics, _progress())
+    if as_json:
+        _print_json(result.to_dict())
+        return
+    click.echo(report.analysis(result))
+
+
+@cli.command()
+@problem_argument
+@semantics_option_override
+@click.option("--certify", is_flag=True,
+              help="Also search the continuous joint box for configurations the samples "
+                   "missed, and re-solve until none overruns (1 + 1e-6).")
+@samples_option
+@json_option
+def solve(problem, semantics, certify, samples, as_json):
+    """Inverse analysis: the largest joint tolerances that keep every envelope."""
+    p = _load(problem, samples)
+    solution = p.solve(semantics, certify=certify, progress=_progress())
+    if as_json:
+        _print_json(solution.to_dict())
+        return
+    click.echo(report.solution(solution))
+
+
+@cli.command("validate")
+@problem_argument
+@tolerance_option
+@click.option("--uniform", "uniform_samples", type=click.IntRange(0, 10_000), default=0,
+              show_default=True,
+              help="Uniform joint errors inside the box per configuration, besides its vertices.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of --uniform.")
+@samples_option
+@json_option
+def validate_command(problem, tolerances, uniform_samples, seed, samples, as_json):
+    """Nonlinear check: the real errors of given tolerances through the exact kinematics."""
+    p = _load(problem, samples)
+    result = p.validate(parse_assignments(tolerances, "--tolerance"), uniform_samples, seed)
+    if as_json:
+        _print_json(result.to_dict())
+        return
+    click.echo(report.validation(result))
+
+
+@cli.command("reproduce")
+@click.argument("study", type=click.Choice(["benhabib1987"]))
+@click.option("--overrun-samples", type=click.IntRange(1, 10_000_000),
+              default=paper.OVERRUN_SAMPLES, show_default=True,
+              help="Fresh random configurations for the paper-overrun column.")
+@click.option("--figures", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Also write Figs. 9 and 10 (exact domains) as PNG and SVG into this folder.")
+@json_option
+def reproduce_command(study, overrun_samples, figures, as_json):
+    """The paper's Tables I and II: printed, recomputed in its reading, and exact."""
+    reproduction = paper.reproduce(overrun_samples)
+    if figures is not None:
+        from . import figures as paper_figures
+
+        written = paper_figures.write(figures, reproduction.table_two)
+        click.echo(f"wrote {', '.join(written)}", err=True)
+    if as_json:
+        _print_json(reproduction.to_dict())
+        return
+    click.echo(report.reproduction(reproduction))
+
+
+@cli.command()
+@problem_argument
+@click.option("--x", "x", required=True, metavar="GROUP", help="The group on the x axis.")
+@click.option("--y", "y", required=True, metavar="GROUP", help="The group on the y axis.")
+@click.option("--hold", "held", multiple=True, metavar="JOINT=VALUE",
+              help="Hold a joint outside both groups at this tolerance (default: "
+                   "[allocation].fixed, else 0).")
+@semantics_option_override
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also draw the domain into this .png or .svg file.")
+@json_option
+def domain(problem, x, y, held, semantics, out, as_json):
+    """The exact feasible domain of two joint groups: vertices and active pieces."""
+    p = _load(problem)
+    result = p.domain(x, y, parse_assignments(held, "--hold"), semantics)
+    if out is not None:
+        from . import figures
+
+        figures.draw_domain(result, out)
+    if as_json:
+        _print_json(result.to_dict())
+        return
+    click.echo(report.domain(result))
+    if out is not None:
+        click.echo(f"wrote {out}", err=True)
+
+
+def main():
+    try:
+        cli(prog_name="toldesign")
+    except BrokenPipeError:  # e.g. `toldesign list | head -1`: the reader has gone
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+        raise SystemExit(0) from None

@@ -1,0 +1,206 @@
+"""What an inverse analysis allocates: groups, objective, ratios or costs, fixed joints, limits.
+
+`build_allocation` resolves names against a robot (joint names -> indices, quantities -> SI,
+cost tables -> cost models) and refuses what cannot be honoured, naming the field; problem
+files and Python callers both go through it.
+"""
+
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+
+from ..errors import InputError
+from ..kinematics.robot import Robot
+from ..units import to_si
+from .costs import CostModel, cost_model
+from .groups import Bounds, Groups
+from .semantics import Semantics, Statistical, as_semantics
+from .tolerances import tolerance_vector
+
+__all__ = ["OBJECTIVES", "Allocation", "build_allocation"]
+
+OBJECTIVES = ("ray", "min-cost", "max-volume")
+Objective = Literal["ray", "min-cost", "max-volume"]
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """The [allocation] table resolved against the robot, per group where it says so."""
+
+    semantics: Semantics
+    statistical: Statistical  # the parameters "statistical" stands for, here
+    objective: Objective
+    groups: Groups
+    fixed: np.ndarray  # (N,) SI tolerances of the joints outside the groups
+    ratios: tuple[float, ...] | None
+    weights: np.ndarray  # ray direction or max-volume weights, per group
+    costs: tuple[CostModel, ...] | None  # per group, min-cost only
+    bounds: Bounds
+
+    def with_ratios(self, ratios) -> "Allocation":
+        """The same allocation swept along `ratios` k1/k2 (two groups, objective ray)."""
+        return replace(self, ratios=_ratios(ratios, self, "ratios"))
+
+    def to_dict(self, joint_names) -> dict:
+        """The resolved allocation, SI, joints and groups by name."""
+        names = list(joint_names)
+        group_names = list(self.groups.names)
+        return {
+            "semantics": self.semantics.to_dict(), "objective": self.objective,
+            "groups": {g: [names[j] for j in joints]
+                       for g, joints in zip(group_names, self.groups.members, strict=True)},
+            "fixed": {names[j]: float(self.fixed[j]) for j in np.flatnonzero(self.fixed)},
+            "ratios": None if self.ratios is None else list(self.ratios),
+            "weights": dict(zip(group_names, self.weights.tolist(), strict=True)),
+            "costs": None if self.costs is None else {
+                g: c.to_dict() for g, c in zip(group_names, self.costs, strict=True)},
+            "bounds": {g: {"min": float(lo), "max": None if np.isinf(hi) else float(hi)}
+                       for g, lo, hi in zip(group_names, self.bounds.lower, self.bounds.upper,
+                                            strict=True) if lo > 0 or np.isfinite(hi)},
+        }
+
+
+def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
+                     statistical: Statistical | None = None, objective: Objective = "ray",
+                     groups: Mapping[str, list[str]] | None = None, ratios=None,
+                     weights: Mapping[str, float] | None = None,
+                     fixed: Mapping[str, object] | None = None,
+                     costs: Mapping[str, object] | None = None,
+                     bounds: Mapping[str, object] | None = None,
+                     field: str = "allocation") -> Allocation:
+    """Resolve an allocation against `robot`; `InputError` naming `field`'s key otherwise.
+
+    `groups`: group name -> joint names (default: each joint its own group); `ratios`: k1/k2
+    for two groups (objective "ray"); `weights`: per group, the ray direction or the
+    max-volume weights (default 1); `fixed`: joint -> tolerance held outside the groups;
+    `costs`: group -> `CostModel` or {"model", "a", "b", "c"} (min-cost); `bounds`: group ->
+    {"min", "max"} process limits (min-cost, max-volume). Quantities are SI or strings with
+    units.
+    """
+    weights, fixed, costs, bounds = weights or {}, fixed or {}, costs or {}, bounds or {}
+    if objective not in OBJECTIVES:
+        raise InputError(f"{field}.objective", f"unknown objective {objective!r}; use one of "
+                                               f"{', '.join(OBJECTIVES)}")
+    statistical = statistical or Statistical()
+    group_set = _groups(robot, groups, field)
+    names = robot.joint_names
+    allocated = {j for joints in group_set.members for j in joints}
+    fixed_t = tolerance_vector(robot, fixed, field=f"{field}.fixed")
+    for name in fixed:
+        if names.index(name) in allocated:
+            raise InputError(f"{field}.fixed.{name}", "this joint is also in a group; "
+                                                      "fix it or allocate it, not both")
+    if objective == "ray" and bounds:
+        raise InputError(f"{field}.bounds", "process limits apply to objectives 'min-cost' "
+                                            "and 'max-volume'; a ray scales all groups at once")
+    if ratios is not None and (weights or objective != "ray"):
+        raise InputError(f"{field}.ratios", "ratios sweep rays: use them with "
+                                            "objective = 'ray' and without weights")
+    for table, key in ((weights, "weights"), (costs, "costs"), (bounds, "bounds")):
+        _known_groups(table, group_set, f"{field}.{key}")
+    weight = np.array([_weight(weights.get(g, 1.0), f"{field}.weights.{g}")
+                       for g in group_set.names])
+    models = None
+    if objective == "min-cost":
+        missing = [g for g in group_set.names if g not in costs]
+        if missing:
+            raise InputError(f"{field}.costs", f"objective 'min-cost' needs a cost model for "
+                                               f"every group; missing: {', '.join(missing)}")
+        models = tuple(_cost(costs[g], f"{field}.costs.{g}") for g in group_set.names)
+    elif costs:
+        raise InputError(f"{field}.costs", f"costs apply to objective 'min-cost', "
+                                           f"not {objective!r}")
+    setup = Allocation(as_semantics(semantics, statistical), statistical, objective, group_set,
+                       fixed_t, None, weight, models, _bounds(bounds, group_set, robot, field))
+    return setup if ratios is None else replace(setup, ratios=_ratios(ratios, setup,
+                                                                       f"{field}.ratios"))
+
+
+def _groups(robot: Robot, groups, field: str) -> Groups:
+    if groups is None:
+        return Groups.each_joint(robot)
+    names = robot.joint_names
+    seen: dict[str, str] = {}
+    members = []
+    for group, joints in groups.items():
+        where = f"{field}.groups.{group}"
+        if not joints:
+            raise InputError(where, "a group needs at least one joint")
+        for joint in joints:
+            if joint not in names:
+                raise InputError(where, f"the robot has no joint {joint!r}; its joints are "
+                                        f"{', '.join(names)}")
+            if joint in seen:
+                raise InputError(where, f"joint {joint!r} is already in group {seen[joint]!r}")
+            seen[joint] = group
+        if len({robot.joints[names.index(j)].type for j in joints}) > 1:
+            raise InputError(where, "mixes prismatic and revolute joints; a group's "
+                                    "tolerance has one unit")
+        members.append(tuple(names.index(j) for j in joints))
+    if not members:
+        raise InputError(f"{field}.groups", "give at least one group")
+    return Groups(tuple(groups), tuple(members))
+
+
+def _ratios(ratios, setup: Allocation, field: str) -> tuple[float, ...]:
+    if setup.objective != "ray":
+        raise InputError(field, f"ratios sweep rays, not objective {setup.objective!r}")
+    if len(setup.groups.names) != 2:
+        raise InputError(field, f"ratios k1/k2 need exactly two groups, "
+                                f"there are {len(setup.groups.names)}")
+    values = tuple(float(r) for r in ratios)
+    if not values:
+        raise InputError(field, "give at least one ratio")
+    for r in values:
+        if not 1e-12 < r < 1e12:
+            raise InputError(field, f"a ratio must be between 1e-12 and 1e12, got {r:g}")
+    return values
+
+
+def _weight(value, field: str) -> float:
+    if not isinstance(value, int | float) or not 1e-12 < value < 1e12:
+        raise InputError(field, f"a weight must be between 1e-12 and 1e12, got {value!r}")
+    return float(value)
+
+
+def _cost(spec, field: str) -> CostModel:
+    if isinstance(spec, CostModel):
+        return cost_model(spec.name, spec.a, spec.b, spec.c, field)
+    if not isinstance(spec, Mapping) or "model" not in spec:
+        raise InputError(field, "give a cost model, e.g. {model = 'reciprocal', b = 0.01}")
+    return cost_model(spec["model"], float(spec.get("a", 0.0)), float(spec.get("b", 0.0)),
+                      float(spec.get("c", 0.0)), field)
+
+
+def _known_groups(table: Mapping, groups: Groups, field: str) -> None:
+    for name in table:
+        if name not in groups.names:
+            raise InputError(f"{field}.{name}", f"no group {name!r}; the groups are "
+                                                f"{', '.join(groups.names)}")
+
+
+def _bounds(table: Mapping, groups: Groups, robot: Robot, field: str) -> Bounds:
+    bounds = Bounds.none(len(groups.names))
+    lower, upper = bounds.lower, bounds.upper
+    for g, (name, joints) in enumerate(zip(groups.names, groups.members, strict=True)):
+        if name not in table:
+            continue
+        kind = robot.joints[joints[0]].quantity
+        limits = table[name]
+        for key, target in (("min", lower), ("max", upper)):
+            value = limits.get(key) if isinstance(limits, Mapping) else None
+            if value is None:
+                continue
+            where = f"{field}.bounds.{name}.{key}"
+            try:
+                target[g] = to_si(value, kind)
+            except InputError as exc:
+                raise InputError(where, exc.message) from None
+            if target[g] <= 0:
+                raise InputError(where, "must be positive")
+        if lower[g] > upper[g]:
+            raise InputError(f"{field}.bounds.{name}", f"min {lower[g]:g} is above "
+                                                       f"max {upper[g]:g}")
+    return bounds

@@ -1,0 +1,161 @@
+"""Task-space tolerance envelopes (paper section II) as limits on linearised tool errors.
+
+Every envelope takes some rows of the 6 x N Jacobian, in its frame, divided by its allowed
+values, so that the requirement reads `g(A, t) <= 1` with `A` those scaled rows and `t` the
+joint tolerances (|dq_j| <= t_j). `g` is the envelope's *utilisation*; how it is computed is
+the semantics (`model.semantics`).
+
+The constructors take SI values or strings with units: ``prism("1 mm")`` is a 1 mm
+pseudocube, ``cone("z", "0.5 deg")`` a pseudocone about the tool's z axis.
+"""
+
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+
+from ..errors import InputError
+from ..units import to_si
+from .semantics import Semantics, as_semantics
+
+__all__ = ["AXIS_INDEX", "PERPENDICULAR", "ROW_NAMES", "Envelope", "cone", "prism", "pyramid",
+           "sphere", "triangle"]
+
+ROW_NAMES = ("dx", "dy", "dz", "rx", "ry", "rz")
+PERPENDICULAR = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}  # tool axes spanning the tilt of an axis
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Rows `rows` of the Jacobian in `frame`, each limited by `limits` (SI: m or rad).
+
+    `euclidean`: the rows form one vector whose norm is limited by `limits[0]`; otherwise
+    each row's absolute value is limited by its own entry of `limits`.
+    """
+
+    kind: str
+    frame: Literal["base", "tool"]
+    rows: tuple[int, ...]
+    limits: tuple[float, ...]
+    euclidean: bool
+    label: str = ""
+
+    def scaled_rows(self, J: np.ndarray) -> np.ndarray:
+        """(M, r, N) rows of the Jacobians J (M, 6, N) divided by their allowed values."""
+        first, last = self.rows[0], self.rows[-1]
+        contiguous = list(self.rows) == list(range(first, last + 1))
+        A = J[:, first:last + 1, :] if contiguous else J[:, list(self.rows), :]
+        return A / np.asarray(self.limits)[None, :, None]
+
+    @property
+    def row_names(self) -> list[str]:
+        return [ROW_NAMES[r] for r in self.rows]
+
+    def utilisation(self, A: np.ndarray, t: np.ndarray, semantics: Semantics | str = "worst-case"):
+        """Per configuration: utilisation (M,) and the index of the limiting row (M,).
+
+        For a Euclidean envelope the limiting row is -1: the whole vector is limited.
+        """
+        values, rows = self.utilisations(A, np.asarray(t, dtype=float)[None], semantics)
+        return values[:, 0], rows[:, 0]
+
+    def utilisations(self, A: np.ndarray, T: np.ndarray, semantics: Semantics | str = "worst-case",
+                     rows: bool = True):
+        """Utilisation of each tolerance vector T[d] (D, N) at each configuration: (M, D),
+        and (unless `rows` is False) the limiting row (M, D), -1 for a Euclidean envelope."""
+        return as_semantics(semantics).utilisations(self, A, T, rows)
+
+    def pieces(self, A: np.ndarray, semantics: Semantics | str) -> np.ndarray:
+        """The envelope as maps whose |.| or ||.|| must stay <= 1: (M, P, r', N)."""
+        return as_semantics(semantics).pieces(self, A)
+
+    def to_dict(self) -> dict:
+        """The envelope in SI: its type, frame, rows limited and their limits, and label."""
+        return {"type": self.kind, "frame": self.frame, "rows": self.row_names,
+                "limits": list(self.limits), "euclidean": self.euclidean, "label": self.label}
+
+    def named(self, name: str) -> "Envelope":
+        """The same envelope, its label led by `name`."""
+        return replace(self, label=f"{name}: {self.label}") if name else self
+
+
+def prism(half_widths, frame: str = "tool") -> Envelope:
+    """Pseudoprism / pseudocube (eqs. 4-5): |e_x| <= c_x, |e_y| <= c_y, |e_z| <= c_z.
+
+    `half_widths`: three lengths, or one for a cube; `frame`: "tool" or "base".
+
+    >>> prism("1 mm").limits
+    (0.001, 0.001, 0.001)
+    """
+    widths = _positive(half_widths, "length", "half_widths", count=3)
+    return Envelope("prism", _frame(frame), (0, 1, 2), widths, False,
+                    f"prism {_lengths(widths)} half-widths ({frame} frame)")
+
+
+def sphere(radius, frame: str = "tool") -> Envelope:
+    """Pseudosphere (eq. 3): ||e|| <= R."""
+    (radius,) = _positive(radius, "length", "radius", count=1)
+    return Envelope("sphere", _frame(frame), (0, 1, 2), (radius,), True,
+                    f"sphere R = {_lengths([radius])}")
+
+
+def cone(axis: str, angle) -> Envelope:
+    """Pseudocone about a tool axis (eq. 10): the tilt of that axis, ||(r_a, r_b)|| <= angle."""
+    (angle,) = _positive(angle, "angle", "angle", count=1)
+    rows = tuple(3 + i for i in PERPENDICULAR[_axis(axis)])
+    return Envelope("cone", "tool", rows, (angle,), True,
+                    f"cone about {axis}_t, alpha = {_angles([angle])}")
+
+
+def pyramid(axis: str, angles) -> Envelope:
+    """Pseudopyramid about a tool axis (eq. 15): |r_a| <= a1, |r_b| <= a2."""
+    angles = _positive(angles, "angle", "angles", count=2)
+    rows = tuple(3 + i for i in PERPENDICULAR[_axis(axis)])
+    return Envelope("pyramid", "tool", rows, angles, False,
+                    f"pyramid about {axis}_t, {_angles(angles)}")
+
+
+def triangle(axis: str, angle) -> Envelope:
+    """Pseudotriangle about a tool axis (eq. 11): rotation about it, |r_axis| <= beta."""
+    (angle,) = _positive(angle, "angle", "angle", count=1)
+    return Envelope("triangle", "tool", (3 + AXIS_INDEX[_axis(axis)],), (angle,), False,
+                    f"triangle about {axis}_t, beta = {_angles([angle])}")
+
+
+def _positive(values, kind, field: str, count: int) -> tuple[float, ...]:
+    """`count` positive quantities in SI from one value (repeated) or `count` values."""
+    many = isinstance(values, list | tuple | np.ndarray)
+    values = list(values) if many else [values] * count
+    if len(values) != count:
+        raise InputError(field, f"give {count} values, got {len(values)}")
+    out = []
+    for k, value in enumerate(values):
+        where = f"{field}[{k}]" if count > 1 else field
+        try:
+            out.append(to_si(value, kind))
+        except InputError as exc:
+            raise InputError(where, exc.message) from None
+        if not out[-1] > 0:
+            raise InputError(where, "must be positive")
+    return tuple(out)
+
+
+def _frame(frame: str) -> Literal["tool", "base"]:
+    if frame not in ("tool", "base"):
+        raise InputError("frame", f"must be 'tool' or 'base', got {frame!r}")
+    return frame
+
+
+def _axis(axis: str) -> str:
+    if axis not in AXIS_INDEX:
+        raise InputError("axis", f"must be 'x', 'y' or 'z', got {axis!r}")
+    return axis
+
+
+def _lengths(values) -> str:
+    return " x ".join(f"{v * 1e3:.6g}" for v in values) + " mm"
+
+
+def _angles(values) -> str:
+    return ", ".join(f"{v * 1e3:.6g}" for v in values) + " mrad"

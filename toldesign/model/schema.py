@@ -1,0 +1,206 @@
+"""The problem-file schema: TOML tables -> pydantic models (validation, units in SI).
+
+Pydantic lives here, at the edge; `loader` turns a validated file into a `Problem`.
+"""
+
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from ..kinematics import workspace
+from ..units import to_si
+from . import envelopes as env
+from .semantics import SEMANTICS, Statistical
+
+__all__ = ["ENVELOPE_TYPES", "AllocationSpec", "ConeSpec", "EnvelopeSpec", "JointSpec",
+           "PrismSpec", "ProblemFile", "PyramidSpec", "RobotSpec", "SphereSpec", "TriangleSpec",
+           "WorkspaceSpec"]
+
+
+def _si(kind):
+    def convert(value):
+        return to_si(value, kind)
+    return convert
+
+
+Length = Annotated[float, BeforeValidator(_si("length"))]
+Angle = Annotated[float, BeforeValidator(_si("angle"))]
+PositiveLength = Annotated[Length, Field(gt=0)]
+PositiveAngle = Annotated[Angle, Field(gt=0)]
+Axis = Literal["x", "y", "z"]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class PoseSpec(Strict):
+    xyz: tuple[Length, Length, Length] = (0.0, 0.0, 0.0)
+    rpy: tuple[Angle, Angle, Angle] = (0.0, 0.0, 0.0)
+
+
+class JointSpec(Strict):
+    name: str = Field(pattern=r"^[A-Za-z_]\w*$")
+    type: Literal["revolute", "prismatic"]
+    limits: tuple[Any, Any]
+    a: Length | None = None
+    alpha: Angle | None = None
+    d: Length | None = None
+    theta: Angle | None = None
+
+    @field_validator("limits")
+    @classmethod
+    def _limits_in_si(cls, value, info: ValidationInfo):
+        kind = "length" if info.data.get("type") == "prismatic" else "angle"
+        lower, upper = (to_si(v, kind) for v in value)
+        if not lower < upper:
+            raise ValueError(f"lower limit {lower:g} must be below upper limit {upper:g}")
+        return (lower, upper)
+
+    @property
+    def dh_given(self) -> bool:
+        return any(v is not None for v in (self.a, self.alpha, self.d, self.theta))
+
+
+class RobotSpec(Strict):
+    name: str
+    source: str = ""
+    convention: Literal["standard", "modified"] | None = None
+    ets: str | None = None
+    base: PoseSpec = PoseSpec()
+    tool: PoseSpec = PoseSpec()
+    joints: list[JointSpec] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _one_kinematic_description(self):
+        if (self.convention is None) == (self.ets is None):
+            raise ValueError("give exactly one of `convention` (a DH table) or `ets`")
+        names = [j.name for j in self.joints]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"joint names must be unique, repeated: {', '.join(duplicates)}")
+        if self.ets is not None:
+            for j in self.joints:
+                if j.dh_given:
+                    raise ValueError(f"joint {j.name!r} has DH parameters but the robot is "
+                                     "given by `ets`; drop a, alpha, d, theta")
+        return self
+
+
+class WorkspaceSpec(Strict):
+    samples: int | None = Field(default=None, ge=1, le=workspace.MAX_SAMPLES)
+    method: workspace.Method = "random"
+    seed: int = Field(default=0, ge=0)
+    configurations: list[list[Any]] | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if self.samples is not None and self.configurations is not None:
+            raise ValueError("give either `samples` or `configurations`, not both")
+        return self
+
+
+class PrismSpec(Strict):
+    type: Literal["prism"]
+    name: str = ""
+    frame: Literal["tool", "base"] = "tool"
+    half_widths: tuple[PositiveLength, PositiveLength, PositiveLength]
+
+    def build(self) -> env.Envelope:
+        return env.prism(self.half_widths, self.frame).named(self.name)
+
+
+class SphereSpec(Strict):
+    type: Literal["sphere"]
+    name: str = ""
+    frame: Literal["tool", "base"] = "tool"
+    radius: PositiveLength
+
+    def build(self) -> env.Envelope:
+        return env.sphere(self.radius, self.frame).named(self.name)
+
+
+class ConeSpec(Strict):
+    type: Literal["cone"]
+    name: str = ""
+    axis: Axis = "z"
+    angle: PositiveAngle
+
+    def build(self) -> env.Envelope:
+        return env.cone(self.axis, self.angle).named(self.name)
+
+
+class PyramidSpec(Strict):
+    type: Literal["pyramid"]
+    name: str = ""
+    axis: Axis = "z"
+    angles: tuple[PositiveAngle, PositiveAngle]
+
+    def build(self) -> env.Envelope:
+        return env.pyramid(self.axis, self.angles).named(self.name)
+
+
+class TriangleSpec(Strict):
+    type: Literal["triangle"]
+    name: str = ""
+    axis: Axis = "y"
+    angle: PositiveAngle
+
+    def build(self) -> env.Envelope:
+        return env.triangle(self.axis, self.angle).named(self.name)
+
+
+EnvelopeSpec = Annotated[PrismSpec | SphereSpec | ConeSpec | PyramidSpec | TriangleSpec,
+                         Field(discriminator="type")]
+ENVELOPE_TYPES = ("prism", "sphere", "cone", "pyramid", "triangle")
+
+
+class CostSpec(Strict):
+    model: str
+    a: float = 0.0
+    b: float = 0.0
+    c: float = 0.0
+
+
+class BoundSpec(Strict):
+    min: Any = None
+    max: Any = None
+
+
+class StatisticalSpec(Strict):
+    distribution: Literal["normal", "uniform"] = "normal"
+    z_t: float = Field(default=3.0, gt=0)
+    z_e: float = Field(default=3.0, gt=0)
+
+    def build(self) -> Statistical:
+        return Statistical(self.distribution, self.z_t, self.z_e)
+
+
+class AllocationSpec(Strict):
+    semantics: Literal[SEMANTICS] = "worst-case"
+    statistical: StatisticalSpec = StatisticalSpec()
+    objective: Literal["ray", "min-cost", "max-volume"] = "ray"
+    groups: dict[str, list[str]] | None = None
+    ratios: list[Annotated[float, Field(gt=1e-12, lt=1e12)]] | None = Field(default=None,
+                                                                           min_length=1)
+    weights: dict[str, Annotated[float, Field(gt=1e-12, lt=1e12)]] = {}
+    fixed: dict[str, Any] = {}
+    costs: dict[str, CostSpec] = {}
+    bounds: dict[str, BoundSpec] = {}
+
+
+class ProblemFile(Strict):
+    title: str = ""
+    source: str = ""
+    robot: RobotSpec
+    workspace: WorkspaceSpec = WorkspaceSpec()
+    envelopes: list[EnvelopeSpec] = Field(min_length=1)
+    allocation: AllocationSpec = AllocationSpec()

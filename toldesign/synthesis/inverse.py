@@ -1,0 +1,208 @@
+"""Runs a problem's [allocation] (rays per ratio, or an optimum), and its 2-D domains."""
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..analysis.statistics import YieldReport, yield_report
+from ..analysis.streaming import Progress
+from ..errors import InputError
+from ..kinematics import workspace
+from ..model.groups import Groups
+from ..model.semantics import Semantics, Statistical
+from ..model.tolerances import tolerance_vector
+from .allocator import Allocator, RayResult
+from .certify import Certified
+from .certify import certify as certify_box
+from .domain import Domain, feasible_domain
+from .objectives import OptimalResult, max_volume, min_cost
+from .scale import ScaleReport, solve_streaming
+
+if TYPE_CHECKING:
+    from ..model.problem import Problem
+
+__all__ = ["DomainResult", "Solution", "allocator", "domain_allocator", "problem_domain",
+           "solve_optimal", "solve_problem", "solve_rays"]
+
+
+def allocator(problem: "Problem", semantics: Semantics | str | None = None,
+              configurations: np.ndarray | None = None) -> Allocator:
+    """The problem's envelopes over its configurations (or `configurations`), ready to solve."""
+    setup = problem.allocation
+    Q = problem.configurations if configurations is None else configurations
+    return Allocator(problem.robot, Q, problem.envelopes, setup.groups,
+                     problem.semantics(semantics), setup.fixed)
+
+
+@dataclass(frozen=True)
+class Solution:
+    """A problem's allocation: one result per ratio (ray) or one optimum, and how it was had."""
+
+    problem: "Problem"
+    semantics: Semantics
+    results: list[RayResult | OptimalResult]
+    certified: list[Certified] | None = None  # with certify: sampled beside certified
+    scale: list[ScaleReport] | None = None  # streamed workspaces: screening and verification
+    yields: list[YieldReport] | None = None  # statistical semantics: per result
+
+    def to_dict(self) -> dict:
+        """The solution in SI: one entry per result; a single optimum also at the top level."""
+        p = self.problem
+        names, envelopes = p.robot.joint_names, p.envelopes
+        results = []
+        for k, r in enumerate(self.results):
+            entry = (r.to_dict(names, p.allocation.groups.names, envelopes)
+                     if isinstance(r, RayResult) else r.to_dict(names, envelopes))
+            if self.certified:
+                entry["certification"] = self.certified[k].to_dict(names)
+            if self.yields:
+                entry["yield"] = self.yields[k].to_dict()
+            results.append(entry)
+        out = {"problem": p.name, "objective": p.allocation.objective,
+               "semantics": str(self.semantics), "configurations": p.size,
+               "results": results}
+        if self.scale:
+            out["scale"] = [s.to_dict() for s in self.scale]
+        if p.allocation.objective != "ray":  # the single optimum, also at the top level
+            out.update({k: v for k, v in results[0].items() if k != "objective"})
+        return out
+
+
+def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
+                  certify: bool = False, progress: Progress | None = None) -> Solution:
+    """Solve the problem's [allocation] over its workspace: held in memory, or streamed when
+    it is larger than workspace.IN_MEMORY; with `certify`, over the continuous joint box;
+    under statistical semantics, with each result's yield.
+
+    Along a ray t = t0 + P k s the answer is the largest s with every envelope piece
+    ||U s + W|| <= 1 (a closed form, which the convex program must match); min-cost
+    minimises sum_j C_j(t_j) and max-volume maximises sum_j w_j log t_j, both subject to
+    every envelope at every configuration.
+
+    >>> from toldesign import load_problem
+    >>> solution = solve_problem(load_problem("benhabib1987-cone-0.1deg"))
+    >>> round(solution.results[0].group_tolerances[0] * 1e3, 4)  # mrad; Table II: 1.234
+    1.2339
+    """
+    semantics = problem.semantics(semantics)
+    solution = _solve(problem, semantics, certify, progress)
+    if not isinstance(semantics, Statistical):
+        return solution
+    # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield
+    Q = (problem.with_samples(workspace.IN_MEMORY).configurations if problem.streamed
+         else problem.configurations)
+    yields = [yield_report(problem.robot, Q, problem.envelopes, r.tolerances, semantics)
+              for r in solution.results]
+    return replace(solution, yields=yields)
+
+
+def _solve(problem: "Problem", semantics: Semantics, certify: bool,
+           progress: Progress | None) -> Solution:
+    setup = problem.allocation
+    solvers = _solvers(problem)
+    if certify:
+        if problem.streamed:
+            raise InputError("certify", f"certify a workspace of at most "
+                                        f"{workspace.IN_MEMORY:,} samples: the continuous "
+                                        "search makes more samples unnecessary")
+        runs = [certify_box(problem.robot, problem.configurations, problem.envelopes,
+                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)))
+                for f in solvers]
+        return Solution(problem, semantics, [c.certified for c in runs], certified=runs)
+    if problem.streamed:
+        runs = solve_streaming(problem.robot, problem.sampler, problem.envelopes,
+                               setup.groups, semantics, setup.fixed, solvers, progress)
+        return Solution(problem, semantics, [r for r, _ in runs], scale=[s for _, s in runs])
+    solver = allocator(problem, semantics)
+    return Solution(problem, semantics, [f(solver) for f in solvers])
+
+
+def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> list[RayResult]:
+    """The allocation along every ratio k1/k2 of the problem, or along its weights (k = 1)."""
+    if problem.allocation.objective != "ray":
+        raise InputError("objective", f"{problem.allocation.objective!r} is not a ray: "
+                                      "use solve_optimal")
+    return solve_problem(problem, semantics).results
+
+
+def solve_optimal(problem: "Problem", semantics: Semantics | str | None = None) -> OptimalResult:
+    """The problem's min-cost or max-volume allocation."""
+    if problem.allocation.objective == "ray":
+        raise InputError("objective", "'ray' is solved by solve_rays")
+    return solve_problem(problem, semantics).results[0]
+
+
+def _solvers(problem: "Problem") -> list[Callable[[Allocator], RayResult | OptimalResult]]:
+    """One solve per result: each ratio's ray, the weighted ray, or the optimum."""
+    setup = problem.allocation
+    if setup.objective == "min-cost":
+        return [lambda a: min_cost(a, list(setup.costs), setup.bounds)]
+    if setup.objective == "max-volume":
+        return [lambda a: max_volume(a, setup.weights, setup.bounds)]
+    if setup.ratios is None:
+        return [lambda a: a.ray(setup.weights)]
+    return [lambda a, r=r: a.ray(np.array([r, 1.0]), ratio=r) for r in setup.ratios]
+
+
+def domain_allocator(problem: "Problem", x: str, y: str, held: np.ndarray | None = None,
+                     semantics: Semantics | str | None = None) -> Allocator:
+    """An allocator over groups `x` and `y`; every other joint at `held` (default: fixed, 0)."""
+    setup = problem.allocation
+    index = {}
+    for axis, name in (("x", x), ("y", y)):
+        if name not in setup.groups.names:
+            raise InputError(axis, f"no group {name!r}; the groups are "
+                                   f"{', '.join(setup.groups.names)}")
+        index[axis] = setup.groups.names.index(name)
+    if x == y:
+        raise InputError("y", "choose two different groups")
+    members = (setup.groups.members[index["x"]], setup.groups.members[index["y"]])
+    t0 = setup.fixed.copy() if held is None else np.asarray(held, dtype=float).copy()
+    for name, joints in zip((x, y), members, strict=True):
+        for j in joints:
+            if t0[j]:
+                raise InputError(f"held {problem.robot.joint_names[j]}",
+                                 f"this joint is in group {name!r}, on an axis of the domain")
+    return Allocator(problem.robot, problem.configurations, problem.envelopes,
+                     Groups((x, y), members), problem.semantics(semantics), t0)
+
+
+@dataclass(frozen=True)
+class DomainResult:
+    """The exact feasible domain of two groups of a problem, and what it was computed with."""
+
+    problem: "Problem"
+    allocator: Allocator
+    domain: Domain
+
+    @property
+    def x(self) -> str:
+        return self.domain.groups[0]
+
+    @property
+    def y(self) -> str:
+        return self.domain.groups[1]
+
+    def to_dict(self) -> dict:
+        p, d = self.problem, self.domain
+        return {"problem": p.name, "x": self.x, "y": self.y,
+                "semantics": str(self.allocator.semantics),
+                "held": dict(zip(p.robot.joint_names, self.allocator.t0.tolist(), strict=True)),
+                "vertices": d.vertices.tolist(),
+                "outer": None if d.outer is None else d.outer.tolist(), "gap": d.gap,
+                "pieces": [c.to_dict(p.envelopes) for c in d.pieces]}
+
+
+def problem_domain(problem: "Problem", x: str, y: str, held=None,
+                   semantics: Semantics | str | None = None) -> DomainResult:
+    """The exact domain of groups `x` and `y`; joints outside them at the allocation's fixed
+    tolerances, except those `held` ({joint: quantity}) names."""
+    t0 = problem.allocation.fixed.copy()
+    if held:
+        named = [problem.robot.joint_names.index(n) for n in held
+                 if n in problem.robot.joint_names]
+        t0[named] = tolerance_vector(problem.robot, held, field="held")[named]
+    solver = domain_allocator(problem, x, y, t0, semantics)
+    return DomainResult(problem, solver, feasible_domain(solver))
