@@ -101,7 +101,12 @@ class Problem:
         return self._with(workspace=self.workspace.with_samples(count))
 
     def with_allocation(self, allocation: Allocation) -> "Problem":
+        """The same problem with another allocation."""
         return self._with(allocation=allocation)
+
+    def with_workspace(self, workspace: Workspace) -> "Problem":
+        """The same problem over another workspace."""
+        return self._with(workspace=workspace)
 
     def _with(self, **changes) -> "Problem":
         fields = {"robot": self.robot, "workspace": self.workspace,
