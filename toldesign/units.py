@@ -34,8 +34,8 @@ def to_si(value: object, kind: Kind) -> float:
     Raises `InputError` (a `ValueError`) with no field and a readable reason otherwise: the
     caller knows which field it was and says so.
 
-    >>> to_si("20 arcsec", "angle")
-    9.69627362123e-05
+    >>> to_si("20 arcsec", "angle") * 3600 * 180 / math.pi  # back to degrees x 3600
+    20.0
     """
     if isinstance(value, bool):
         raise InputError("", f"expected {article(kind)}, got {value!r}")

@@ -8,7 +8,6 @@ from ..analysis.streaming import verify
 from ..errors import InputError
 from ..kinematics import workspace
 from ..model.problem import Problem
-from ..synthesis.inverse import solve_rays
 
 __all__ = ["OVERRUN_SAMPLES", "TABLE_I", "TABLE_II", "Reproduction", "TableOneRow",
            "TableTwoRow", "reproduce", "table_one", "table_two"]
@@ -44,8 +43,8 @@ def table_one(problem: Problem, overrun_samples: int = OVERRUN_SAMPLES) -> list[
     ratios = [k for k, _, _ in TABLE_I]
     if problem.allocation.ratios != tuple(ratios):
         raise InputError("problem", f"{problem.name} does not sweep Table I's ratios {ratios}")
-    paper = solve_rays(problem, "paper")
-    exact = solve_rays(problem, "worst-case")
+    paper = problem.solve("paper").results
+    exact = problem.solve("worst-case").results
     fresh = workspace.Sampler(problem.robot.limits, overrun_samples, "random", OVERRUN_SEED)
     P = problem.allocation.groups.matrix(problem.robot.dof)
     rows = []
@@ -66,7 +65,7 @@ def table_two(cones: list[Problem]) -> list[TableTwoRow]:
                 problem.envelopes[0].limits[0], alpha_e, rtol=1e-12):
             raise InputError("problem", f"{problem.name} is not Table II's cone "
                                         f"alpha_e = {alpha_e}")
-        (ours,), (worst,) = solve_rays(problem, "paper"), solve_rays(problem, "worst-case")
+        (ours,), (worst,) = problem.solve("paper").results, problem.solve("worst-case").results
         rows.append(TableTwoRow(alpha_e, dq_r, float(ours.group_tolerances[0]),
                                 float(worst.group_tolerances[0])))
     return rows

@@ -137,8 +137,8 @@ def cost_model(model: str, a: float = 0.0, b: float = 0.0, c: float = 0.0,
     """A validated model by name; coefficients that make it non-convex or increasing are
     refused with the reason, naming `field`.
 
-    >>> cost_model("reciprocal", a=2.0, b=0.004).value(0.001)
-    array(6.)
+    >>> float(cost_model("reciprocal", a=2.0, b=0.004).value(0.001))  # 2 + 0.004 / 0.001
+    6.0
     """
     if model not in _MODELS:
         raise InputError(f"{field}.model", f"unknown model {model!r}; use one of "

@@ -34,8 +34,9 @@ class Problem:
     ...                      [revolute("q1", "-180 deg", "180 deg"),
     ...                       revolute("q2", "-150 deg", "150 deg")])
     >>> problem = Problem(arm, Workspace.grid(400), [sphere("1 mm")])
-    >>> problem.analyze({"q1": "1 mrad", "q2": "1 mrad"}).envelopes[0].utilisation > 1
-    True
+    >>> analysis = problem.analyze({"q1": "1 mrad", "q2": "1 mrad"})
+    >>> round(analysis.envelopes[0].utilisation, 5)  # sqrt(0.52 + 0.48 cos q2), q2 = 7.89 deg
+    0.99772
     """
 
     def __init__(self, robot: Robot, workspace: Workspace, envelopes: list[Envelope],

@@ -83,7 +83,7 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
 
     >>> from toldesign import load_problem
     >>> solution = solve_problem(load_problem("benhabib1987-cone-0.1deg"))
-    >>> round(solution.results[0].group_tolerances[0] * 1e3, 4)  # mrad; Table II: 1.234
+    >>> round(float(solution.results[0].group_tolerances[0]) * 1e3, 4)  # mrad; Table II: 1.234
     1.2339
     """
     semantics = problem.semantics(semantics)

@@ -1,0 +1,130 @@
+"""The package's layers: imports run only downward, and heavy libraries stay where they are used.
+
+Layers, lowest first: the root (units, errors), kinematics, model, analysis, synthesis, app.
+A module may import its own layer and those below. The package facade (toldesign/__init__.py)
+and the `Problem` methods (model/problem.py, imports inside functions) are the one exemption:
+they import what they call when they are called. cvxpy lives in synthesis alone, matplotlib
+in app alone, pydantic in the model's schema (the edge where files come in).
+"""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / "toldesign"
+LAYERS = ("root", "kinematics", "model", "analysis", "synthesis", "app")
+ONLY_IN = {"cvxpy": ("synthesis",), "matplotlib": ("app",),
+           "pydantic": ("model/schema.py", "model/loader.py", "model/responses.py", "app")}
+
+
+def layer(module: str) -> str:
+    """"kinematics" for toldesign.kinematics.robot, "root" for toldesign.units."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 2 or parts[1:] and parts[1] in LAYERS else "root"
+
+
+def imports(path: Path):
+    """(imported module, line, inside a function) for every import in the file."""
+    tree = ast.parse(path.read_text())
+    relative = path.relative_to(PACKAGE.parent).with_suffix("")
+    package = list(relative.parts[:-1]) if path.name != "__init__.py" else list(relative.parts)
+    functions = {id(n) for f in ast.walk(tree)
+                 if isinstance(f, ast.FunctionDef | ast.AsyncFunctionDef) for n in ast.walk(f)}
+    for node in ast.walk(tree):
+        inside = id(node) in functions
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name, node.lineno, inside
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+                names = [f"{target}.{a.name}" for a in node.names] if not node.module else [target]
+            else:
+                names = [node.module]
+            for name in names:
+                yield name, node.lineno, inside
+
+
+MODULES = sorted(p for p in PACKAGE.rglob("*.py"))
+
+
+def test_the_layers_are_the_folders():
+    folders = {p.name for p in PACKAGE.iterdir() if p.is_dir() and p.name != "__pycache__"}
+    assert folders == set(LAYERS[1:])
+    root = {p.name for p in PACKAGE.glob("*.py")}
+    assert root == {"__init__.py", "__main__.py", "units.py", "errors.py"}
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_imports_run_downward(path):
+    here = "root" if path.parent == PACKAGE else path.parent.name
+    exempt_lazy = path.relative_to(PACKAGE).as_posix() == "model/problem.py"
+    if path.relative_to(PACKAGE).as_posix() in ("__init__.py", "__main__.py"):
+        return  # the facade and the entry point
+    for name, line, inside in imports(path):
+        if not name.startswith("toldesign"):
+            continue
+        there = layer(name)
+        if exempt_lazy and inside:
+            continue
+        assert LAYERS.index(there) <= LAYERS.index(here), (
+            f"{path.relative_to(PACKAGE)}:{line} imports {name} ({there}) from layer {here}")
+
+
+@pytest.mark.parametrize("library", ONLY_IN)
+def test_heavy_libraries_stay_in_their_layer(library):
+    allowed = ONLY_IN[library]
+    for path in MODULES:
+        where = path.relative_to(PACKAGE).as_posix()
+        for name, line, _ in imports(path):
+            if name.split(".")[0] == library:
+                assert any(where == a or where.startswith(a + "/") for a in allowed), (
+                    f"{where}:{line} imports {library}, allowed only in {', '.join(allowed)}")
+
+
+def test_the_checker_sees_an_upward_import(tmp_path):
+    """The AST walk resolves relative imports: an upward one is caught (the test can fail)."""
+    fake = PACKAGE / "model" / "envelopes.py"
+    found = {n for n, _, _ in imports(fake)}
+    assert "toldesign.units" in found and "toldesign.model.semantics" in found
+    assert layer("toldesign.synthesis.allocator") == "synthesis"
+    assert LAYERS.index(layer("toldesign.synthesis.allocator")) > LAYERS.index("model")
+
+
+LOADS_WITHOUT_CVXPY = """
+import sys
+from click.testing import CliRunner
+import toldesign
+toldesign.load_problem("benhabib1987")
+assert "cvxpy" not in sys.modules, "load_problem imported cvxpy"
+from toldesign.app.cli import cli
+for args in (["list"], ["show", "benhabib1987"], ["show", "puma560-cost", "--json"],
+             ["analyze", "benhabib1987", "-t", "q1=1mm", "--semantics", "statistical"],
+             ["analyze", "benhabib1987", "-t", "q1=1mm", "--samples", "250000"],
+             ["validate", "planar2r", "-t", "q1=1mrad"]):
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, (args, result.output)
+    assert "cvxpy" not in sys.modules, f"{args} imported cvxpy"
+    assert "matplotlib" not in sys.modules, f"{args} imported matplotlib"
+print("ok")
+"""
+
+
+def test_loading_showing_and_analysing_do_not_import_cvxpy():
+    run = subprocess.run([sys.executable, "-c", LOADS_WITHOUT_CVXPY], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "ok"
+
+
+def test_solving_does_import_cvxpy():
+    """The check above is not vacuous: the programs' layer does bring cvxpy in."""
+    run = subprocess.run([sys.executable, "-c", "import sys, toldesign\n"
+                          "toldesign.load_problem('planar2r').solve()\n"
+                          "print('cvxpy' in sys.modules)"],
+                         capture_output=True, text=True, timeout=300)
+    assert run.stdout.strip() == "True", run.stderr
