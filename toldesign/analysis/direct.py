@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..errors import InputError
 from ..kinematics.robot import Robot
 from ..model.envelopes import ROW_NAMES, Envelope
 from ..model.semantics import Semantics
@@ -92,18 +93,50 @@ def direct_analysis(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], t,
                     semantics: Semantics | str = "worst-case") -> list[EnvelopeResult]:
     """Worst utilisation of every envelope over the configurations Q (M, N) for tolerances t.
 
-    For envelope rows A (scaled by their limits) the utilisation at one configuration is,
-    in the exact worst case, ``max_i sum_j |A_ij| t_j`` per component and
+    For envelope rows A (the Jacobian's, divided by their limits) the utilisation at one
+    configuration is, in the exact worst case, ``max_i sum_j |A_ij| t_j`` per component and
     ``max_s ||A diag(s) t||`` over sign vectors s for a Euclidean envelope; see
     `model.semantics` for the others. 1.0 is the boundary.
 
-    >>> from toldesign import load_problem
+    Parameters
+    ----------
+    robot, Q, envelopes
+        The robot, (M, N) configurations as an ndarray in m / rad, the envelopes.
+    t : array_like
+        (N,) joint tolerances >= 0, m / rad (not checked here; `Problem.analyze` checks).
+    semantics : Semantics or str, default "worst-case"
+
+    Returns
+    -------
+    list of EnvelopeResult
+        Per envelope ``.utilisation``, where it peaks (``.configuration_index``), the
+        limiting ``.row`` (None if Euclidean), ``.error`` and ``.allowed`` (SI), ``.passed``.
+
+    Examples
+    --------
+    The 2R arm folded back, q = (0, pi): the base-frame dy row is (l1 + l2 cos q2, l2 cos q2)
+    = (0.1, -0.3) m; per mrad against 1 mm, |0.1| + |-0.3| worst case, |0.1 - 0.3| paper:
+
+    >>> import numpy as np
+    >>> from toldesign import load_problem, prism
+    >>> robot, Q = load_problem("planar2r").robot, np.array([[0.0, np.pi]])
+    >>> box = [prism("1 mm", frame="base")]
+    >>> [(round(r.utilisation, 6), r.row) for s in ("worst-case", "paper")
+    ...  for r in direct_analysis(robot, Q, box, [1e-3, 1e-3], s)]
+    [(0.4, 'dy'), (0.2, 'dy')]
+
+    Table I's k = 1 on the paper's robot, 500 samples (README: 1.0630, FAIL):
+
     >>> p = load_problem("benhabib1987")
     >>> t = [0.57e-3] * 3 + [0.57e-3] * 3  # Table I's k = 1, as printed
     >>> round(direct_analysis(p.robot, p.configurations, p.envelopes, t)[0].utilisation, 4)
     1.063
     """
     t = np.asarray(t, dtype=float)
+    if t.shape != (robot.dof,) or not np.all(np.isfinite(t)) or np.any(t < 0):
+        raise InputError("tolerances", f"need {robot.dof} finite tolerances >= 0, one per "
+                                       f"joint; got {t.tolist()}")
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
     J = jacobians(robot, Q, envelopes)
     results = []
     for i, envelope in enumerate(envelopes):

@@ -119,12 +119,44 @@ def validate(robot: Robot, Q, envelopes: list[Envelope], t, uniform_samples: int
 
     The nonlinear error of a joint error dq at q is measured on fk(q + dq) against fk(q):
     the position difference (tool or base frame) and the rotation vector log(R(q)^T
-    R(q + dq)); the linearised one is the exact worst case of J(q) dq over the box.
+    R(q + dq)) (a cone: the exact tilt of its axis); the linearised one is the exact worst
+    case of J(q) dq over the box.
 
-    Q (M, N) configurations; t (N,) joint tolerances (m or rad); at each configuration every
-    sign vertex of the box |dq| <= t and `uniform_samples` uniform draws inside it (numpy
-    default_rng(seed), drawn configuration by configuration, so independent of `chunk`).
-    `chunk`: configurations per batch; by default as many as make about 2**17 fk evaluations.
+    Parameters
+    ----------
+    robot, Q, envelopes
+        The robot, (M, N) configurations in m / rad, the envelopes.
+    t : array_like
+        (N,) joint tolerances >= 0, m / rad; at most 12 nonzero (2**12 sign vertices).
+    uniform_samples, seed : int, default 0
+        Uniform draws in the box per configuration, besides every sign vertex: numpy
+        ``default_rng(seed)``, configuration by configuration (independent of `chunk`).
+    chunk : int, optional
+        Configurations per batch; by default about 2**17 fk evaluations' worth.
+
+    Returns
+    -------
+    list of ValidationResult
+        Per envelope ``.nonlinear``, ``.linear``, ``.ratio``, the worst ``.dq``, ``.passed``.
+
+    Raises
+    ------
+    InputError
+        Bad or too many nonzero tolerances, negative `uniform_samples`, `chunk` < 1.
+
+    Examples
+    --------
+    The 2R arm stretched out, dq = (d, d): the tool point moves from (0.7, 0) to
+    l1 (cos d, sin d) + l2 (cos 2d, sin 2d); linearised, by (l1 + 2 l2) d.
+
+    >>> import numpy as np
+    >>> from toldesign import load_problem, sphere
+    >>> robot, d = load_problem("planar2r").robot, 1e-3
+    >>> (r,) = validate(robot, np.zeros((1, 2)), [sphere("1 mm")], [d, d])
+    >>> exact = np.hypot(0.4 * np.cos(d) + 0.3 * np.cos(2 * d) - 0.7,
+    ...                  0.4 * np.sin(d) + 0.3 * np.sin(2 * d)) / 1e-3
+    >>> round(r.nonlinear, 9), round(float(exact), 9), round(r.linear, 9)
+    (0.999999853, 0.999999853, 1.0)
     """
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     t = np.asarray(t, dtype=float)

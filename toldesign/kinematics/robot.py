@@ -54,12 +54,24 @@ class Joint:
 
 
 def revolute(name: str, lower, upper) -> Joint:
-    """A revolute joint; limits in rad or as strings with units, e.g. ``"-160 deg"``."""
+    """A revolute joint `name` with limits [lower, upper], in rad or with units (``"-160 deg"``).
+
+    Raises `InputError` for an unknown unit or lower >= upper.
+
+    >>> round(revolute("q1", "-160 deg", "160 deg").upper, 6)  # 160 pi / 180
+    2.792527
+    """
     return _joint(name, "revolute", lower, upper)
 
 
 def prismatic(name: str, lower, upper) -> Joint:
-    """A prismatic joint; limits in m or as strings with units, e.g. ``"300 mm"``."""
+    """A prismatic joint `name` with limits [lower, upper], in m or with units (``"300 mm"``).
+
+    Raises `InputError` for an unknown unit or lower >= upper.
+
+    >>> prismatic("d3", "0 mm", "300 mm").upper
+    0.3
+    """
     return _joint(name, "prismatic", lower, upper)
 
 
@@ -99,14 +111,34 @@ class Robot:
                  name: str = "robot", source: str = "") -> "Robot":
         """A robot from an elementary transform string, e.g. ``"tx(q1) rz(q2 + 90 deg)"``.
 
-        Each joint of `joints` appears once, in order: a prismatic joint in a translation,
-        a revolute one in a rotation. Constants are SI or carry units (``tz(100 mm)``).
-        `base` and `tool` are fixed poses before and after the chain: an ``xyz`` triple or
-        ``(xyz, rpy)``, with R = Rz(yaw) Ry(pitch) Rx(roll).
+        The tool pose is the product of the transforms left to right: tx/ty/tz translate,
+        rx/ry/rz rotate about the current axes. Each joint of `joints` appears once, in
+        order: a prismatic joint in a translation, a revolute one in a rotation, optionally
+        plus an offset. Constants are SI (m, rad) or carry units (``tz(100 mm)``).
 
+        Parameters
+        ----------
+        text : str
+            The chain, e.g. ``"rz(q1) tx(0.4) rz(q2) tx(0.3)"``.
+        joints : sequence of Joint
+            From `revolute` and `prismatic`, in chain order.
+        base, tool : optional
+            Fixed poses before and after the chain: ``xyz`` or ``(xyz, rpy)``, lengths and
+            angles SI or with units, R = Rz(yaw) Ry(pitch) Rx(roll).
+        name, source : str, optional
+            The robot's name and where its kinematics come from.
+
+        Raises
+        ------
+        InputError
+            A syntax error, an unknown or repeated joint, a joint in the wrong kind of
+            transform, an unknown unit.
+
+        Examples
+        --------
         >>> robot = Robot.from_ets("rz(q1) tx(0.4) rz(q2) tx(0.3)",
         ...                        [revolute("q1", -3, 3), revolute("q2", -3, 3)])
-        >>> robot.fk([0.0, 0.0])[:3, 3].round(6).tolist()
+        >>> robot.fk([0.0, 0.0])[:3, 3].round(6).tolist()  # stretched out: x = 0.4 + 0.3
         [0.7, 0.0, 0.0]
         """
         joints = list(joints)
@@ -122,7 +154,27 @@ class Robot:
 
         Standard DH links are rz(theta) tz(d) tx(a) rx(alpha), modified (Craig) ones
         tx(a) rx(alpha) rz(theta) tz(d); the joint variable adds to theta (revolute) or d
-        (prismatic). A row may also be a mapping with keys a, alpha, d, theta (missing: 0).
+        (prismatic).
+
+        Parameters
+        ----------
+        joints : sequence of Joint
+            One per link, in chain order.
+        parameters : sequence
+            Rows (a, alpha, d, theta): a, d in m, alpha, theta in rad, or strings with units;
+            a row may also be a mapping with keys a, alpha, d, theta (missing: 0).
+        convention : {"standard", "modified"}, default "standard"
+        base, tool, name, source : optional
+            As for `from_ets`.
+
+        Raises
+        ------
+        InputError
+            Not one row per joint, a row of other than 4 values, an unknown convention or unit.
+
+        Examples
+        --------
+        Standard DH with a = l_i and the rest 0 is the planar 2R chain:
 
         >>> robot = Robot.from_dh([revolute("q1", -3, 3), revolute("q2", -3, 3)],
         ...                       [(0.4, 0, 0, 0), (0.3, 0, 0, 0)])
@@ -160,11 +212,47 @@ class Robot:
         return " ".join(e.describe(self.joint_names) for e in self.chain)
 
     def fk(self, Q) -> np.ndarray:
-        """Tool pose: Q (N,) -> (4, 4); Q (M, N) -> (M, 4, 4)."""
+        """Tool pose T = [[R, p], [0, 1]] in the base frame: Q (N,) -> (4, 4); (M, N) -> (M, 4, 4).
+
+        Q in SI (m for prismatic joints, rad for revolute ones); p in m. Raises `InputError`
+        when Q does not have N columns.
+
+        >>> import math
+        >>> arm = Robot.from_ets("rz(q1) tx(0.4) rz(q2) tx(0.3)",
+        ...                      [revolute("q1", -3, 3), revolute("q2", -3, 3)])
+        >>> q = [math.pi / 2, -math.pi / 2]  # p = (l1 c1 + l2 c12, l1 s1 + l2 s12) = (0.3, 0.4)
+        >>> arm.fk(q)[:3, 3].round(6).tolist()
+        [0.3, 0.4, 0.0]
+        >>> arm.fk([[0.0, 0.0]] * 5).shape
+        (5, 4, 4)
+        """
         return self._evaluate("fk", Q, (4, 4))
 
     def jacobian(self, Q, frame: Frame = "base") -> np.ndarray:
-        """Geometric Jacobian at the tool point: Q (N,) -> (6, N); Q (M, N) -> (M, 6, N)."""
+        """Geometric Jacobian at the tool point: Q (N,) -> (6, N); Q (M, N) -> (M, 6, N).
+
+        Rows [dx, dy, dz, rx, ry, rz]: e = J dq is the tool point's displacement (m) and the
+        tool's small rotation (rad) for joint errors dq; in `frame` "base", or "tool"
+        (J_tool = diag(R^T, R^T) J_base, R the tool orientation). Raises `InputError` for
+        another frame or Q without N columns.
+
+        The planar 2R arm, l1 = 0.4 m, l2 = 0.3 m, at q = (0, pi/2): in the base frame
+        dx = -l1 s1 - l2 s12, dy = l1 c1 + l2 c12 (columns: -l2 s12, l2 c12), rz = 1, 1:
+
+        >>> import math
+        >>> arm = Robot.from_ets("rz(q1) tx(0.4) rz(q2) tx(0.3)",
+        ...                      [revolute("q1", -3, 3), revolute("q2", -3, 3)])
+        >>> J = arm.jacobian([0.0, math.pi / 2])
+        >>> (J.round(6) + 0.0).tolist()  # + 0.0: no -0.0
+        [[-0.3, -0.3], [0.4, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [1.0, 1.0]]
+
+        In the tool frame, dx = (l1 s2, 0) and dy = (l1 c2 + l2, l2), whatever q1:
+
+        >>> (arm.jacobian([0.0, math.pi / 2], "tool")[:2].round(6) + 0.0).tolist()
+        [[0.4, 0.0], [0.3, 0.3]]
+        >>> arm.jacobian([[0.0, 0.0]] * 5, frame="tool").shape
+        (5, 6, 2)
+        """
         _check_frame(frame)
         return self._evaluate(f"jacobian_{frame}", Q, (6, self.dof))
 

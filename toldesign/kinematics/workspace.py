@@ -91,10 +91,31 @@ class Sampler:
 
 @dataclass(frozen=True)
 class Workspace:
-    """Where the envelopes must hold: `samples` configurations drawn by `method` from `seed`
-    inside the joint limits, or an explicit list (`configurations`, (M, N) SI).
+    """Where the envelopes must hold: sampled configurations inside the joint limits, or a list.
 
-    >>> Workspace.random(500, seed=1987)
+    `samples` configurations drawn by `method` from `seed`, or an explicit list
+    (`configurations`, (M, N) SI); build one with `random`, `sobol`, `grid` or `listed`. A
+    sampled workspace knows no robot: `sampler(limits)` draws it inside a joint box, the same
+    configurations on every call; a `Problem` streams more than 200 000 (up to 1e8).
+
+    Parameters
+    ----------
+    samples : int, default 500
+        1 to 1e8; None for listed configurations.
+    method : {"random", "sobol", "grid"}, default "random"
+    seed : int, default 0
+        A whole number >= 0.
+    configurations : ndarray, optional
+        (M, N) in m / rad; use `listed`.
+
+    Raises
+    ------
+    InputError
+        Samples out of range, an unknown method, a negative or non-integer seed.
+
+    Examples
+    --------
+    >>> Workspace.random(500, seed=1987)  # the paper's 500 Monte Carlo configurations
     Workspace(samples=500, method='random', seed=1987, configurations=None)
     """
 
@@ -116,22 +137,49 @@ class Workspace:
 
     @classmethod
     def random(cls, samples: int, seed: int = 0) -> "Workspace":
-        """Uniform random configurations (the paper's Monte Carlo workspace)."""
+        """Uniform random configurations (the paper's Monte Carlo workspace), from `seed`.
+
+        Drawn by numpy ``default_rng(seed)`` inside the joint box, uniformly per joint.
+
+        >>> import numpy as np
+        >>> box = np.array([[0.0, 1.0], [-0.5, 0.5]])  # (N, 2) limits
+        >>> Q = Workspace.random(100, seed=1).sampler(box).sample()
+        >>> Q.shape, bool((Q >= box[:, 0]).all() and (Q <= box[:, 1]).all())
+        ((100, 2), True)
+        """
         return cls(samples, "random", seed)
 
     @classmethod
     def sobol(cls, samples: int, seed: int = 0) -> "Workspace":
-        """A scrambled Sobol sequence: more even than random samples."""
+        """A scrambled Sobol sequence (scipy ``qmc.Sobol``): more even than random samples.
+
+        >>> import numpy as np
+        >>> Q = Workspace.sobol(256, seed=1).sampler(np.array([[0.0, 1.0]])).sample()
+        >>> int(np.histogram(Q, bins=4, range=(0, 1))[0].min())  # 2^8-point net: 64 per quarter
+        64
+        """
         return cls(samples, "sobol", seed)
 
     @classmethod
     def grid(cls, samples: int) -> "Workspace":
-        """A full grid of floor(samples^(1/N)) values per joint."""
+        """A full grid of n = floor(samples^(1/N)) values per joint, end points included: n^N.
+
+        >>> import numpy as np
+        >>> box = np.array([[0.0, 1.0], [0.0, 1.0]])
+        >>> Workspace.grid(10).sampler(box).size  # floor(sqrt(10)) = 3, 3 ** 2
+        9
+        """
         return cls(samples, "grid", 0)
 
     @classmethod
     def listed(cls, configurations) -> "Workspace":
-        """Exactly these configurations, (M, N) in SI."""
+        """Exactly these configurations, (M, N) in SI (m, rad); one row (N,) is (1, N).
+
+        Raises `InputError` for an empty array or a non-finite value.
+
+        >>> Workspace.listed([[0.0, 0.0], [0.1, 0.2]]).configurations.shape
+        (2, 2)
+        """
         Q = np.atleast_2d(np.asarray(configurations, dtype=float))
         if Q.ndim != 2 or not len(Q) or not np.all(np.isfinite(Q)):
             raise InputError("configurations", "give a non-empty (M, N) array of finite values")

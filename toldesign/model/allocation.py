@@ -72,12 +72,41 @@ def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
                      field: str = "allocation") -> Allocation:
     """Resolve an allocation against `robot`; `InputError` naming `field`'s key otherwise.
 
-    `groups`: group name -> joint names (default: each joint its own group); `ratios`: k1/k2
-    for two groups (objective "ray"); `weights`: per group, the ray direction or the
-    max-volume weights (default 1); `fixed`: joint -> tolerance held outside the groups;
-    `costs`: group -> `CostModel` or {"model", "a", "b", "c"} (min-cost); `bounds`: group ->
-    {"min", "max"} process limits (min-cost, max-volume). Quantities are SI or strings with
-    units.
+    A group's joints share its tolerance g: t = t0 + P g (P: membership, t0: fixed). "ray":
+    g = k s with the largest s, k = (k1/k2, 1) from `ratios` or `weights`; "min-cost":
+    min sum_j C_j(t_j); "max-volume": max sum_j w_j log t_j (C_j, w_j: the joint's group's).
+    Quantities are SI (m, rad) or strings with units.
+
+    Parameters
+    ----------
+    robot : Robot
+    semantics : Semantics or str, default "worst-case"
+    statistical : Statistical, optional
+        What "statistical" stands for (default: normal, z_t = z_e = 3).
+    objective : {"ray", "min-cost", "max-volume"}, default "ray"
+    groups : mapping, optional
+        Group -> joint names, one joint type each (default: each joint its own group).
+    ratios : sequence of float, optional
+        k1/k2 for two groups (objective "ray", no weights).
+    weights, fixed, costs, bounds : mapping, optional
+        Per group the ray direction or max-volume weight (default 1); per joint outside the
+        groups its tolerance (default 0); per group (min-cost, all groups) a `CostModel` or
+        {"model", "a", "b", "c"}; per group {"min", "max"} process limits (not for "ray").
+    field : str, default "allocation"
+        The prefix of the field an `InputError` names.
+
+    Examples
+    --------
+    >>> from toldesign import load_problem
+    >>> robot = load_problem("planar2r").robot
+    >>> a = build_allocation(robot, groups={"q1": ["q1"]}, fixed={"q2": "20 arcsec"})
+    >>> round(float(a.fixed[1]) * 1e6, 3)  # 20 pi / 648000 rad, in urad
+    96.963
+    >>> try:
+    ...     build_allocation(robot, objective="min-cost")
+    ... except InputError as exc:
+    ...     print(exc)
+    allocation.costs: objective 'min-cost' needs a cost model for every group; missing: q1, q2
     """
     weights, fixed, costs, bounds = weights or {}, fixed or {}, costs or {}, bounds or {}
     if objective not in OBJECTIVES:

@@ -59,6 +59,14 @@ def _positive_c(model: CostModel) -> tuple[str, str] | None:
 
 @dataclass(frozen=True)
 class Reciprocal(CostModel):
+    """C(t) = a + b/t (``"reciprocal"``): a >= 0, b > 0, no c.
+
+    Built directly the coefficients are not checked; `cost_model` checks them.
+
+    >>> Reciprocal(a=1.0, b=0.001).value([0.001, 0.002]).tolist()  # 1 + 1, 1 + 0.5
+    [2.0, 1.5]
+    """
+
     name: ClassVar[str] = "reciprocal"
     formula: ClassVar[str] = "a + b/t"
 
@@ -71,6 +79,12 @@ class Reciprocal(CostModel):
 
 @dataclass(frozen=True)
 class ReciprocalSquare(CostModel):
+    """C(t) = a + b/t^2 (``"reciprocal-square"``): a >= 0, b > 0, no c.
+
+    >>> round(float(ReciprocalSquare(a=1.0, b=1e-6).value(1e-3)), 9)  # 1 + 1e-6 / 1e-6
+    2.0
+    """
+
     name: ClassVar[str] = "reciprocal-square"
     formula: ClassVar[str] = "a + b/t^2"
 
@@ -83,6 +97,12 @@ class ReciprocalSquare(CostModel):
 
 @dataclass(frozen=True)
 class Exponential(CostModel):
+    """C(t) = a + b exp(-c t) (``"exponential"``): a >= 0, b > 0, c > 0.
+
+    >>> round(float(Exponential(a=1.0, b=5.0, c=300.0).value(1 / 300)), 6)  # 1 + 5 / e
+    2.839397
+    """
+
     name: ClassVar[str] = "exponential"
     formula: ClassVar[str] = "a + b exp(-c t)"
 
@@ -95,6 +115,12 @@ class Exponential(CostModel):
 
 @dataclass(frozen=True)
 class Power(CostModel):
+    """C(t) = a + b t^-c (``"power"``): a >= 0, b > 0, c > 0.
+
+    >>> round(float(Power(a=0.0, b=1.0, c=0.5).value(0.25)), 9)  # 0.25 ** -0.5
+    2.0
+    """
+
     name: ClassVar[str] = "power"
     formula: ClassVar[str] = "a + b t^-c"
 
@@ -107,6 +133,12 @@ class Power(CostModel):
 
 @dataclass(frozen=True)
 class MichaelSiddall(CostModel):
+    """C(t) = a t^-b exp(-c t) (``"michael-siddall"``): a > 0; b, c >= 0, not both 0.
+
+    >>> round(float(MichaelSiddall(a=2.0, b=1.0, c=1.0).value(1.0)), 6)  # 2 / e
+    0.735759
+    """
+
     name: ClassVar[str] = "michael-siddall"
     formula: ClassVar[str] = "a t^-b exp(-c t)"
 
@@ -134,11 +166,39 @@ FORMULAS = {name: model.formula for name, model in _MODELS.items()}
 
 def cost_model(model: str, a: float = 0.0, b: float = 0.0, c: float = 0.0,
                field: str = "cost") -> CostModel:
-    """A validated model by name; coefficients that make it non-convex or increasing are
-    refused with the reason, naming `field`.
+    """A validated cost-tolerance model C(t) by name, t in m or rad, coefficients SI.
 
+    Models: "reciprocal" a + b/t, "reciprocal-square" a + b/t^2, "exponential"
+    a + b exp(-c t), "power" a + b t^-c, "michael-siddall" a t^-b exp(-c t). Coefficients
+    that make the cost non-convex or let it rise as t loosens are refused with the reason.
+
+    Parameters
+    ----------
+    model : str
+        One of `MODELS`.
+    a, b, c : float, default 0
+    field : str, default "cost"
+        Where the error points (``allocation.costs.q1``).
+
+    Returns
+    -------
+    CostModel
+        ``.value(t)`` the cost, ``.formula``, ``.to_dict()``.
+
+    Raises
+    ------
+    InputError
+        An unknown model (field ``{field}.model``) or a refused coefficient (``{field}.b``).
+
+    Examples
+    --------
     >>> float(cost_model("reciprocal", a=2.0, b=0.004).value(0.001))  # 2 + 0.004 / 0.001
     6.0
+    >>> try:  # c = 0: a constant cost, which does not fall as t loosens
+    ...     cost_model("power", b=1.0)
+    ... except InputError as exc:
+    ...     print(exc.field)
+    cost.c
     """
     if model not in _MODELS:
         raise InputError(f"{field}.model", f"unknown model {model!r}; use one of "

@@ -83,10 +83,27 @@ class Envelope:
 def prism(half_widths, frame: str = "tool") -> Envelope:
     """Pseudoprism / pseudocube (eqs. 4-5): |e_x| <= c_x, |e_y| <= c_y, |e_z| <= c_z.
 
-    `half_widths`: three lengths, or one for a cube; `frame`: "tool" or "base".
+    Limits rows dx, dy, dz of the Jacobian, each by its own half-width (worst case:
+    ``sum_j |J_ij| t_j <= c_i``).
 
+    Parameters
+    ----------
+    half_widths : float, str or sequence of 3
+        In m or with units (``"1 mm"``); one value for a cube.
+    frame : {"tool", "base"}, default "tool"
+        The axes x, y, z are the tool's or the base's.
+
+    Raises
+    ------
+    InputError
+        Not 1 or 3 values, a value <= 0, an unknown unit or frame.
+
+    Examples
+    --------
     >>> prism("1 mm").limits
     (0.001, 0.001, 0.001)
+    >>> prism(["1 mm", "2 mm", "0.5 mm"], frame="base").row_names
+    ['dx', 'dy', 'dz']
     """
     widths = _positive(half_widths, "length", "half_widths", count=3)
     return Envelope("prism", _frame(frame), (0, 1, 2), widths, False,
@@ -94,14 +111,42 @@ def prism(half_widths, frame: str = "tool") -> Envelope:
 
 
 def sphere(radius, frame: str = "tool") -> Envelope:
-    """Pseudosphere (eq. 3): ||e|| <= R."""
+    """Pseudosphere (eq. 3): ||e|| <= R, e = (e_x, e_y, e_z) the tool point's error.
+
+    `radius` in m or with units; `frame` "tool" or "base" (the norm is the same in both).
+    Worst case: ``max_s ||J_p diag(s) t|| <= R`` over sign vectors s (J_p: rows dx, dy, dz).
+    Raises `InputError` for a radius <= 0 or an unknown unit or frame.
+
+    >>> e = sphere("1 mm")
+    >>> e.limits, e.euclidean
+    ((0.001,), True)
+    """
     (radius,) = _positive(radius, "length", "radius", count=1)
     return Envelope("sphere", _frame(frame), (0, 1, 2), (radius,), True,
                     f"sphere R = {_lengths([radius])}")
 
 
 def cone(axis: str, angle) -> Envelope:
-    """Pseudocone about a tool axis (eq. 10): the tilt of that axis, ||(r_a, r_b)|| <= angle."""
+    """Pseudocone about a tool axis (eq. 10): the tilt of that axis, ||(r_a, r_b)|| <= angle.
+
+    (r_a, r_b) are the small rotations about the two tool axes perpendicular to `axis`
+    ("x", "y" or "z"; for z: rx, ry); `angle` alpha_e in rad or with units. Raises
+    `InputError` for an angle <= 0, an unknown unit or axis.
+
+    Table II's case: on a Z-X-Z wrist at q5 = 90 deg the tilt of z_t is t sqrt(1 + sin^2 q5)
+    = t sqrt 2 for equal tolerances t, so t = alpha_e / sqrt 2 is on the boundary:
+
+    >>> import math
+    >>> from toldesign import Robot, revolute
+    >>> wrist = Robot.from_ets("rz(q4) rx(q5) rz(q6)",
+    ...                        [revolute(f"q{i}", -3, 3) for i in (4, 5, 6)])
+    >>> e = cone("z", "1.745 mrad")
+    >>> e.row_names
+    ['rx', 'ry']
+    >>> A = e.scaled_rows(wrist.jacobian([[0.0, math.pi / 2, 0.0]], "tool"))
+    >>> round(float(e.utilisation(A, [1.745e-3 / math.sqrt(2)] * 3)[0][0]), 9)
+    1.0
+    """
     (angle,) = _positive(angle, "angle", "angle", count=1)
     rows = tuple(3 + i for i in PERPENDICULAR[_axis(axis)])
     return Envelope("cone", "tool", rows, (angle,), True,
@@ -109,7 +154,15 @@ def cone(axis: str, angle) -> Envelope:
 
 
 def pyramid(axis: str, angles) -> Envelope:
-    """Pseudopyramid about a tool axis (eq. 15): |r_a| <= a1, |r_b| <= a2."""
+    """Pseudopyramid about a tool axis (eq. 15): |r_a| <= a1, |r_b| <= a2.
+
+    (r_a, r_b) as for `cone` (for axis "z": rx, ry); `angles` [a1, a2] in rad or with units,
+    one value for both. Raises `InputError` for an angle <= 0, an unknown unit or axis.
+
+    >>> e = pyramid("z", ["1 mrad", "2 mrad"])
+    >>> e.row_names, e.limits
+    (['rx', 'ry'], (0.001, 0.002))
+    """
     angles = _positive(angles, "angle", "angles", count=2)
     rows = tuple(3 + i for i in PERPENDICULAR[_axis(axis)])
     return Envelope("pyramid", "tool", rows, angles, False,
@@ -117,7 +170,15 @@ def pyramid(axis: str, angles) -> Envelope:
 
 
 def triangle(axis: str, angle) -> Envelope:
-    """Pseudotriangle about a tool axis (eq. 11): rotation about it, |r_axis| <= beta."""
+    """Pseudotriangle about a tool axis (eq. 11): rotation about it, |r_axis| <= beta.
+
+    `axis` "x", "y" (the paper's tangent vector) or "z"; `angle` beta in rad or with units.
+    Raises `InputError` for an angle <= 0, an unknown unit or axis.
+
+    >>> e = triangle("z", "2 mrad")
+    >>> e.row_names, e.limits
+    (['rz'], (0.002,))
+    """
     (angle,) = _positive(angle, "angle", "angle", count=1)
     return Envelope("triangle", "tool", (3 + AXIS_INDEX[_axis(axis)],), (angle,), False,
                     f"triangle about {axis}_t, beta = {_angles([angle])}")

@@ -88,7 +88,21 @@ def _whole(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class WorstCase(Semantics):
-    """The exact worst case over the box |dq_j| <= t_j."""
+    """The exact worst case over the box |dq_j| <= t_j (``"worst-case"``, the default).
+
+    With A an envelope's rows divided by their limits: per-component envelopes (prism,
+    pyramid, triangle) ``max_i sum_j |A_ij| t_j``; Euclidean ones (sphere, cone)
+    ``max_s ||A diag(s) t||`` over the sign vectors s (a convex function peaks at a vertex).
+
+    >>> import numpy as np
+    >>> from toldesign import prism, sphere
+    >>> A = np.array([[[1.0, -1.0], [0.0, 0.0], [0.0, 0.0]]])  # (M, r, N): e_x = dq1 - dq2
+    >>> round(float(prism(1.0).utilisation(A, [1.0, 1.0], WorstCase())[0][0]), 6)  # |1| + |-1|
+    2.0
+    >>> B = np.array([[[1.0, 1.0], [1.0, -1.0], [0.0, 0.0]]])
+    >>> round(float(sphere(1.0).utilisation(B, [1.0, 1.0], WorstCase())[0][0]), 6)  # ||(2, 0)||
+    2.0
+    """
 
     name: ClassVar[str] = "worst-case"
 
@@ -117,7 +131,17 @@ class WorstCase(Semantics):
 
 @dataclass(frozen=True)
 class Paper(Semantics):
-    """Eq. (17)/(26) as printed: every joint error at +t_j at once (not a bound)."""
+    """Eq. (17)/(26) as printed: every joint error at +t_j at once (``"paper"``; not a bound).
+
+    ``|sum_j A_ij t_j|`` per component, ``||A t||`` for Euclidean envelopes: reproduces the
+    paper's tables, but errors of opposite signs cancel.
+
+    >>> import numpy as np
+    >>> from toldesign import prism
+    >>> A = np.array([[[1.0, -1.0], [0.0, 0.0], [0.0, 0.0]]])  # e_x = dq1 - dq2
+    >>> round(float(prism(1.0).utilisation(A, [1.0, 1.0], Paper())[0][0]), 6)  # 1 - 1; worst: 2
+    0.0
+    """
 
     name: ClassVar[str] = "paper"
     signed: ClassVar[bool] = True
@@ -139,7 +163,17 @@ class Paper(Semantics):
 
 @dataclass(frozen=True)
 class AbsBound(Semantics):
-    """Eq. (26)'s conservative bound || |A| t || (the worst case for per-component limits)."""
+    """Eq. (26)'s conservative bound || |A| t || (``"abs-bound"``).
+
+    For Euclidean envelopes ``|| |A| t ||`` >= the worst case (up to sqrt(r) times it); for
+    per-component limits it equals the worst case, ``max_i sum_j |A_ij| t_j``.
+
+    >>> import numpy as np
+    >>> from toldesign import sphere
+    >>> B = np.array([[[1.0, 1.0], [1.0, -1.0], [0.0, 0.0]]])  # worst case: ||(2, 0)|| = 2
+    >>> round(float(sphere(1.0).utilisation(B, [1.0, 1.0], AbsBound())[0][0]), 6)  # 2 sqrt 2
+    2.828427
+    """
 
     name: ClassVar[str] = "abs-bound"
 
@@ -163,7 +197,35 @@ class AbsBound(Semantics):
 
 @dataclass(frozen=True)
 class Statistical(Semantics):
-    """Random joint errors: `distribution` of dq_j given t_j, and the z_e errors required."""
+    """Random joint errors (``"statistical"``): z_e standard deviations must fit the envelope.
+
+    sigma_j = t_j / z_t (normal) or t_j / sqrt 3 (uniform on [-t_j, t_j]); per component
+    ``z_e ||A_i * sigma|| <= 1``, Euclidean ``z_e ||A * sigma||_F <= 1`` (A: rows / limits).
+
+    Parameters
+    ----------
+    distribution : {"normal", "uniform"}, default "normal"
+    z_t : float, default 3
+        Normal: t_j = z_t sigma_j (unused for uniform).
+    z_e : float, default 3
+        Standard deviations of the task-space error that must fit.
+
+    Raises
+    ------
+    InputError
+        Another distribution, a z_t or z_e that is not a positive number.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from toldesign import sphere
+    >>> B = np.array([[[1.0, 1.0], [1.0, -1.0], [0.0, 0.0]]])  # ||B||_F = 2
+    >>> round(float(sphere(1.0).utilisation(B, [1.0, 1.0], Statistical())[0][0]), 6)  # 3/3 * 2
+    2.0
+    >>> uniform = Statistical("uniform")  # z_e / sqrt 3 * 2 = 2 sqrt 3
+    >>> round(float(sphere(1.0).utilisation(B, [1.0, 1.0], uniform)[0][0]), 6)
+    3.464102
+    """
 
     name: ClassVar[str] = "statistical"
     certifiable: ClassVar[bool] = False
@@ -177,7 +239,8 @@ class Statistical(Semantics):
                                               f"{self.distribution!r}")
         for key in ("z_t", "z_e"):
             value = getattr(self, key)
-            if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+            if (isinstance(value, bool) or not isinstance(value, int | float)
+                    or not np.isfinite(value) or value <= 0):
                 raise InputError(key, f"must be a positive number, got {value!r}")
 
     @property
@@ -212,11 +275,16 @@ _BY_NAME = {"worst-case": WorstCase, "paper": Paper, "abs-bound": AbsBound}
 
 
 def as_semantics(value: "Semantics | str", statistical: Statistical | None = None) -> Semantics:
-    """A semantics object from itself or its name; "statistical" takes `statistical`'s
-    parameters (default: normal, z_t = z_e = 3).
+    """A semantics object from itself or its name.
+
+    Names: "worst-case", "paper", "abs-bound", "statistical"; "statistical" takes
+    `statistical`'s parameters (default: normal, z_t = z_e = 3). Anything else raises
+    `InputError` naming "semantics".
 
     >>> as_semantics("paper")
     Paper()
+    >>> as_semantics("statistical", Statistical("uniform", z_e=2.0))
+    Statistical(distribution='uniform', z_t=3.0, z_e=2.0)
     """
     if isinstance(value, Semantics):
         return value

@@ -72,14 +72,43 @@ class Solution:
 
 def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
                   certify: bool = False, progress: Progress | None = None) -> Solution:
-    """Solve the problem's [allocation] over its workspace: held in memory, or streamed when
-    it is larger than workspace.IN_MEMORY; with `certify`, over the continuous joint box;
-    under statistical semantics, with each result's yield.
+    """Solve the problem's [allocation] over its workspace (what `Problem.solve` runs).
+
+    The workspace is held in memory, or streamed when it is larger than
+    workspace.IN_MEMORY; with `certify`, the answer holds over the continuous joint box;
+    under statistical semantics, each result comes with its yield.
 
     Along a ray t = t0 + P k s the answer is the largest s with every envelope piece
     ||U s + W|| <= 1 (a closed form, which the convex program must match); min-cost
     minimises sum_j C_j(t_j) and max-volume maximises sum_j w_j log t_j, both subject to
     every envelope at every configuration.
+
+    Parameters
+    ----------
+    problem : Problem
+    semantics : Semantics or str, optional
+        Default: the allocation's.
+    certify : bool, default False
+        Search the joint box between the samples, re-solve until nothing overruns 1 + 1e-6.
+    progress : callable, optional
+        ``progress(stage, done, total)`` while streaming.
+
+    Returns
+    -------
+    Solution
+        ``.results``: a `RayResult` per ratio or one `OptimalResult`, ``.tolerances`` (N,)
+        SI each; ``.certified``, ``.scale``, ``.yields`` where they apply.
+
+    Raises
+    ------
+    InputError, InfeasibleError, UnboundedError, SolverError
+        `certify` on a streamed workspace; fixed tolerances or bounds that break an envelope;
+        a joint that moves no envelope; a failed solve.
+
+    Examples
+    --------
+    Table II, alpha_e = 1.745 mrad on z_t: equal revolute tolerances t tilt it by
+    t sqrt(1 + sin^2 q5), q5 ~ 90 deg at worst, so t = alpha_e / sqrt 2 = 1.23390 mrad:
 
     >>> from toldesign import load_problem
     >>> solution = solve_problem(load_problem("benhabib1987-cone-0.1deg"))
@@ -197,8 +226,46 @@ class DomainResult:
 
 def problem_domain(problem: "Problem", x: str, y: str, held=None,
                    semantics: Semantics | str | None = None) -> DomainResult:
-    """The exact domain of groups `x` and `y`; joints outside them at the allocation's fixed
-    tolerances, except those `held` ({joint: quantity}) names."""
+    """The exact feasible domain of groups `x` and `y`: {(t_x, t_y) >= 0 : all envelopes hold}.
+
+    Each envelope row (or Euclidean sign vertex) at each configuration is a gauge
+    sqrt(v' G v) <= 1 on v = (t_x, t_y): a straight edge or an elliptic arc; the boundary is
+    their upper envelope, with closed-form breakpoints. Other joints keep the allocation's
+    fixed tolerances, except those `held` names (nonzero ones make the pieces affine: the
+    boundary is then bracketed to a relative gap of 1e-6).
+
+    Parameters
+    ----------
+    problem : Problem
+    x, y : str
+        Two different groups of the allocation.
+    held : dict, optional
+        {joint: quantity}, SI or with units, for joints outside the groups.
+    semantics : Semantics or str, optional
+        Default: the allocation's.
+
+    Returns
+    -------
+    DomainResult
+        ``.domain.vertices`` (P + 1, 2) SI, x intercept to y intercept; ``.domain.pieces``.
+
+    Raises
+    ------
+    InputError
+        An unknown group, x == y, an unknown held joint or unit, a held joint in a group.
+
+    Examples
+    --------
+    The 2R arm: q1 alone meets the sphere at 1 mm / max sqrt(0.25 + 0.24 cos q2) (q2 = 7.89
+    deg), q2 alone the 2 mrad triangle (the sphere would allow 3.33 mrad):
+
+    >>> from toldesign import load_problem
+    >>> d = problem_domain(load_problem("planar2r"), "q1", "q2").domain
+    >>> [round(float(v) * 1e3, 4) for v in (d.vertices[0, 0], d.vertices[-1, 1])]  # mrad
+    [1.4319, 2.0]
+    >>> [(piece.kind, piece.envelope) for piece in d.pieces]  # sphere's arc, triangle's edge
+    [('arc', 0), ('line', 1)]
+    """
     t0 = problem.allocation.fixed.copy()
     if held:
         named = [problem.robot.joint_names.index(n) for n in held
