@@ -59,7 +59,7 @@ def test_output_unchanged(name, cli, monkeypatch):
     assert new["exit_code"] == old["exit_code"]
     assert new["stderr"] == old["stderr"]
     assert new["files"] == old["files"]
-    if "--json" in args and old["exit_code"] == 0:
+    if "--json" in args and old["exit_code"] in (0, 1):
         assert close(json.loads(new["stdout"]), json.loads(old["stdout"])) == []
     else:
         assert new["stdout"] == old["stdout"]

@@ -22,7 +22,7 @@ _spec.loader.exec_module(golden)
 
 RECORDED = json.loads(golden.OUTPUTS.read_text())
 JSON_RUNS = {name: run for name, run in RECORDED.items()
-             if "--json" in run["args"] and run["exit_code"] == 0}
+             if "--json" in run["args"] and run["exit_code"] in (0, 1)}
 ACCEPTS_SEMANTICS = ("analyze", "solve", "domain")
 
 

@@ -25,7 +25,7 @@ __all__ = ["cli", "main"]
 # the core's parameter names -> this command line's options
 FLAGS = {"problem": "PROBLEM", "samples": "--samples", "certify": "--certify", "x": "--x",
          "y": "--y", "held": "--hold", "tolerances": "--tolerance", "out": "--out",
-         "figures": "--figures"}
+         "figures": "--figures", "junit": "--junit", "targets": "FILE_OR_NAME"}
 
 
 def _flag(exc: ToldesignError) -> ToldesignError:
@@ -38,9 +38,20 @@ def _flag(exc: ToldesignError) -> ToldesignError:
     return InputError(FLAGS[head] + sep + rest, exc.message)
 
 
+EXIT_CODES = """\b
+Exit codes, the same for every command:
+  0    success: every envelope passes, a solve succeeds, every expectation holds
+  1    a check failed (an envelope of analyze or validate, an expectation of check,
+       an entry of reproduce --check); the full table is still printed
+  2    the input is refused: bad input, an infeasible or unbounded problem
+  3    an internal error (a bug: please report it, with TOLDESIGN_DEBUG=1)
+  130  interrupted"""
+CHECK_FAILED, REFUSED, INTERNAL, INTERRUPTED = 1, 2, 3, 130
+
+
 class _Group(click.Group):
     """Turns every ToldesignError, and click's usage errors, into one line on stderr and
-    exit code 2."""
+    exit code 2; a bug into one line and exit code 3; an interrupt into 130."""
 
     def main(self, *args, **kwargs):
         kwargs["standalone_mode"] = False
@@ -55,32 +66,40 @@ class _Group(click.Group):
         except click.UsageError as exc:
             hint = f" (see `{exc.ctx.command_path} --help`)" if exc.ctx else ""
             click.echo(f"toldesign: error: {exc.format_message()}{hint}", err=True)
-            raise SystemExit(2) from None
+            raise SystemExit(REFUSED) from None
         except click.exceptions.Exit as exc:
             raise SystemExit(exc.exit_code) from None
-        except click.Abort:
-            raise SystemExit(1) from None
+        except (click.Abort, KeyboardInterrupt):
+            click.echo("toldesign: interrupted", err=True)
+            raise SystemExit(INTERRUPTED) from None
 
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except ToldesignError as exc:
             click.echo(f"toldesign: error: {_flag(exc)}", err=True)
-            ctx.exit(2)
-        except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError):
+            ctx.exit(REFUSED)
+        except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError,
+                KeyboardInterrupt):
             raise
         except Exception as exc:  # a bug: say so in one line; TOLDESIGN_DEBUG=1 shows where
             if os.environ.get("TOLDESIGN_DEBUG"):
                 raise
             click.echo(f"toldesign: internal error ({type(exc).__name__}: {exc}); please "
                        "report it, with TOLDESIGN_DEBUG=1 for the traceback", err=True)
-            ctx.exit(1)
+            ctx.exit(INTERNAL)
 
 
-@click.group(cls=_Group)
+@click.group(cls=_Group, epilog=EXIT_CODES)
 @click.version_option(package_name="toldesign")
 def cli():
     """Joint-tolerance design for robot manipulators (Benhabib, Fenton & Goldenberg 1987)."""
+
+
+def _failed_if(failed: bool) -> None:
+    """Exit with CHECK_FAILED once the output is printed, if a check failed."""
+    if failed:
+        click.get_current_context().exit(CHECK_FAILED)
 
 
 problem_argument = click.argument("problem", metavar="PROBLEM")
@@ -167,8 +186,9 @@ def analyze(problem, tolerances, semantics, samples, as_json):
     result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics, _progress())
     if as_json:
         _print_json(result.to_dict())
-        return
-    click.echo(report.analysis(result))
+    else:
+        click.echo(report.analysis(result))
+    _failed_if(not result.passed)
 
 
 @cli.command()
@@ -205,8 +225,9 @@ def validate_command(problem, tolerances, uniform_samples, seed, samples, as_jso
     result = p.validate(parse_assignments(tolerances, "--tolerance"), uniform_samples, seed)
     if as_json:
         _print_json(result.to_dict())
-        return
-    click.echo(report.validation(result))
+    else:
+        click.echo(report.validation(result))
+    _failed_if(not result.passed)
 
 
 @cli.command("reproduce")
@@ -216,8 +237,11 @@ def validate_command(problem, tolerances, uniform_samples, seed, samples, as_jso
               help="Fresh random configurations for the paper-overrun column.")
 @click.option("--figures", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Also write Figs. 9 and 10 (exact domains) as PNG and SVG into this folder.")
+@click.option("--check", "run_checks", is_flag=True,
+              help="Also hold the paper problems' expectations (Tables I and II as printed, "
+                   "within what the print allows) and exit 1 if one fails.")
 @json_option
-def reproduce_command(study, overrun_samples, figures, as_json):
+def reproduce_command(study, overrun_samples, figures, run_checks, as_json):
     """The paper's Tables I and II: printed, recomputed in its reading, and exact."""
     reproduction = paper.reproduce(overrun_samples)
     if figures is not None:
@@ -227,8 +251,34 @@ def reproduce_command(study, overrun_samples, figures, as_json):
         click.echo(f"wrote {', '.join(written)}", err=True)
     if as_json:
         _print_json(reproduction.to_dict())
-        return
-    click.echo(report.reproduction(reproduction))
+    else:
+        click.echo(report.reproduction(reproduction))
+    if run_checks:
+        from . import check
+
+        outcomes = [o for name in paper.PROBLEMS
+                    for o in check.check_problem(load_problem(name))]
+        click.echo(check.summary(outcomes, len(paper.PROBLEMS)), err=as_json)
+        _failed_if(not all(o.passed for o in outcomes))
+
+
+@cli.command("check")
+@click.argument("targets", nargs=-1, required=True, metavar="FILE_OR_NAME...")
+@click.option("--junit", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write the outcomes as JUnit XML (one testcase per expectation).")
+def check_command(targets, junit):
+    """Hold every expectation ([[expect]]) of the problem files given (or found in folders,
+    recursively): one line each, exit 1 if any fails."""
+    from . import check
+
+    files = check.problem_files(list(targets))
+    problems = [load_problem(path) for path in files]  # every file valid before any runs
+    outcomes = [o for problem in problems for o in check.check_problem(problem)]
+    click.echo(check.summary(outcomes, len(files)))
+    if junit is not None:
+        check.write_junit(outcomes, junit)
+        click.echo(f"wrote {junit}", err=True)
+    _failed_if(not all(o.passed for o in outcomes))
 
 
 @cli.command()

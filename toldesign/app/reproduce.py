@@ -18,6 +18,8 @@ TABLE_I = ((100, 0.00058, 0.00001), (10, 0.00058, 0.00006), (1, 0.00057, 0.00057
 # Table II (pseudocone on z_t, revolute joints, k_j = 1): alpha_e (rad), dq_R* (rad).
 TABLE_II = ((0.001745, 0.001234), (0.003490, 0.002468), (0.008725, 0.006170))
 OVERRUN_SAMPLES = 400_000
+PROBLEMS = ("benhabib1987", "benhabib1987-cone-0.1deg", "benhabib1987-cone-0.2deg",
+            "benhabib1987-cone-0.5deg")  # whose expectations hold the tables as printed
 OVERRUN_SEED = 20261213
 
 
@@ -100,6 +102,6 @@ def reproduce(overrun_samples: int = OVERRUN_SAMPLES) -> Reproduction:
     """Tables I and II on the bundled paper problems."""
     from ..model.loader import load_problem
 
-    one = table_one(load_problem("benhabib1987"), overrun_samples)
-    two = table_two([load_problem(f"benhabib1987-cone-{a}deg") for a in ("0.1", "0.2", "0.5")])
+    one = table_one(load_problem(PROBLEMS[0]), overrun_samples)
+    two = table_two([load_problem(name) for name in PROBLEMS[1:]])
     return Reproduction(one, two, overrun_samples)

@@ -16,8 +16,9 @@ from ..kinematics.workspace import Workspace
 from ..units import to_si
 from . import bundled
 from .allocation import build_allocation
+from .expectations import build_expectations
 from .problem import Problem
-from .schema import ENVELOPE_TYPES, ProblemFile, RobotSpec, WorkspaceSpec
+from .schema import CHECKS, ENVELOPE_TYPES, ProblemFile, RobotSpec, WorkspaceSpec
 
 __all__ = ["load_problem", "problem_from_dict", "read_problem_file"]
 
@@ -36,7 +37,8 @@ def load_problem(path_or_name) -> Problem:
 
 def read_problem_file(path: Path, depth: int = 0) -> dict:
     """The file's tables; `extends = "other.toml"` starts from that file's, and every
-    top-level key or table this file gives replaces the parent's whole."""
+    top-level key or table this file gives replaces the parent's whole. The parent's
+    `[[expect]]` tables are never inherited: they check the parent's answers."""
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
@@ -50,7 +52,9 @@ def read_problem_file(path: Path, depth: int = 0) -> dict:
         return data
     if not isinstance(parent, str) or depth > 8:
         raise InputError(f"{path}: extends", "must name one problem file (and not loop)")
-    return {**read_problem_file(path.parent / parent, depth + 1), **data}
+    inherited = read_problem_file(path.parent / parent, depth + 1)
+    inherited.pop("expect", None)
+    return {**inherited, **data}
 
 
 def problem_from_dict(data: dict, name: str = "problem", path: Path | None = None) -> Problem:
@@ -69,10 +73,12 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
             objective=a.objective, groups=a.groups, ratios=a.ratios, weights=a.weights,
             fixed=a.fixed, costs={g: c.model_dump() for g, c in a.costs.items()},
             bounds={g: b.model_dump() for g, b in a.bounds.items()})
+        expectations = build_expectations(spec.expect, robot, allocation)
     except InputError as exc:
         raise InputError(prefix + exc.field, exc.message) from None
     return Problem(robot, workspace, [e.build() for e in spec.envelopes], allocation,
-                   name=name, title=spec.title, source=spec.source, path=path)
+                   name=name, title=spec.title, source=spec.source, path=path,
+                   expectations=expectations)
 
 
 def _robot(spec: RobotSpec) -> Robot:
@@ -114,18 +120,26 @@ def _workspace(spec: WorkspaceSpec, robot: Robot) -> Workspace:
 
 def _first_error(exc: ValidationError, prefix: str) -> InputError:
     error = exc.errors()[0]
+    tags = ENVELOPE_TYPES + CHECKS  # pydantic's union tags, not fields of the file
     loc = [p for i, p in enumerate(error["loc"])
-           if not (p in ENVELOPE_TYPES and i > 0 and isinstance(error["loc"][i - 1], int))]
+           if not (p in tags and i > 0 and isinstance(error["loc"][i - 1], int))]
     where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in loc).lstrip(".")
     message = error["msg"].removeprefix("Value error, ")
     if error["type"] == "missing":
         message = "required field is missing"
     elif error["type"] == "extra_forbidden":
         message = "unknown key (check its spelling against the problem-file format in the README)"
-    elif error["type"] == "union_tag_invalid":
-        message = f"unknown envelope type; use one of {', '.join(ENVELOPE_TYPES)}"
-    elif error["type"] == "union_tag_not_found":
-        message = f"each envelope needs a `type`: one of {', '.join(ENVELOPE_TYPES)}"
+    elif error["type"] in ("union_tag_invalid", "union_tag_not_found"):
+        message = _tag_message(error["loc"][0], error["type"] == "union_tag_invalid")
     elif error["type"] == "finite_number":
         message = "must be a finite number, not NaN or infinity"
     return InputError(prefix + (where or "(top level)"), message)
+
+
+def _tag_message(table: str, unknown: bool) -> str:
+    """The message for a missing or unknown `type` of an envelope or `check` of an expect."""
+    key, kinds, what = (("check", CHECKS, "expectation") if table == "expect"
+                        else ("type", ENVELOPE_TYPES, "envelope"))
+    if unknown:
+        return f"unknown {what} {key}; use one of {', '.join(kinds)}"
+    return f"each {what} needs a `{key}`: one of {', '.join(kinds)}"

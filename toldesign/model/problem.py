@@ -25,15 +25,40 @@ __all__ = ["Problem"]
 class Problem:
     """Joint tolerances to analyse or allocate so that `envelopes` hold over `workspace`.
 
-    `allocation` says what `solve` allocates; without it, the keyword arguments go to
-    `build_allocation` (``groups=``, ``ratios=``, ``objective=``, ``costs=``, ...), and by
-    default every joint is its own group along the ray k = 1.
+    Joint errors |dq_j| <= t_j give the tool error e = J(q) dq; every envelope must hold at
+    every configuration q of the workspace. `allocation` says what `solve` allocates; without
+    it the keyword options go to `build_allocation` (``groups=``, ``ratios=``, ``objective=``,
+    ``costs=``, ...); by default every joint is its own group along the ray k = 1.
 
+    Parameters
+    ----------
+    robot : Robot
+    workspace : Workspace
+        Listed configurations need one value per joint, (M, N).
+    envelopes : list of Envelope
+        At least one: `prism`, `sphere`, `cone`, `pyramid`, `triangle`.
+    allocation : Allocation, optional
+        From `build_allocation`; or its keyword options, not both.
+    name, title, source, path : optional
+        How reports name the problem (`load_problem` fills them).
+    expectations : list of Expectation, optional
+        What the answers must be (a file's ``[[expect]]``, see `model.expectations`), held
+        by ``toldesign check``.
+
+    Raises
+    ------
+    InputError
+        No envelopes, both `allocation` and options, a wrong width, a refused option.
+
+    Examples
+    --------
     >>> from toldesign import Problem, Robot, Workspace, revolute, sphere
     >>> arm = Robot.from_ets("rz(q1) tx(0.4) rz(q2) tx(0.3)",
     ...                      [revolute("q1", "-180 deg", "180 deg"),
     ...                       revolute("q2", "-150 deg", "150 deg")])
     >>> problem = Problem(arm, Workspace.grid(400), [sphere("1 mm")])
+    >>> problem.size  # floor(400 ** (1/2)) = 20 values per joint
+    400
     >>> analysis = problem.analyze({"q1": "1 mrad", "q2": "1 mrad"})
     >>> round(analysis.envelopes[0].utilisation, 5)  # sqrt(0.52 + 0.48 cos q2), q2 = 7.89 deg
     0.99772
@@ -42,7 +67,7 @@ class Problem:
     def __init__(self, robot: Robot, workspace: Workspace, envelopes: list[Envelope],
                  allocation: Allocation | None = None, *, name: str = "problem",
                  title: str = "", source: str = "", path: Path | None = None,
-                 **allocation_options):
+                 expectations=(), **allocation_options):
         if allocation is not None and allocation_options:
             raise InputError("allocation", "give an Allocation or its options, not both")
         if not envelopes:
@@ -56,6 +81,7 @@ class Problem:
         self.envelopes = list(envelopes)
         self.allocation = allocation or build_allocation(robot, **allocation_options)
         self.name, self._title, self.source, self.path = name, title, source, path
+        self.expectations = list(expectations)  # a file's [[expect]], see model.expectations
 
     @property
     def title(self) -> str:
@@ -114,7 +140,7 @@ class Problem:
                   "envelopes": self.envelopes, "allocation": self.allocation}
         fields.update(changes)
         return Problem(**fields, name=self.name, title=self._title, source=self.source,
-                       path=self.path)
+                       path=self.path, expectations=self.expectations)
 
     def tolerances(self, values) -> np.ndarray:
         """(N,) SI tolerances from {joint: quantity} (joints not named: 0) or an (N,) array."""
@@ -128,8 +154,42 @@ class Problem:
 
     def analyze(self, tolerances, semantics: Semantics | str | None = "worst-case",
                 progress=None):
-        """Direct analysis: each envelope's worst utilisation of `tolerances` over the
-        workspace (streamed in bounded memory when it is large). See `analysis.direct`."""
+        """Direct analysis: each envelope's worst utilisation of `tolerances` over the workspace.
+
+        Utilisation is error / allowed of e = J(q) dq (1.0 is the boundary); worst case:
+        ``max_i sum_j |A_ij| t_j`` per component, ``max_s ||A diag(s) t||`` for Euclidean
+        envelopes (A: rows over limits). Over 200 000 samples it streams. See `direct_analysis`.
+
+        Parameters
+        ----------
+        tolerances : dict or array_like
+            {joint: quantity}, SI or with units (``"0.5 mm"``, ``"20 arcsec"``; joints not
+            named are exact), or an (N,) array in m / rad.
+        semantics : Semantics or str, default "worst-case"
+            Not the allocation's (``None`` takes that).
+        progress : callable, optional
+            ``progress(stage, done, total)`` while streaming.
+
+        Returns
+        -------
+        Analysis
+            ``.envelopes`` (utilisation, worst configuration, limiting row), ``.passed``.
+
+        Raises
+        ------
+        InputError
+            An unknown joint or unit, a negative or non-finite tolerance, a wrong length.
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> p = load_problem("planar2r")  # 1 mm sphere, 2 mrad triangle |rz| on the 2R arm
+        >>> a = p.analyze({"q1": "1 mrad", "q2": "1 mrad"})
+        >>> round(a.envelopes[0].utilisation, 5)  # sqrt(0.52 + 0.48 cos q2), q2 = 7.89 deg
+        0.99772
+        >>> round(a.envelopes[1].utilisation, 9), a.envelopes[1].row  # rz = dq1 + dq2: 2 mrad
+        (1.0, 'rz')
+        """
         from ..analysis.direct import analyze_problem
 
         return analyze_problem(self, self.tolerances(tolerances), self.semantics(semantics),
@@ -137,8 +197,42 @@ class Problem:
 
     def solve(self, semantics: Semantics | str | None = None, certify: bool = False,
               ratios=None, progress=None):
-        """Inverse analysis of the allocation (optionally along other `ratios`); with
-        `certify`, valid over the continuous joint box. See `synthesis.inverse`."""
+        """Inverse analysis: the largest tolerances the allocation admits (see `solve_problem`).
+
+        Along a ray t = t0 + P k s (P: groups, k: ratios or weights) the largest s keeping
+        every envelope <= 1 everywhere; or min sum_j C_j(t_j), or max sum_j w_j log t_j.
+
+        Parameters
+        ----------
+        semantics : Semantics or str, optional
+            Default: the allocation's.
+        certify : bool, default False
+            Also hold in the continuous joint box, not only at the samples.
+        ratios : sequence of float, optional
+            k1/k2 to sweep instead of the allocation's (two groups, objective "ray").
+        progress : callable, optional
+            ``progress(stage, done, total)`` while streaming.
+
+        Returns
+        -------
+        Solution
+            ``.results``: one per ratio (or the optimum), each with ``.tolerances`` (N,) SI,
+            ``.group_tolerances`` and ``.active`` (the envelope, row, configuration limiting).
+
+        Raises
+        ------
+        InputError, InfeasibleError, UnboundedError
+            Bad ratios; fixed tolerances or bounds that break an envelope; a free joint.
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> (ray,) = load_problem("planar2r").solve().results  # t1 = t2 = s
+        >>> ray.tolerances.round(9).tolist()  # triangle: 2 s <= 2 mrad; sphere allows 1.002 mrad
+        [0.001, 0.001]
+        >>> ray.active.envelope, ray.active.row
+        (1, 'rz')
+        """
         from ..synthesis.inverse import solve_problem
 
         problem = self if ratios is None else self.with_allocation(
@@ -146,23 +240,98 @@ class Problem:
         return solve_problem(problem, semantics, certify, progress)
 
     def validate(self, tolerances, uniform: int = 0, seed: int = 0):
-        """Nonlinear check of `tolerances` through the exact kinematics fk(q + dq), beside
-        the linearised worst case. See `analysis.validate`."""
+        """Nonlinear check of `tolerances` through the exact kinematics fk(q + dq).
+
+        The real error of fk(q + dq) against fk(q), at every sign vertex dq = s * t of the box
+        (and `uniform` draws inside it), beside the linearised worst case. See `validate`.
+
+        Parameters
+        ----------
+        tolerances : dict or array_like
+            As for `analyze`; at most 12 nonzero.
+        uniform, seed : int, default 0
+            Uniform draws inside the box per configuration, from ``default_rng(seed)``.
+
+        Returns
+        -------
+        Validation
+            ``.envelopes``: per envelope ``.nonlinear``, ``.linear``, ``.ratio``.
+
+        Raises
+        ------
+        InputError
+            Bad tolerances, or a workspace too large to hold (streamed).
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> v = load_problem("planar2r").validate({"q1": "1 mrad", "q2": "1 mrad"})
+        >>> sphere, triangle = v.envelopes
+        >>> round(sphere.ratio, 3)  # nonlinear / linear = 1 + O(t), t = 1e-3
+        1.0
+        >>> round(triangle.nonlinear, 9)  # planar: the rotation is exactly dq1 + dq2 = 2 mrad
+        1.0
+        """
         from ..analysis.validate import validate_problem
 
         return validate_problem(self, self.tolerances(tolerances), uniform, seed)
 
     def domain(self, x: str, y: str, held=None, semantics: Semantics | str | None = None):
-        """The exact 2-D feasible domain of groups `x` and `y`, the other joints held at
-        `held` ({joint: quantity}; default the allocation's fixed tolerances). See
-        `synthesis.domain`."""
+        """The exact 2-D feasible domain of groups `x` and `y` (see `problem_domain`).
+
+        {(t_x, t_y) >= 0 : every envelope holds everywhere}: straight edges (rows) and
+        elliptic arcs (Euclidean sign vertices), with closed-form breakpoints.
+
+        Parameters
+        ----------
+        x, y : str
+            Two different group names of the allocation.
+        held : dict, optional
+            {joint: quantity} outside the groups; default the allocation's fixed ones (or 0).
+        semantics : Semantics or str, optional
+            Default: the allocation's.
+
+        Returns
+        -------
+        DomainResult
+            ``.domain.vertices`` (P + 1, 2) SI, x intercept to y intercept; ``.domain.pieces``.
+
+        Raises
+        ------
+        InputError
+            An unknown group, x == y, or a held joint inside one of the groups.
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> d = load_problem("planar2r").domain("q1", "q2").domain
+        >>> round(float(d.vertices[0, 0]) * 1e3, 4)  # 1 mm / max ||J_1||, ||J_1|| = 0.6984 m
+        1.4319
+        >>> round(float(d.vertices[-1, 1]) * 1e3, 4)  # triangle t2 <= 2 mrad (sphere: 3.33)
+        2.0
+        """
         from ..synthesis.inverse import problem_domain
 
         return problem_domain(self, x, y, held, semantics)
 
     def to_dict(self) -> dict:
-        """The problem resolved, SI: robot chain and joints, workspace, envelopes,
-        allocation."""
+        """The problem resolved, SI: robot chain and joints, workspace, envelopes, allocation.
+
+        Returns
+        -------
+        dict
+            What ``toldesign show --json`` prints (keys ``name``, ``title``, ``source``,
+            ``robot``, ``workspace``, ``envelopes``, ``allocation``).
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> d = load_problem("planar2r").to_dict()
+        >>> d["robot"]["chain"]  # the file's "rz(q1) tx(0.4 m) rz(q2) tx(0.3 m)", in SI
+        'rz(q1) tx(0.4) rz(q2) tx(0.3)'
+        >>> d["workspace"]["configurations"]  # grid of 400: floor(sqrt(400)) = 20 per joint
+        400
+        """
         w = self.workspace
         return {
             "name": self.name, "title": self.title, "source": self.source,

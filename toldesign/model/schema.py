@@ -20,9 +20,9 @@ from ..units import to_si
 from . import envelopes as env
 from .semantics import SEMANTICS, Statistical
 
-__all__ = ["ENVELOPE_TYPES", "AllocationSpec", "ConeSpec", "EnvelopeSpec", "JointSpec",
-           "PrismSpec", "ProblemFile", "PyramidSpec", "RobotSpec", "SphereSpec", "TriangleSpec",
-           "WorkspaceSpec"]
+__all__ = ["CHECKS", "ENVELOPE_TYPES", "AllocationSpec", "ConeSpec", "EnvelopeSpec",
+           "ExpectationSpec", "JointSpec", "PrismSpec", "ProblemFile", "PyramidSpec", "RobotSpec",
+           "SphereSpec", "TriangleSpec", "WorkspaceSpec"]
 
 
 def _si(kind):
@@ -197,6 +197,64 @@ class AllocationSpec(Strict):
     bounds: dict[str, BoundSpec] = {}
 
 
+class ExpectSpec(Strict):
+    """Common to every expectation: a name for its line, and why its tolerance is what it is."""
+
+    name: str = ""
+    why: str = ""
+
+
+class ToleratesSpec(ExpectSpec):
+    """Given tolerances must pass (check = "pass") or fail ("fail") under a semantics."""
+
+    check: Literal["pass", "fail"]
+    tolerances: dict[str, Any] = Field(min_length=1)
+    semantics: Literal[SEMANTICS] = "worst-case"
+
+
+class ToleranceSpec(ExpectSpec):
+    """A group's allocated tolerance: at least a value, or within rtol/atol of it."""
+
+    check: Literal["tolerance"]
+    group: str
+    semantics: Literal[SEMANTICS] | None = None  # default: the allocation's
+    ratio: Annotated[float, Field(gt=0)] | None = None  # which ray of a ratio sweep
+    at_least: Any = None
+    within: Any = None
+    rtol: Annotated[float, Field(ge=0)] = 0.0
+    atol: Any = 0.0
+
+    @model_validator(mode="after")
+    def _one_bound(self):
+        if (self.at_least is None) == (self.within is None):
+            raise ValueError("give exactly one of `at_least` or `within`")
+        if self.at_least is not None and (self.rtol or self.atol):
+            raise ValueError("`rtol` and `atol` go with `within`, not `at_least`")
+        return self
+
+
+class BudgetSpec(ExpectSpec):
+    """The min-cost allocation's total cost stays at or under `max_cost`."""
+
+    check: Literal["budget"]
+    max_cost: Annotated[float, Field(gt=0)]
+    semantics: Literal[SEMANTICS] | None = None
+
+
+class CertifiedSpec(ExpectSpec):
+    """The certified answer stays within `factor` (>= 1) of the sampled one: each group's
+    tolerance at least sampled / factor, a total cost at most sampled x factor."""
+
+    check: Literal["certified"]
+    factor: Annotated[float, Field(ge=1)]
+    semantics: Literal[SEMANTICS] | None = None
+
+
+ExpectationSpec = Annotated[ToleratesSpec | ToleranceSpec | BudgetSpec | CertifiedSpec,
+                            Field(discriminator="check")]
+CHECKS = ("pass", "fail", "tolerance", "budget", "certified")
+
+
 class ProblemFile(Strict):
     title: str = ""
     source: str = ""
@@ -204,3 +262,4 @@ class ProblemFile(Strict):
     workspace: WorkspaceSpec = WorkspaceSpec()
     envelopes: list[EnvelopeSpec] = Field(min_length=1)
     allocation: AllocationSpec = AllocationSpec()
+    expect: list[ExpectationSpec] = []

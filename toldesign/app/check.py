@@ -1,0 +1,176 @@
+"""`toldesign check`: a problem file's expectations, evaluated, one line each; JUnit XML for CI.
+
+Solves are shared: one solve per semantics (all of a sweep's ratios at once), one certified
+solve per semantics, one analysis per expectation of given tolerances.
+"""
+
+import time
+import tomllib
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import InputError, ToldesignError
+from ..model import bundled
+from ..model.expectations import (
+    Budget,
+    CertifiedWithin,
+    Expectation,
+    GroupTolerance,
+    Tolerates,
+)
+from ..model.problem import Problem
+from . import report
+
+__all__ = ["Outcome", "check_problem", "problem_files", "summary", "write_junit"]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One expectation, evaluated: what was measured against what was expected."""
+
+    problem: str  # the file's name
+    name: str
+    passed: bool
+    measured: str
+    expected: str
+    why: str
+    seconds: float
+    error: str = ""  # the problem could not be solved: the reason
+
+
+def problem_files(targets: list[str]) -> list[Path]:
+    """Each target as a problem file: a path, a bundled name, or a folder searched
+    recursively for problem files (TOML with a [robot] table or an `extends` key; others,
+    e.g. study files, are skipped)."""
+    files: list[Path] = []
+    for target in targets:
+        path = Path(target)
+        if path.is_dir():
+            files += [p for p in sorted(path.rglob("*.toml")) if _is_problem_file(p)]
+        else:
+            files.append(bundled.resolve(target))
+    if not files:
+        raise InputError("targets", f"no problem files in {', '.join(targets)}")
+    return files
+
+
+def _is_problem_file(path: Path) -> bool:
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return True  # a broken problem file is reported when it is loaded, not skipped
+    return "robot" in data or "extends" in data
+
+
+def check_problem(problem: Problem) -> list[Outcome]:
+    """Every expectation of the problem; one whose solve is refused (e.g. infeasible) fails,
+    with the reason."""
+    cache: dict = {}
+    return [_evaluate(problem, e, cache) for e in problem.expectations]
+
+
+def _evaluate(problem: Problem, expectation: Expectation, cache: dict) -> Outcome:
+    start = time.perf_counter()
+    try:
+        passed, measured, expected = _MEASURE[type(expectation)](problem, expectation, cache)
+        error = ""
+    except ToldesignError as exc:
+        passed, measured, expected, error = False, "", "", str(exc)
+    return Outcome(problem.name, expectation.name, passed, measured, expected, expectation.why,
+                   time.perf_counter() - start, error)
+
+
+def _solution(problem: Problem, semantics, cache: dict, certify: bool = False):
+    key = (semantics, certify)
+    if key not in cache:
+        cache[key] = problem.solve(semantics, certify=certify)
+    return cache[key]
+
+
+def _tolerates(problem: Problem, e: Tolerates, cache: dict):
+    analysis = problem.analyze(e.tolerances, e.semantics)
+    worst = max(analysis.envelopes, key=lambda r: r.utilisation)
+    measured = f"utilisation {worst.utilisation:.6g} (envelope {worst.index})"
+    if e.passes:
+        return analysis.passed, measured, "every envelope <= 1"
+    return not analysis.passed, measured, "some envelope > 1"
+
+
+def _group_tolerance(problem: Problem, e: GroupTolerance, cache: dict):
+    solution = _solution(problem, e.semantics, cache)
+    results = solution.results
+    if e.ratio is not None:
+        results = [r for r in results if getattr(r, "ratio", None) == e.ratio]
+    value = float(results[0].group_tolerances[e.group])
+    unit = problem.robot.joints[problem.allocation.groups.members[e.group][0]].unit
+    shown = report.quantity
+    if e.at_least:
+        return value >= e.value, shown(value, unit), f">= {shown(e.value, unit)}"
+    allowed = e.atol + e.rtol * abs(e.value)
+    return (abs(value - e.value) <= allowed, shown(value, unit),
+            f"{shown(e.value, unit)} +- {shown(allowed, unit)}")
+
+
+def _budget(problem: Problem, e: Budget, cache: dict):
+    total = _solution(problem, e.semantics, cache).results[0].total_cost
+    return total <= e.max_cost, f"total cost {total:.6g}", f"<= {e.max_cost:.6g}"
+
+
+def _certified(problem: Problem, e: CertifiedWithin, cache: dict):
+    runs = _solution(problem, e.semantics, cache, certify=True).certified
+    worst = 1.0
+    for run in runs:
+        if run.sampled.total_cost is not None:
+            worst = max(worst, run.certified.total_cost / run.sampled.total_cost)
+        else:
+            ratios = run.sampled.group_tolerances / run.certified.group_tolerances
+            worst = max(worst, float(ratios.max()))
+    what = "cost" if runs[0].sampled.total_cost is not None else "tolerance"
+    return (worst <= e.factor, f"certified {what} within x{worst:.6g} of sampled",
+            f"within x{e.factor:g}")
+
+
+_MEASURE = {Tolerates: _tolerates, GroupTolerance: _group_tolerance, Budget: _budget,
+            CertifiedWithin: _certified}
+
+
+def summary(outcomes: list[Outcome], files: int) -> str:
+    """One line per expectation: pass/FAIL, file, name, measured against expected; then the
+    count (the CI-style closing line), of `files` problem files."""
+    rows = [("pass" if o.passed else "FAIL", o.problem, o.name,
+             o.measured or o.error, o.expected) for o in outcomes]
+    failed = sum(not o.passed for o in outcomes)
+    silent = files - len({o.problem for o in outcomes})
+    note = f", {silent} of them with no expectations" if silent else ""
+    table = report.table(("", "problem", "expectation", "measured", "expected"), rows)
+    return (table + "\n" if rows else "") + (
+        f"{len(outcomes) - failed} passed, {failed} failed ({files} problem files{note})")
+
+
+def write_junit(outcomes: list[Outcome], path: Path) -> None:
+    """JUnit XML: one testsuite per problem file, one testcase per expectation."""
+    suites = ET.Element("testsuites", name="toldesign check", tests=str(len(outcomes)),
+                        failures=str(sum(not o.passed for o in outcomes)))
+    for problem in dict.fromkeys(o.problem for o in outcomes):
+        mine = [o for o in outcomes if o.problem == problem]
+        suite = ET.SubElement(suites, "testsuite", name=problem, tests=str(len(mine)),
+                              failures=str(sum(not o.passed for o in mine)),
+                              time=f"{sum(o.seconds for o in mine):.3f}")
+        for o in mine:
+            case = ET.SubElement(suite, "testcase", classname=problem, name=o.name,
+                                 time=f"{o.seconds:.3f}")
+            detail = f"measured {o.measured}, expected {o.expected}" + (
+                f"; why: {o.why}" if o.why else "")
+            if o.error:
+                ET.SubElement(case, "error", message=o.error).text = o.error
+            elif not o.passed:
+                ET.SubElement(case, "failure", message=detail).text = detail
+            else:
+                ET.SubElement(case, "system-out").text = detail
+    tree = ET.ElementTree(suites)
+    ET.indent(tree)
+    try:
+        tree.write(path, encoding="utf-8", xml_declaration=True)
+    except OSError as exc:
+        raise InputError("junit", f"cannot write {str(path)!r} ({exc.strerror})") from None
