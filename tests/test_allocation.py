@@ -1,20 +1,21 @@
-"""The convex allocation program against its closed form, bisection, and the numeric check.
+"""The convex allocation program against bisection and brute-force vertex enumeration.
 
-References: the closed form of a ray (smallest positive root over all envelope pieces), an
-independent bisection on the numeric utilisation (monotone along a ray from a feasible
-start), and the numeric utilisation itself (envelopes.py, checked against brute-force vertex
-enumeration in test_direct.py). Agreement to 1e-6 relative is Clarabel's accuracy with room
-to spare (it converges to ~1e-8 on these scaled programs).
+References: an independent bisection on the numeric utilisation (monotone along a ray from a
+feasible start; envelopes.py, itself checked against brute-force vertex enumeration in
+test_direct.py), and brute force (tests/helpers.py) on the bundled problems. The program
+(Clarabel, gap tolerance 1e-10) must agree with them to 1e-8 relative: measured <= 1.6e-11 on
+these rays and 1.5e-9 on the bundled ones. `Allocator.ray` itself refuses gaps above 1e-6 to
+its own closed form, so 1e-6 would check nothing.
 """
 
 import cvxpy as cp
 import numpy as np
 import pytest
-from conftest import random_configurations
-from test_direct import ALL_TYPES
+from helpers import ALL_TYPES, brute_force, random_configurations
 
 from toldesign.analysis.direct import jacobians
 from toldesign.errors import InfeasibleError, UnboundedError
+from toldesign.model import envelopes as env
 from toldesign.model.groups import Groups
 from toldesign.model.semantics import Statistical, as_semantics
 from toldesign.synthesis.allocator import Allocator
@@ -65,11 +66,11 @@ def test_ray_program_equals_closed_form_and_bisection(problems, semantics):
         result = allocator.ray(np.array(k))
         direction = groups.matrix(robot.dof) @ np.array(k)
         expected = bisect_scale(allocator, direction, np.zeros(robot.dof))
-        assert result.scale == pytest.approx(result.closed_form_scale, rel=1e-6)
+        assert abs(result.scale / expected - 1) <= 1e-8
         assert result.closed_form_scale == pytest.approx(expected, rel=1e-12)
-        assert result.utilisation == pytest.approx(1.0, rel=1e-6)
-        np.testing.assert_allclose(result.tolerances, direction * result.scale, rtol=1e-15)
-        over, _ = allocator.utilisation(direction * result.closed_form_scale * (1 + 1e-6))
+        assert result.utilisation >= 1 - 1e-8  # (<= 1 + 1e-6 is what ray() enforces)
+        np.testing.assert_allclose(result.tolerances, direction * expected, rtol=1e-8, atol=0)
+        over, _ = allocator.utilisation(direction * expected * (1 + 1e-6))
         assert over > 1  # the boundary is tight, not merely feasible
 
 
@@ -83,23 +84,39 @@ def test_ray_with_fixed_joints(problems, semantics):
     allocator = Allocator(robot, Q, ALL_TYPES[:3], groups, semantics, fixed)
     result = allocator.ray(np.array([1.0]))
     direction = groups.matrix(robot.dof) @ np.array([1.0])
-    assert result.scale == pytest.approx(result.closed_form_scale, rel=1e-6)
-    assert result.closed_form_scale == pytest.approx(bisect_scale(allocator, direction, fixed),
-                                                     rel=1e-12)
-    np.testing.assert_array_equal(result.tolerances[3:], fixed[3:])
+    expected = bisect_scale(allocator, direction, fixed)
+    assert abs(result.scale / expected - 1) <= 1e-8
+    assert result.closed_form_scale == pytest.approx(expected, rel=1e-12)
+    # the held joints keep their tolerances, the group gets the bisected scale
+    np.testing.assert_allclose(result.tolerances, fixed + direction * expected, rtol=1e-8, atol=0)
 
 
 @pytest.mark.parametrize("name", ["benhabib1987", "puma560", "cobra600", "planar2r",
                                   "benhabib1987-cone-0.5deg"])
 def test_bundled_allocations_are_tight_and_feasible(problems, name):
+    # By brute force over all sign vertices at every sampled configuration: the tolerances
+    # reach utilisation 1 to 1e-8 (measured <= 1.5e-9: Clarabel's 1e-10 gap), 1e-5 more
+    # overruns by ~1e-5, and the named configuration and row are tight (to 1e-8 likewise).
     problem = problems[name]
+    Q = problem.configurations
+    J = {frame: problem.robot.jacobian(Q, frame) for frame in ("base", "tool")}
     for result in solve_rays(problem):
-        assert result.scale == pytest.approx(result.closed_form_scale, rel=1e-6)
-        assert 1 - 1e-6 <= result.utilisation <= 1 + 1e-6
+        t = result.tolerances
+        worst = max(brute_force(e, J[e.frame], t).max() for e in problem.envelopes)
+        assert worst == pytest.approx(1.0, abs=1e-8)
+        over = max(brute_force(e, J[e.frame], t * (1 + 1e-5)).max() for e in problem.envelopes)
+        assert over > 1 + 5e-6
         a = result.active
         envelope = problem.envelopes[a.envelope]
-        assert (a.row is None) == envelope.euclidean
-        assert 0 <= a.configuration < len(problem.configurations)
+        at = J[envelope.frame][[a.configuration]]
+        assert brute_force(envelope, at, t)[0] == pytest.approx(1.0, abs=1e-8)
+        if envelope.euclidean:
+            assert a.row is None
+        else:  # the named row alone is tight there
+            i = envelope.row_names.index(a.row)
+            row = env.Envelope(envelope.kind, envelope.frame, (envelope.rows[i],),
+                               (envelope.limits[i],), False)
+            assert brute_force(row, at, t)[0] == pytest.approx(1.0, abs=1e-8)
 
 
 def test_unbounded_joint_is_named(problems):

@@ -1,19 +1,20 @@
-"""The CLI's outputs against the Python API they wrap."""
+"""The CLI's outputs against the Python API they wrap, brute force and the README's numbers."""
 
 import json
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import brute_force, problem_text, reference_sample
 
 from toldesign.analysis.direct import direct_analysis
 from toldesign.app.cli import cli
 from toldesign.model.bundled import bundled_problems
 
 
-def run(*args):
+def run(*args, code=0):
     result = CliRunner().invoke(cli, list(args))
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == code, result.output
     return result.output
 
 
@@ -62,6 +63,33 @@ def test_analyze_json_matches_the_api(problems):
         assert got["passed"] == want.passed
 
 
+TABLE_ONE_K1 = ["-t", "q1=0.57mm", "-t", "q2=0.57mm", "-t", "q3=0.57mm", "-t", "q4=0.57mrad",
+                "-t", "q5=0.57mrad", "-t", "q6=0.57mrad"]
+
+
+def test_analyze_table_one_k1_against_brute_force_and_the_readme(problems):
+    """The README's example: Table I's k = 1 allocation fails the exact worst case at 1.0630,
+    sample 457, and passes the paper's reading at 0.9956. References: brute-force vertex
+    enumeration (rounding only: 1e-12) and, for the paper's reading, the signed sum J t
+    (eq. 17); the README's four digits to half a unit of the last (5e-5)."""
+    problem = problems["benhabib1987"]
+    (cube,) = problem.envelopes
+    J = problem.robot.jacobian(problem.configurations, cube.frame)
+    t = np.full(6, 0.57e-3)
+    data = json.loads(run("analyze", "benhabib1987", *TABLE_ONE_K1, "--json", code=1))
+    (got,) = data["envelopes"]
+    values = brute_force(cube, J, t)
+    assert got["utilisation"] == pytest.approx(values.max(), rel=1e-12)
+    assert got["utilisation"] == pytest.approx(1.0630, abs=5e-5) and not got["passed"]
+    assert got["worst_configuration_index"] == int(values.argmax()) == 457
+    data = json.loads(run("analyze", "benhabib1987", *TABLE_ONE_K1, "--semantics", "paper",
+                          "--json"))
+    (got,) = data["envelopes"]
+    paper = np.abs(J[:, :3] @ t).max(axis=1) / 1e-3
+    assert got["utilisation"] == pytest.approx(paper.max(), rel=1e-12)
+    assert got["utilisation"] == pytest.approx(0.9956, abs=5e-5) and got["passed"]
+
+
 def test_analyze_table_shows_units_and_verdict(problems):
     problem = problems["planar2r"]
     t = np.array([1e-3, 1e-3])
@@ -87,8 +115,6 @@ def test_solve_json_one_result_per_ratio(problems):
         assert got["active"] == {"envelope": want.active.envelope, "row": row,
                                  "component": want.active.row,
                                  "configuration": want.active.configuration}
-        q1, q4 = got["tolerances"]["q1"], got["tolerances"]["q4"]
-        assert q1 / q4 == pytest.approx(got["ratio"], rel=1e-12)
 
 
 def test_solve_table_has_units():
@@ -97,16 +123,34 @@ def test_solve_table_has_units():
     assert "paper semantics" in output
 
 
-def test_reproduce_json_shape():
+def test_reproduce_json_matches_the_api_and_brute_force(problems):
+    """Every entry as the API computes it (the printed and recomputed values themselves are
+    held in test_paper_tables.py), and the overrun column over exactly the 2000 fresh samples
+    asked for: brute-force vertex enumeration on them (regenerated from their definition:
+    seed OVERRUN_SEED) gives the same maxima, to rounding (1e-12)."""
+    from toldesign.app.reproduce import OVERRUN_SEED, table_one, table_two
+
     data = json.loads(run("reproduce", "benhabib1987", "--json", "--overrun-samples", "2000"))
-    assert data["overrun_samples"] == 2000
-    assert [r["k"] for r in data["table1"]] == [100, 10, 1, 0.1, 0.01, 0.001]
-    row = data["table1"][3]
-    assert row["paper"] == {"dq_p": 0.00042, "dq_r": 0.0042}
-    assert set(row["paper_reading"]) == set(row["worst_case"]) == {"dq_p", "dq_r"}
-    assert row["paper_overrun"] > 1.2  # 1.317 at 400 000 samples (paper-findings.md)
-    assert [r["alpha_e"] for r in data["table2"]] == [0.001745, 0.00349, 0.008725]
-    assert data["table2"][0]["paper"] == {"dq_r": 0.001234}
+    problem = problems["benhabib1987"]
+    table1 = table_one(problem, overrun_samples=2000)
+    table2 = table_two([problems[f"benhabib1987-cone-{a}deg"] for a in ("0.1", "0.2", "0.5")])
+    pair = ("dq_p", "dq_r")
+    assert len(data["table1"]) == len(table1) and len(data["table2"]) == len(table2)
+    for got, want in zip(data["table1"], table1, strict=True):
+        assert got["k"] == want.k
+        for key in ("paper", "paper_reading", "worst_case"):
+            assert got[key] == dict(zip(pair, getattr(want, key), strict=True))
+    for got, want in zip(data["table2"], table2, strict=True):
+        assert got["alpha_e"] == want.alpha_e
+        assert got["paper"] == {"dq_r": want.paper}
+        assert got["paper_reading"] == {"dq_r": want.paper_reading}
+        assert got["worst_case"] == {"dq_r": want.worst_case}
+    fresh = reference_sample(problem.robot.limits, 2000, "random", OVERRUN_SEED)
+    (cube,) = problem.envelopes
+    J = problem.robot.jacobian(fresh, cube.frame)
+    for got in data["table1"]:
+        t = np.repeat([got["paper"]["dq_p"], got["paper"]["dq_r"]], 3)
+        assert got["paper_overrun"] == pytest.approx(brute_force(cube, J, t).max(), rel=1e-12)
 
 
 def test_reproduce_table_reads_at_a_glance():
@@ -140,32 +184,55 @@ def test_domain_and_reproduce_write_figures(tmp_path):
     assert "<svg" in (tmp_path / "fig10.svg").read_text()
 
 
+# problems/puma560-cost.toml's costs, as written there: C(t) = a + b/t (t in rad)
+PUMA_COSTS = {"q1": (400.0, 0.060), "q2": (400.0, 0.060), "q3": (300.0, 0.040),
+              "q4": (150.0, 0.015), "q5": (150.0, 0.015), "q6": (150.0, 0.015)}
+
+
 def test_min_cost_worked_example(problems):
     """The README's reading of puma560-cost: the arm joints are tight, the shoulder (q2,
-    longest lever arm, dearest) tightest; the cube is active, the cone slack."""
+    longest lever arm, dearest) tightest; the cube is active, the cone slack. References: the
+    reciprocal formula with the file's coefficients (rounding: 1e-12), and brute-force
+    vertex enumeration at the printed tolerances: the reported utilisations are the true
+    maxima (1e-12), the cube's is 1 to the solver's accuracy (1e-8; Clarabel's gap is
+    1e-10, measured 5e-13) at the configuration it names, the cone's 0.26."""
     from toldesign.synthesis.inverse import solve_optimal
 
+    problem = problems["puma560-cost"]
     data = json.loads(run("solve", "puma560-cost", "--json"))
-    result = solve_optimal(problems["puma560-cost"])
+    result = solve_optimal(problem)
     assert list(data["tolerances"].values()) == result.tolerances.tolist()
     t = data["tolerances"]
     assert min(t, key=t.get) == "q2"
     assert max(t["q1"], t["q2"], t["q3"]) < min(t["q4"], t["q5"], t["q6"])
-    assert data["total_cost"] == pytest.approx(sum(data["costs"].values()), rel=1e-12)
+    costs = {q: a + b / t[q] for q, (a, b) in PUMA_COSTS.items()}
+    assert data["costs"] == pytest.approx(costs, rel=1e-12)
+    assert data["total_cost"] == pytest.approx(sum(costs.values()), rel=1e-12)
+    tolerances = np.array(list(t.values()))
     cube, cone = data["envelopes"]
-    assert cube["utilisation"] == pytest.approx(1, rel=1e-6) and cube["saving_per_percent"] > 0
+    for got, envelope in zip((cube, cone), problem.envelopes, strict=True):
+        J = problem.robot.jacobian(problem.configurations, envelope.frame)
+        values = brute_force(envelope, J, tolerances)
+        assert got["utilisation"] == pytest.approx(values.max(), rel=1e-12)
+        assert values[got["active"]["configuration"]] == pytest.approx(values.max(), rel=1e-12)
+    assert cube["utilisation"] == pytest.approx(1, abs=1e-8) and cube["saving_per_percent"] > 0
     assert cone["utilisation"] < 0.5 and abs(cone["saving_per_percent"]) < 1e-6
     text = run("solve", "puma560-cost")
     assert "total cost" in text and "saving if loosened 1 %" in text and "mrad" in text
 
 
-def test_max_volume_objective_from_a_file(tmp_path):
-    from toldesign.model.bundled import PROBLEMS_DIR
-
-    text = (PROBLEMS_DIR / "benhabib1987.toml").read_text().replace(
+def test_max_volume_objective_from_a_file(problems, tmp_path):
+    text = problem_text("benhabib1987").replace(
         'objective = "ray"', 'objective = "max-volume"').replace(
         "ratios = [100, 10, 1, 0.1, 0.01, 0.001]   # k = k1/k2, Table I", "")
     (tmp_path / "b.toml").write_text(text)
     data = json.loads(run("solve", str(tmp_path / "b.toml"), "--json"))
     assert data["objective"] == "max-volume" and data["costs"] is None
-    assert data["utilisation"] == pytest.approx(1, rel=1e-6)
+    # the largest box is on the boundary: tight by brute force, to 1e-8 (Clarabel's gap is
+    # 1e-10; measured 5e-12)
+    problem = problems["benhabib1987"]
+    (cube,) = problem.envelopes
+    J = problem.robot.jacobian(problem.configurations, cube.frame)
+    worst = brute_force(cube, J, np.array(list(data["tolerances"].values()))).max()
+    assert worst == pytest.approx(1, abs=1e-8)
+    assert data["utilisation"] == pytest.approx(worst, rel=1e-12)

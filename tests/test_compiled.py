@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import BUNDLED, random_configurations
+from helpers import BUNDLED, random_configurations
 
 import toldesign.kinematics.robot as robot_module
 from toldesign.kinematics import compiled
@@ -98,8 +98,11 @@ def test_library_is_cached_and_reused(problems, monkeypatch, tmp_path):
     assert len(built) == 1 and built[0].parent == tmp_path / "toldesign" and built[0].exists()
     second = rebuilt(robot, monkeypatch, compile=True)
     assert second.backend == "compiled" and len(built) == 1  # loaded, not compiled again
-    for function in NAMES:
-        np.testing.assert_array_equal(evaluate(second, function, Q), evaluate(first, function, Q))
+    for function in NAMES:  # both loads compute what the plain CasADi map does
+        reference = plain_map(robot, function, Q)
+        for twin in (first, second):
+            np.testing.assert_allclose(evaluate(twin, function, Q), reference, rtol=0,
+                                       atol=1e-12)
     assert list((tmp_path / "toldesign").iterdir()) == built  # no build leftovers
 
 

@@ -1,45 +1,18 @@
-"""Direct analysis against brute force and closed forms.
+"""Direct analysis against brute force, finite differences of fk, and closed forms.
 
-Brute force: every one of the 2^N sign vertices dq = s * t of the joint-error box, the error
-e = J dq and each envelope's requirement evaluated on e directly (max |e_i| / c_i, or
-||e|| / R). The envelope code uses other formulas (abs-sums, half the vertices), so agreement
-to 1e-12 relative (rounding only) checks both the formula and the vertex argument.
+Brute force (tests/helpers.py): every one of the 2^N sign vertices dq = s * t of the
+joint-error box, the error e = J dq and each envelope's requirement evaluated on e directly
+(max |e_i| / c_i, or ||e|| / R). The envelope code uses other formulas (abs-sums, half the
+vertices), so agreement to 1e-12 relative (rounding only) checks both the formula and the
+vertex argument.
 """
-
-import itertools
 
 import numpy as np
 import pytest
-from conftest import random_configurations
+from helpers import ALL_TYPES, brute_force, fd_twist, random_configurations
 
 from toldesign.analysis.direct import direct_analysis, jacobians
 from toldesign.model import envelopes as env
-
-ALL_TYPES = [
-    env.prism((1e-3, 2e-3, 0.5e-3), "tool"),
-    env.prism((1e-3, 1e-3, 1e-3), "base"),
-    env.sphere(1e-3),
-    env.cone("z", 2e-3),
-    env.cone("x", 3e-3),
-    env.pyramid("z", (1e-3, 2e-3)),
-    env.pyramid("y", (2e-3, 1e-3)),
-    env.triangle("y", 1e-3),
-    env.triangle("z", 2e-3),
-]
-
-
-def brute_force(envelope, J, t):
-    """Largest utilisation over the 2^N vertices of the box |dq| <= t, per configuration."""
-    rows = J[:, list(envelope.rows), :]
-    best = np.zeros(len(J))
-    for signs in itertools.product((1.0, -1.0), repeat=len(t)):
-        e = rows @ (np.array(signs) * t)
-        if envelope.euclidean:
-            value = np.linalg.norm(e, axis=1) / envelope.limits[0]
-        else:
-            value = (np.abs(e) / np.array(envelope.limits)).max(axis=1)
-        best = np.maximum(best, value)
-    return best
 
 
 @pytest.mark.parametrize("name", ["planar2r", "cobra600", "benhabib1987", "puma560"])
@@ -59,18 +32,24 @@ def test_worst_case_equals_vertex_enumeration(problems, name, envelope):
 
 @pytest.mark.parametrize("envelope", ALL_TYPES, ids=lambda e: f"{e.kind}-{e.frame}-{e.rows}")
 def test_paper_reading_is_the_all_plus_vertex(problems, envelope):
+    # Eq. (17) as printed: every joint error at +t_j at once, i.e. the tool's motion along +t.
+    # Reference, without the Jacobian: a central difference of fk along t, (fk(q + h t) -
+    # fk(q - h t)) / 2h with h = 1e-3 (dq = 5e-7): the position change and the skew part of
+    # dR R^T (base) or R^T dR (tool). Truncation ~h^2 |t|^3 |d3 fk| ~ 1e-15 m; rounding ~eps /
+    # 2h ~ 1e-13 m or rad, ~1e-10 of the 1..3 mm or mrad limits; measured <= 1.9e-10 in the
+    # utilisation (relative errors reach 4e-9 where the utilisation is 2e-4), so 2e-9
+    # absolute. A wrong reading (abs-sums, a frame slip) is off by 1e-3 or more.
     robot = problems["benhabib1987"].robot
     Q = random_configurations(robot, 60, seed=9)
     t = np.full(robot.dof, 0.5e-3)
-    J = robot.jacobian(Q, envelope.frame)
-    A = envelope.scaled_rows(J)
+    A = envelope.scaled_rows(robot.jacobian(Q, envelope.frame))
     paper, _ = envelope.utilisation(A, t, "paper")
-    e = J[:, list(envelope.rows), :] @ t  # every joint error at +t_j (eq. 17 as printed)
+    e = fd_twist(robot, Q, t, envelope.frame, h=1e-3)[:, list(envelope.rows)]
     if envelope.euclidean:
         expected = np.linalg.norm(e, axis=1) / envelope.limits[0]
     else:
         expected = (np.abs(e) / np.array(envelope.limits)).max(axis=1)
-    np.testing.assert_allclose(paper, expected, rtol=1e-12)
+    np.testing.assert_allclose(paper, expected, rtol=0, atol=2e-9)
     worst, _ = envelope.utilisation(A, t, "worst-case")
     bound, _ = envelope.utilisation(A, t, "abs-bound")
     assert np.all(paper <= worst * (1 + 1e-12))
@@ -99,13 +78,20 @@ def test_direct_analysis_closed_form_planar_2r(problems):
 
 
 def test_direct_analysis_reports_the_peak(problems):
+    # Two tolerance levels, so that the verdict is seen both ways: at 1e-4 both envelopes pass
+    # (utilisation 0.35 and 0.07 by brute force), at 4e-4 the cube fails (1.40) and the cone
+    # passes (0.29).
     problem = problems["puma560"]
     robot, Q = problem.robot, problem.configurations
-    t = np.full(robot.dof, 1e-4)
-    results = direct_analysis(robot, Q, problem.envelopes, t)
     J = jacobians(robot, Q, problem.envelopes)
-    for r, envelope in zip(results, problem.envelopes, strict=True):
-        values = brute_force(envelope, J[envelope.frame], t)
-        assert r.utilisation == pytest.approx(values.max(), rel=1e-12)
-        assert r.configuration_index == int(values.argmax())
-        assert r.passed == (values.max() <= 1.0)
+    verdicts = []
+    for level in (1e-4, 4e-4):
+        t = np.full(robot.dof, level)
+        results = direct_analysis(robot, Q, problem.envelopes, t)
+        for r, envelope in zip(results, problem.envelopes, strict=True):
+            values = brute_force(envelope, J[envelope.frame], t)
+            assert r.utilisation == pytest.approx(values.max(), rel=1e-12)
+            assert r.configuration_index == int(values.argmax())
+            assert r.passed == (values.max() <= 1.0)
+            verdicts.append(r.passed)
+    assert verdicts == [True, True, False, True]

@@ -9,7 +9,7 @@ rounding (1e-15 seen) and far below any real misplacement of a vertex.
 
 import numpy as np
 import pytest
-from conftest import random_configurations
+from helpers import random_configurations
 
 from toldesign.errors import UnboundedError
 from toldesign.kinematics import ets
@@ -91,7 +91,11 @@ def test_boundary_radius_along_1000_directions(case):
 
 def test_vertices_feasible_and_tight(case):
     allocator, domain = case
-    assert domain.vertices[0, 1] == 0 and domain.vertices[-1, 0] == 0
+    # the boundary starts and ends on the axes, at each group's own largest tolerance (the
+    # numeric radius along the axis; bisection where tolerances are held)
+    x, y = _radius(allocator, np.array([1.0, 0.0])), _radius(allocator, np.array([0.0, 1.0]))
+    np.testing.assert_allclose(domain.vertices[0], [x, 0.0], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(domain.vertices[-1], [0.0, y], rtol=1e-9, atol=0)
     for v in domain.vertices:
         assert _utilisation(allocator, v) <= 1 + 1e-9
         assert _utilisation(allocator, v * (1 + 1e-6)) > 1
@@ -139,16 +143,25 @@ def test_linear_domain_is_the_polygon_of_its_vertices(problems):
         assert min(radii) == pytest.approx(1 / _utilisation(allocator, d), rel=1e-9)
 
 
-def test_breakpoints_lie_on_both_adjacent_pieces(case):
-    """Each breakpoint is where two pieces' gauges are both 1: to 1e-9, as required."""
-    _, domain = case
+def _tight_at(allocator, piece, v):
+    """The utilisation of the piece's envelope at the piece's configuration, at v."""
+    A = allocator.rows[piece.envelope][[piece.configuration]]
+    return allocator.envelopes[piece.envelope].utilisation(
+        A, allocator.t0 + allocator.P @ v, allocator.semantics)[0][0]
+
+
+def test_breakpoints_are_tight_for_both_adjacent_pieces(case):
+    """Each breakpoint is a boundary point where the constraints named by the two pieces
+    that meet there are both tight, by the numeric utilisation (not the pieces' own
+    quadratics): to 1e-9, as required. Bracketed pieces are named where they were sampled,
+    at their start, so there only the piece after is held to it."""
+    allocator, domain = case
     for before, after in zip(domain.pieces[:-1], domain.pieces[1:], strict=True):
-        v = before.end
-        np.testing.assert_array_equal(v, after.start)
-        if before.kind == "bracketed":
-            continue  # bracketed pieces join at sampled boundary points, checked elsewhere
-        assert np.sqrt(v @ before.quadratic @ v) == pytest.approx(1, rel=1e-9)
-        assert np.sqrt(v @ after.quadratic @ v) == pytest.approx(1, rel=1e-9)
+        v = after.start
+        assert _utilisation(allocator, v) == pytest.approx(1, rel=1e-9)
+        assert _tight_at(allocator, after, v) == pytest.approx(1, rel=1e-9)
+        if before.kind != "bracketed":
+            assert _tight_at(allocator, before, v) == pytest.approx(1, rel=1e-9)
 
 
 def test_a_sphere_gives_elliptic_arcs(problems):
@@ -158,13 +171,12 @@ def test_a_sphere_gives_elliptic_arcs(problems):
     domain = feasible_domain(allocator)
     arcs = [p for p in domain.pieces if p.kind == "arc"]
     assert arcs and all(np.linalg.det(p.quadratic) > 0 for p in arcs)
-    for p in arcs:  # the boundary between the ends follows the ellipse v' G v = 1
+    for p in arcs:  # the true boundary between the ends follows the ellipse v' G v = 1
         angles = np.linspace(np.arctan2(*p.start[::-1]), np.arctan2(*p.end[::-1]), 7)
         for angle in angles:
             d = np.array([np.cos(angle), np.sin(angle)])
-            v = d * domain.radius(d)
+            v = d / _utilisation(allocator, d)  # the boundary point by the numbers alone
             assert v @ p.quadratic @ v == pytest.approx(1, rel=1e-9)
-            assert _utilisation(allocator, v) == pytest.approx(1, rel=1e-9)
 
 
 def test_unbounded_axis_is_named(problems):

@@ -5,11 +5,12 @@ import sys
 
 import pytest
 from click.testing import CliRunner
+from helpers import problem_text
 
 from toldesign.app.cli import cli
 from toldesign.model.bundled import PROBLEMS_DIR
 
-BASE = (PROBLEMS_DIR / "planar2r.toml").read_text()
+BASE = problem_text("planar2r")
 
 
 def run(*args):
@@ -70,7 +71,7 @@ def test_bad_problem_file(tmp_path, case):
     assert "Traceback" not in result.output
 
 
-ALLOCATION = (PROBLEMS_DIR / "benhabib1987.toml").read_text()
+ALLOCATION = problem_text("benhabib1987")
 ALLOCATION_CASES = {
     "unknown joint in a group": (ALLOCATION.replace('"q6"]', '"q7"]'),
                                  "allocation.groups.revolute", "no joint 'q7'"),
@@ -91,7 +92,7 @@ ALLOCATION_CASES = {
     "absurd ratio": (ALLOCATION.replace("ratios = [100,", "ratios = [1e300,"),
                      "allocation.ratios[0]", "less than 1000000000000"),
 }
-COST = (PROBLEMS_DIR / "puma560-cost.toml").read_text().replace(
+COST = problem_text("puma560-cost").replace(
     'extends = "puma560.toml"', f'extends = "{PROBLEMS_DIR / "puma560.toml"}"')
 ALLOCATION_CASES.update({
     "negative cost coefficient": (COST.replace("a = 400.0, b = 0.060", "a = 400.0, b = -0.06", 1),

@@ -1,53 +1,35 @@
 """Forward kinematics and Jacobians against independent computations.
 
-Reference values: central finite differences of fk (h = 1e-6: truncation ~h^2 |f'''| ~ 1e-12,
-rounding ~eps/h ~ 1e-10, so 1e-6 is loose for a right column and tight for a wrong one, whose
-errors are O(0.01..1)); the planar 2R's closed-form Jacobian; DH link matrices written out in
-numpy, independently of the ETS compiler.
+Reference values: central finite differences of fk (tests/helpers.py; h = 1e-6: truncation
+~h^2 |d3 fk| ~ 1e-12, rounding ~eps/h ~ 1e-10, so 1e-6 is loose for a right column and tight
+for a wrong one, whose errors are O(0.01..1)); the planar 2R's closed-form Jacobian; DH link
+matrices, base and tool poses and rotations about arbitrary axes written out with numpy and
+scipy's Rotation, independently of the ETS compiler.
 """
 
 import numpy as np
 import pytest
-from conftest import BUNDLED, random_configurations
+from helpers import BUNDLED, fd_jacobian, random_configurations
+from scipy.spatial.transform import Rotation
 
 from toldesign.kinematics import ets
 from toldesign.kinematics.robot import Joint, Robot
-from toldesign.model.loader import read_problem_file
+from toldesign.model.loader import problem_from_dict, read_problem_file
 from toldesign.model.schema import ProblemFile
-
-H = 1e-6
-
-
-def _vee(S):
-    return np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]]) / 2
 
 
 def finite_difference_jacobians(robot, q):
-    """(J_base, J_tool) from central differences of fk: translation and small rotation."""
-    T = robot.fk(q)
-    R = T[:3, :3]
-    base = np.zeros((6, robot.dof))
-    tool = np.zeros((6, robot.dof))
-    for j in range(robot.dof):
-        step = np.zeros(robot.dof)
-        step[j] = H
-        Tp, Tm = robot.fk(q + step), robot.fk(q - step)
-        dp = (Tp[:3, 3] - Tm[:3, 3]) / (2 * H)
-        dR = (Tp[:3, :3] - Tm[:3, :3]) / (2 * H)
-        base[:3, j], base[3:, j] = dp, _vee(dR @ R.T)
-        tool[:3, j], tool[3:, j] = R.T @ dp, _vee(R.T @ dR)
-    return base, tool
+    """(J_base, J_tool) at one configuration from central differences of fk."""
+    return fd_jacobian(robot, q, "base")[0], fd_jacobian(robot, q, "tool")[0]
 
 
 @pytest.mark.parametrize("name", BUNDLED)
 def test_jacobian_matches_finite_differences(problems, name):
     robot = problems[name].robot
     Q = random_configurations(robot, 8, seed=7)
-    J_base, J_tool = robot.jacobian(Q, "base"), robot.jacobian(Q, "tool")
-    for m, q in enumerate(Q):
-        base, tool = finite_difference_jacobians(robot, q)
-        np.testing.assert_allclose(J_base[m], base, atol=1e-6, rtol=0)
-        np.testing.assert_allclose(J_tool[m], tool, atol=1e-6, rtol=0)
+    for frame in ("base", "tool"):
+        np.testing.assert_allclose(robot.jacobian(Q, frame), fd_jacobian(robot, Q, frame),
+                                   atol=1e-6, rtol=0)
 
 
 def test_planar_2r_closed_form(problems):
@@ -78,15 +60,31 @@ def _modified_link(theta, d, a, alpha):
                      [st * sa, ct * sa, ca, d * ca], [0, 0, 0, 1]])
 
 
+def _pose(xyz, rpy):
+    """Trans(xyz) Rz(yaw) Ry(pitch) Rx(roll), rpy = (roll, pitch, yaw), by scipy (intrinsic
+    Z-Y-X Euler angles)."""
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("ZYX", rpy[::-1]).as_matrix()
+    T[:3, 3] = xyz
+    return T
+
+
+@pytest.mark.parametrize("posed", [False, True], ids=["as-bundled", "base-and-tool-rpy"])
 @pytest.mark.parametrize("name", ["puma560", "stanford", "cobra600"])
-def test_standard_dh_matches_link_matrices(problems, name):
+def test_standard_dh_matches_link_matrices(problems, name, posed):
+    # As bundled (no rotation in base or tool), and with a base pose and a rotated tool
+    # added to the file's robot table: T = base @ links @ tool.
     problem = problems[name]
-    robot = problem.robot
-    spec = ProblemFile.model_validate(read_problem_file(problem.path)).robot  # the file's table
-    tool = np.eye(4)
-    tool[:3, 3] = spec.tool.xyz
+    data = read_problem_file(problem.path)
+    if posed:
+        data["robot"]["base"] = {"xyz": [0.1, -0.2, 0.3], "rpy": [0.3, -0.2, 0.5]}
+        data["robot"]["tool"] = {**data["robot"]["tool"], "rpy": ["-23 deg", "14 deg", "40 deg"]}
+    spec = ProblemFile.model_validate(data).robot  # the file's table, in SI
+    robot = problem_from_dict(data).robot
+    base, tool = _pose(spec.base.xyz, spec.base.rpy), _pose(spec.tool.xyz, spec.tool.rpy)
+    assert posed == bool(np.any(spec.base.rpy) and np.any(spec.tool.rpy))
     for q in random_configurations(robot, 5, seed=11):
-        T = np.eye(4)
+        T = base
         for value, joint in zip(q, spec.joints, strict=True):
             theta, d = joint.theta or 0.0, joint.d or 0.0
             if joint.type == "revolute":
@@ -130,8 +128,20 @@ def test_arbitrary_axis_joints():
               Joint("c", "revolute", -3, 3)]
     robot = Robot("urdf-like", joints, chain)
     q = np.array([0.4, 0.2, -0.7])
-    R = robot.fk(q)[:3, :3]
-    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+    def rotate(axis, angle):
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_rotvec(np.array(axis) * angle).as_matrix()  # Rodrigues
+        return T
+
+    def translate(axis, length):
+        T = np.eye(4)
+        T[:3, 3] = np.array(axis) * length
+        return T
+
+    expected = (rotate(u, 0.1 + q[0]) @ translate((1, 0, 0), 0.3) @ translate(w, 0.05 + q[1])
+                @ rotate(w, q[2]) @ translate((0, 0, 1), 0.2))
+    np.testing.assert_allclose(robot.fk(q), expected, atol=1e-12)
     base, tool = finite_difference_jacobians(robot, q)
     np.testing.assert_allclose(robot.jacobian(q, "base"), base, atol=1e-6, rtol=0)
     np.testing.assert_allclose(robot.jacobian(q, "tool"), tool, atol=1e-6, rtol=0)

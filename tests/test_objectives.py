@@ -1,16 +1,21 @@
 """Cost-optimal and maximum-volume allocations against a general solver and KKT conditions.
 
-References: scipy's SLSQP from many starts on the same constraints, written from the
-envelope pieces with numpy (no cvxpy); KKT stationarity recovered by non-negative least
-squares on the active pieces, in scaled units (each tolerance divided by its optimum, the
-cost by its optimum); and re-solving with a loosened envelope for the dual values.
+References: scipy's SLSQP from many starts on the same requirements, written here from the
+robot's Jacobians by enumerating sign vertices (no cvxpy, no envelope code); KKT
+stationarity recovered by non-negative least squares on the active pieces, in scaled units
+(each tolerance divided by its optimum, the cost by its optimum); brute-force vertex
+enumeration for feasibility; a closed-form boundary search where the optimum lies on an
+axis; re-solving with a loosened envelope for the dual values; and the README's cost
+formulas, written out here.
 """
+
+import itertools
 
 import cvxpy as cp
 import numpy as np
 import pytest
-from conftest import random_configurations
-from scipy.optimize import minimize, nnls
+from helpers import brute_force, random_configurations
+from scipy.optimize import minimize, minimize_scalar, nnls
 
 from toldesign.errors import InfeasibleError, InputError, SolverError, UnboundedError
 from toldesign.model import envelopes as env
@@ -21,15 +26,34 @@ from toldesign.synthesis.cost_expressions import cost_expression
 from toldesign.synthesis.objectives import max_volume, min_cost
 
 
-def pieces_and_gradients(allocator, T):
+def sign_vertex_pieces(allocator):
+    """The worst-case requirements at the allocator's configurations as maps B (M, K, r, N)
+    whose norm ||B t|| must stay <= 1 for t >= 0, from robot.jacobian alone: a row i of a
+    per-component envelope is max over signs s of |J_i (s * t)| / c_i = |J_i| t / c_i (one
+    piece per row); a Euclidean one is ||J (s * t)|| / R at every sign vector s, half of them
+    (s and -s give the same norm)."""
+    assert str(allocator.semantics) == "worst-case"
+    N = allocator.robot.dof
+    signs = np.array([(1.0, *s) for s in itertools.product((1.0, -1.0), repeat=N - 1)])
+    out = []
+    for envelope in allocator.envelopes:
+        J = allocator.robot.jacobian(allocator.Q, envelope.frame)[:, list(envelope.rows), :]
+        limits = np.asarray(envelope.limits)
+        if envelope.euclidean:
+            out.append(J[:, None, :, :] * signs[None, :, None, :] / limits[0])
+        else:
+            out.append((np.abs(J) / limits[None, :, None])[:, :, None, :])
+    return out
+
+
+def pieces_and_gradients(allocator, T, pieces):
     """Every piece's gauge at group tolerances T, and its gradient with respect to T."""
     t = allocator.t0 + allocator.P @ T
     values, grads = [], []
-    for envelope, A in zip(allocator.envelopes, allocator.rows, strict=True):
-        pieces = envelope.pieces(A, allocator.semantics)  # (M, K, r, N)
-        e = pieces @ t  # (M, K, r)
+    for B in pieces:
+        e = B @ t  # (M, K, r)
         norm = np.linalg.norm(e, axis=-1)
-        grad_t = np.einsum("mkr,mkrn->mkn", e / np.maximum(norm, 1e-300)[..., None], pieces)
+        grad_t = np.einsum("mkr,mkrn->mkn", e / np.maximum(norm, 1e-300)[..., None], B)
         values.append(norm.ravel())
         grads.append((grad_t @ allocator.P).reshape(-1, len(T)))
     return np.concatenate(values), np.concatenate(grads)
@@ -37,11 +61,13 @@ def pieces_and_gradients(allocator, T):
 
 def slsqp_best(allocator, objective, unit, starts, bounds):
     """Best SLSQP minimum of objective(T) over x = T / unit, from each start x0."""
+    pieces = sign_vertex_pieces(allocator)
+
     def gauges(x):
-        return 1 - pieces_and_gradients(allocator, x * unit)[0]
+        return 1 - pieces_and_gradients(allocator, x * unit, pieces)[0]
 
     def jacobian(x):
-        return -pieces_and_gradients(allocator, x * unit)[1] * unit
+        return -pieces_and_gradients(allocator, x * unit, pieces)[1] * unit
 
     best = None
     for x0 in starts:
@@ -113,7 +139,7 @@ def test_min_cost_never_worse_than_slsqp_and_kkt(request, which):
     # complementary slackness (sum of multiplier * slack) must both be below 1e-6.
     grad_f = np.array([sizes[g] * (costs[g].value(T[g] * (1 + 1e-7)) - costs[g].value(
         T[g] * (1 - 1e-7))) / (2e-7) for g in range(G)]) / result.total_cost
-    values, grads = pieces_and_gradients(allocator, T)
+    values, grads = pieces_and_gradients(allocator, T, sign_vertex_pieces(allocator))
     near = values > 1 - 1e-3
     lower_slack, upper_slack = 1 - bounds.lower / T, T / bounds.upper - 1
     normals = np.vstack([grads[near] * T, -np.eye(G), np.eye(G)])
@@ -122,7 +148,10 @@ def test_min_cost_never_worse_than_slsqp_and_kkt(request, which):
     multipliers, stationarity = nnls(normals[keep].T, -grad_f)
     assert stationarity < 1e-6 * np.linalg.norm(grad_f)
     assert multipliers @ slack[keep] < 1e-6 * np.linalg.norm(grad_f)
-    assert values.max() <= 1 + 1e-6
+    # feasible at every configuration, by brute force, to the 1e-6 the solution may overrun
+    worst = max(brute_force(e, allocator.robot.jacobian(allocator.Q, e.frame),
+                            result.tolerances).max() for e in allocator.envelopes)
+    assert worst <= 1 + 1e-6
 
 
 def test_max_volume_against_slsqp(small):
@@ -157,20 +186,58 @@ def test_marginal_saving_matches_a_loosened_resolve(small, problems):
             assert saving > 0
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_cost_expression_equals_value_and_is_convex(model):
+# The README's cost models, C(t) with t in m or rad, written out here.
+README_FORMULAS = {
+    "reciprocal": lambda t, a, b, c: a + b / t,
+    "reciprocal-square": lambda t, a, b, c: a + b / t**2,
+    "exponential": lambda t, a, b, c: a + b * np.exp(-c * t),
+    "power": lambda t, a, b, c: a + b * t**-c,
+    "michael-siddall": lambda t, a, b, c: a * t**-b * np.exp(-c * t),
+}
+
+
+def _coefficients(model):
     c = {"exponential": 200.0, "power": 1.3, "michael-siddall": 50.0}.get(model, 0.0)
     b = 0.7 if model == "michael-siddall" else 2e-3
-    cost = cost_model(model, 3.0, b, c, "x")
+    return 3.0, b, c
+
+
+def _convex_and_decreasing(v):
+    """Second differences of values on a uniform grid >= 0 up to rounding (~4 eps |v|, so
+    -1e-12 |v| is allowed; the true ones are >= 1.6e-10 |v| on these grids, the smallest for
+    the nearly flat exponential at d = 1e-4) and first differences < 0."""
+    second = v[2:] - 2 * v[1:-1] + v[:-2]
+    return bool(np.all(second >= -1e-12 * np.abs(v[1:-1])) and np.all(np.diff(v) < 0))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_cost_values_are_the_readme_formulas(model):
+    # The same formula evaluated the same way: 1e-14 relative is a few ulps at most.
+    a, b, c = _coefficients(model)
+    cost = cost_model(model, a, b, c, "x")
+    t = np.geomspace(1e-4, 1e-2, 200)
+    np.testing.assert_allclose(cost.value(t), README_FORMULAS[model](t, a, b, c), rtol=1e-14)
+    assert _convex_and_decreasing(cost.value(np.linspace(1e-4, 1e-2, 400)))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_cost_expression_is_the_formula_and_convex(model):
+    # The cvxpy expression of C(d tau), against the README formula at d tau: 1e-12 relative
+    # (the exponential forms go through exp/log of arguments up to ~10: ~1e-15 each;
+    # measured <= 4.4e-16), and convex in tau by second differences of its values, decreasing.
+    a, b, c = _coefficients(model)
+    cost = cost_model(model, a, b, c, "x")
     tau = cp.Variable(pos=True)
     for d in (1e-4, 3e-3):
         expression = cost_expression(cost, tau, d)
-        assert expression.is_convex()
-        for value in (0.2, 1.0, 1.7):
+        grid = np.linspace(0.2, 1.7, 61)
+        values = []
+        for value in grid:
             tau.value = value
-            assert expression.value == pytest.approx(cost.value(d * value), rel=1e-12)
-    t = np.linspace(1e-4, 1e-2, 50)
-    assert np.all(np.diff(cost.value(t)) < 0)  # decreasing: looser is cheaper
+            values.append(expression.value)
+        values = np.array(values, dtype=float)
+        np.testing.assert_allclose(values, README_FORMULAS[model](d * grid, a, b, c), rtol=1e-12)
+        assert _convex_and_decreasing(values)
 
 
 @pytest.mark.parametrize("model, a, b, c, field", [
@@ -208,19 +275,99 @@ def test_unbounded_joint_without_upper_bound_is_named(problems):
     assert bounded.at_bound == {"prismatic": "upper"}
 
 
-def test_steep_and_flat_costs_are_solved_or_refused(problems):
-    """A reviewer's cases on the planar 2R: a Michael-Siddall cost t^-60 (the objective
-    spans ~1e170 over the box; once normalised at the first solution's cost the optimum is
-    found: something must bind, since every cost falls as tolerances loosen), and an
-    exponential cost too flat (c = 1e-9 per rad) to locate: refused, not returned."""
+def _planar_boundary(problem, Q, j):
+    """largest(other): the largest tolerance of joint j of the planar 2R that meets every
+    envelope with the other joint's at `other`, in closed form from the Jacobians (worst
+    case, t >= 0): a row i gives |J_ij| t_j + |J_ik| t_k <= c_i; a Euclidean envelope, for
+    the two relative signs s, |a|^2 t_j^2 + 2 s (a.b) t_j t_k + |b|^2 t_k^2 <= R^2 (a, b
+    the columns of joints j and k)."""
+    J = {frame: problem.robot.jacobian(Q, frame) for frame in ("base", "tool")}
+
+    def largest(t2):
+        best = np.inf
+        for e in problem.envelopes:
+            rows = J[e.frame][:, list(e.rows), :]
+            a, b = rows[..., j], rows[..., 1 - j]
+            if e.euclidean:
+                aa, bb = (a * a).sum(1), (b * b).sum(1)
+                for s in (1.0, -1.0):
+                    ab = s * (a * b).sum(1) * t2
+                    disc = ab**2 - aa * (bb * t2**2 - e.limits[0] ** 2)
+                    if np.any(disc < 0):
+                        return -np.inf
+                    best = min(best, float(((-ab + np.sqrt(disc)) / aa).min()))
+            else:
+                c = np.array(e.limits)
+                a, b = np.abs(a), np.abs(b)
+                moving = a > 0
+                best = min(best, float(((c - b * t2)[moving] / a[moving]).min()))
+        return best
+
+    return largest
+
+
+STEEP = [cost_model("michael-siddall", 1.0, 60.0, 0.0, "q1"),
+         cost_model("reciprocal", 1.0, 1e-3, 0.0, "q2")]
+
+
+@pytest.fixture(scope="module")
+def steep(problems):
+    """A reviewer's case on the planar 2R: a Michael-Siddall cost t^-60 on q1 (the objective
+    spans ~1e170 over the box), and the cheapest point on the boundary by a closed-form
+    search of the test's own. Every cost falls as tolerances loosen, so the optimum is on
+    the boundary t1 = t1_max(t2): a 2001-point grid in log t2 from 1e-200 to the q2 axis
+    intercept, then a bounded scalar minimisation of log(total cost) around the best point."""
+    problem = problems["planar2r"]
+    Q = problem.configurations[:100]
+    allocator = Allocator(problem.robot, Q, problem.envelopes, Groups.each_joint(problem.robot))
+    result = min_cost(allocator, STEEP, Bounds(np.zeros(2), np.full(2, np.inf)))
+    t1_max = _planar_boundary(problem, Q, 0)
+    y = _planar_boundary(problem, Q, 1)(0.0)  # the q2 axis intercept
+
+    def log_total(u):
+        t2 = np.exp(u)
+        t1 = t1_max(t2)
+        if not t1 > 0:
+            return np.inf
+        with np.errstate(over="ignore"):  # t1 -> 0 near the q2 axis: t1^-60 is inf there
+            return float(np.log(STEEP[0].value(t1) + STEEP[1].value(t2)))
+
+    grid = np.linspace(np.log(1e-200), np.log(y), 2001)
+    i = int(np.argmin([log_total(u) for u in grid]))
+    best = minimize_scalar(log_total, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, 2000)]),
+                           method="bounded", options={"xatol": 1e-10})
+    t2 = float(np.exp(best.x))
+    return allocator, result, np.array([t1_max(t2), t2]), float(np.exp(best.fun))
+
+
+def test_steep_costs_are_solved_feasibly_near_the_optimum(steep):
+    """min_cost returns on the steep costs, feasibly (brute force, 1e-6: the allowed overrun)
+    and within 1 % of the boundary search's cost. 1 % is only a guard against getting worse:
+    the solution is 0.40 % dearer (issue 10; the strict check is the xfail test below)."""
+    allocator, result, best_t, best_cost = steep
+    J = {frame: allocator.robot.jacobian(allocator.Q, frame) for frame in ("base", "tool")}
+    for t in (result.tolerances, best_t):  # both feasible: the reference point is a real one
+        assert max(brute_force(e, J[e.frame], t).max() for e in allocator.envelopes) <= 1 + 1e-6
+    assert result.total_cost <= best_cost * 1.01
+
+
+@pytest.mark.xfail(strict=True, reason="issue 10: min-cost on steep costs stops short of the "
+                   "optimum (0.4 % dearer than a feasible point found by a closed-form "
+                   "boundary search)")
+def test_steep_costs_reach_the_boundary_optimum(steep):
+    """The optimum is no dearer than the boundary search's feasible point, to 1e-8 (the
+    program's gap tolerance is 1e-10; the search's point is feasible by brute force, above).
+    Measured: 4.43608e170 (t = 1.431803e-3, 2.2e-7) against 4.41833e170 (t1 = 1.431899e-3, the
+    q1 axis intercept, and t2 ~ 0)."""
+    _, result, _, best_cost = steep
+    assert result.total_cost <= best_cost * (1 + 1e-8)
+
+
+def test_flat_costs_are_refused(problems):
+    """An exponential cost too flat (c = 1e-9 per rad) to locate: refused, not returned."""
     problem = problems["planar2r"]
     allocator = Allocator(problem.robot, problem.configurations[:100], problem.envelopes,
                           Groups.each_joint(problem.robot))
-    no_bounds = Bounds(np.zeros(2), np.full(2, np.inf))
-    steep = [cost_model("michael-siddall", 1.0, 60.0, 0.0, "q1"),
-             cost_model("reciprocal", 1.0, 1e-3, 0.0, "q2")]
-    result = min_cost(allocator, steep, no_bounds)
-    assert max(e.utilisation for e in result.envelopes) == pytest.approx(1, rel=1e-6)
     flat = [cost_model("exponential", 0.0, 1.0, 1e-9, "q")] * 2
     with pytest.raises(SolverError, match="too flat or too steep"):
-        min_cost(allocator, flat, no_bounds)
+        min_cost(allocator, flat, Bounds(np.zeros(2), np.full(2, np.inf)))

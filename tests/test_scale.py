@@ -1,9 +1,12 @@
 """Working sets and streaming against the program with every row.
 
 Reference: the convex program over all sampled rows at once (no working set, no
-screening), and the closed-form ray over all rows. The working set and the streamed screen
-only leave out rows that the final solution satisfies, so their optimum is the all-rows
-optimum; 1e-6 relative is the solvers' accuracy with room (Clarabel converges to ~1e-8).
+screening), the closed-form ray over all rows, and brute-force vertex enumeration
+(tests/helpers.py) over the whole workspace, regenerated here from its documented definition
+(`reference_sample`). The working set and the streamed screen only leave out rows that the
+final solution satisfies, so their optimum is the all-rows optimum. Rays agree to 1e-8
+relative (Clarabel's gap tolerance is 1e-10; `Allocator.ray` itself refuses gaps above 1e-6,
+so 1e-6 would check nothing); min-cost totals to 1e-6.
 Tolerance vectors of min-cost optima are compared to 1e-4 only: at the optimum the cost is
 flat along the boundary, so a displacement d changes it by O(d^2); costs that agree to 1e-9
 (as measured here) pin the tolerances only to ~3e-5.
@@ -11,6 +14,7 @@ flat along the boundary, so a displacement d changes it by O(d^2); costs that ag
 
 import numpy as np
 import pytest
+from helpers import brute_force, reference_sample
 
 from toldesign.analysis.direct import direct_analysis
 from toldesign.analysis.streaming import direct_streaming
@@ -46,9 +50,22 @@ def cube_and_cone(problems):
     return _held(problems["benhabib1987-fig10"], 10_000, "sobol", 5, 3_000)
 
 
+def _regenerated(problem, sampler):
+    """The workspace from its definition, checked against the sampler's, and its Jacobians."""
+    Q = reference_sample(problem.robot.limits, sampler.count, sampler.method, sampler.seed)
+    np.testing.assert_array_equal(sampler.sample(), Q)  # same formula: bit for bit
+    return Q, {frame: problem.robot.jacobian(Q, frame) for frame in ("base", "tool")}
+
+
+def _worst(problem, J, t):
+    """Brute-force worst-case utilisation of t over every envelope and configuration."""
+    return max(brute_force(e, J[e.frame], t).max() for e in problem.envelopes)
+
+
 @pytest.mark.parametrize("which", ["cube", "cube_and_cone"])
 def test_ray_working_set_and_streaming_equal_all_rows(request, which):
     problem, sampler, allocator = request.getfixturevalue(which)
+    Q, J = _regenerated(problem, sampler)
     for k in ([1.0, 1.0], [0.1, 1.0], [100.0, 1.0]):
         k = np.array(k)
         closed, _ = allocator.closed_form_ray(k)
@@ -57,18 +74,16 @@ def test_ray_working_set_and_streaming_equal_all_rows(request, which):
         [(streamed, report)] = solve_streaming(problem.robot, sampler, problem.envelopes,
                                                GROUPS, "worst-case", np.zeros(6),
                                                [lambda a, k=k: a.ray(k)])
-        assert every.scale == pytest.approx(closed, rel=1e-6)
-        assert working.scale == pytest.approx(every.scale, rel=1e-6)
+        for result in (every, working, streamed):
+            assert abs(result.scale / closed - 1) <= 1e-8
         assert streamed.closed_form_scale == pytest.approx(closed, rel=1e-12)  # exact over all
-        assert streamed.utilisation == pytest.approx(1, rel=1e-6)
         assert report.candidates < sampler.count / 20  # the point of screening
-        # the tight configuration is named by its index in the whole workspace
-        Q = sampler.sample()
-        values, _ = allocator.envelopes[streamed.active.envelope].utilisation(
-            allocator.rows[streamed.active.envelope][[streamed.active.configuration]],
-            streamed.tolerances)
-        assert values[0] == pytest.approx(1, rel=1e-6)
-        assert len(Q) == sampler.count
+        # by brute force over the whole workspace: tight (to 1e-8, as the scale), and tight
+        # at the configuration named by its index in the whole workspace
+        assert _worst(problem, J, streamed.tolerances) == pytest.approx(1, abs=1e-8)
+        e = problem.envelopes[streamed.active.envelope]
+        at = J[e.frame][[streamed.active.configuration]]
+        assert brute_force(e, at, streamed.tolerances)[0] == pytest.approx(1, abs=1e-8)
 
 
 @pytest.mark.parametrize("which", ["cube", "cube_and_cone"])
@@ -82,7 +97,9 @@ def test_min_cost_working_set_and_streaming_equal_all_rows(request, which):
     for result in (working, streamed):
         assert result.total_cost == pytest.approx(every.total_cost, rel=1e-6)
         np.testing.assert_allclose(result.group_tolerances, every.group_tolerances, rtol=1e-4)
-    assert streamed.utilisation <= 1 + 1e-6
+    # feasible over the whole workspace by brute force, to the 1e-6 the verification allows
+    _, J = _regenerated(problem, sampler)
+    assert _worst(problem, J, streamed.tolerances) <= 1 + 1e-6
     volume_every = max_volume(allocator, np.ones(2), NO_BOUNDS, working_set=False)
     volume = max_volume(allocator, np.ones(2), NO_BOUNDS)
     np.testing.assert_allclose(volume.group_tolerances, volume_every.group_tolerances, rtol=1e-4)
@@ -102,11 +119,16 @@ def test_streamed_direct_analysis_equals_in_memory(problems):
 
 @pytest.mark.parametrize("method", ["random", "sobol", "grid"])
 def test_chunks_are_the_same_sequence(method):
+    # Against the documented definition (`reference_sample`): default_rng(seed) uniforms,
+    # scipy's scrambled Sobol, itertools.product of np.linspace (10^3 = 1000 here). The
+    # reference grid is np.linspace(lo, hi, 10), the code's lo + (hi - lo) linspace(0, 1, 10):
+    # a few ulps apart on values up to 3 (measured 2.2e-16), so 1e-15 absolute.
     limits = np.array([[0.0, 1.0], [-2.0, 2.0], [0.0, 3.0]])
     whole = workspace.sample(limits, 1000, method, 7)
     parts = np.concatenate([Q for _, Q in workspace.chunks(limits, 1000, method, 7, size=97)])
     np.testing.assert_array_equal(whole, parts)
-    assert np.all((whole >= limits[:, 0]) & (whole <= limits[:, 1]))
+    np.testing.assert_allclose(whole, reference_sample(limits, 1000, method, 7), rtol=0,
+                               atol=1e-15)
 
 
 def test_progress_reports_every_chunk_of_each_pass(problems):

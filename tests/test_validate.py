@@ -8,9 +8,9 @@ linearised utilisation 1 differs from the linearised one by O(t) relatively.
 
 import numpy as np
 import pytest
+from helpers import brute_force
 from scipy.spatial.transform import Rotation
 
-from toldesign.analysis.direct import direct_analysis
 from toldesign.analysis.validate import (
     SMALL_ANGLE,
     box_vertices,
@@ -126,9 +126,10 @@ def test_box_vertices():
 
 
 def _scaled_to_utilisation_one(robot, Q, envelope, seed):
-    """A random direction of tolerances, scaled so the linearised worst case is exactly 1."""
+    """A random direction of tolerances, scaled so that the linearised worst case is exactly
+    1 by brute-force vertex enumeration (not by the code under test)."""
     t0 = np.random.default_rng(seed).uniform(0.3, 1.0, robot.dof)
-    return t0 / direct_analysis(robot, Q, [envelope], t0)[0].utilisation
+    return t0 / brute_force(envelope, robot.jacobian(Q, envelope.frame), t0).max()
 
 
 CASES = [("benhabib1987", 0), ("puma560", 0), ("puma560", 1), ("stanford", 0), ("stanford", 1),
@@ -143,7 +144,8 @@ def test_small_tolerances_agree_with_linearisation_to_first_order(problems, name
     Q = problem.configurations[:500]
     t = _scaled_to_utilisation_one(robot, Q, envelope, seed=which + 1)
     full, half = (validate(robot, Q, [envelope], s)[0] for s in (t, t / 2))
-    np.testing.assert_allclose(full.linear, 1.0, rtol=1e-12)  # homogeneous of degree 1 in t
+    # the linearised worst case is the brute-force one (rounding only), homogeneous in t
+    np.testing.assert_allclose(full.linear, 1.0, rtol=1e-12)
     np.testing.assert_allclose(half.linear, 0.5, rtol=1e-12)
     difference, half_difference = full.ratio - 1, half.ratio - 1
     assert abs(difference) <= C * t.max(), (difference, t.max())
@@ -181,9 +183,8 @@ def test_worst_case_is_at_a_sign_vertex(problems, name):
     prism = problem.envelopes[0]
     t = _scaled_to_utilisation_one(robot, Q, prism, seed=3)
     (result,) = validate(robot, Q, [prism], t, uniform_samples=300, seed=4)
-    assert result.at_vertex
-    assert result.vertex_utilisation >= result.uniform_utilisation - 2 * C * t.max()
-    assert result.uniform_utilisation < result.vertex_utilisation  # measured 0.90..0.91 vs 1
+    assert result.at_vertex  # the reported worst dq is a vertex ...
+    assert result.uniform_utilisation < result.vertex_utilisation  # ... 0.90..0.91 vs 1
     assert result.uniform_utilisation > 0.8  # the samples did reach near the boundary
 
 
@@ -205,12 +206,15 @@ def test_table_one_k01_overruns_the_cube_in_the_exact_kinematics(problems):
     # README's linearised worst case over 400,000 configurations is 1.317; on 20,000 the exact
     # kinematics give the same to 1e-5 (measured 1.31659 vs 1.31658 at seed 0: the
     # second-order terms are ~t ~ 4e-3 relative at most, and smaller at the peak), so 0.02
-    # is loose, and 1.25 confirms the overrun is real, not an artefact of linearising.
+    # is loose, and 1.25 confirms the overrun is real, not an artefact of linearising. With
+    # 50 uniform draws per configuration (1e6 in all; they reach 1.161), the worst is still
+    # at a sign vertex.
     problem = problems["benhabib1987"]
     robot = problem.robot
     Q = workspace.sample(robot.limits, 20_000, "random", 0)
     t = np.array([0.42e-3] * 3 + [4.2e-3] * 3)
-    (result,) = validate(robot, Q, problem.envelopes, t)
+    (result,) = validate(robot, Q, problem.envelopes, t, uniform_samples=50)
     assert abs(result.nonlinear - result.linear) <= 0.02
     assert result.nonlinear > 1.25
+    assert result.uniform_utilisation < result.vertex_utilisation
     assert result.at_vertex and np.all(np.abs(result.dq) == t)

@@ -1,0 +1,121 @@
+"""Test-side references shared by the test files: written here from first principles, never
+from the code under test (beyond fk and the Jacobian they check or build on).
+
+- `brute_force`: an envelope's worst-case utilisation by enumerating all 2^N sign vertices
+  dq = s * t of the joint-error box and evaluating the requirement on e = J dq directly;
+- `fd_jacobian`, `fd_twist`: central finite differences of `robot.fk`;
+- `reference_sample`: the documented sampling of the joint box, written out with numpy/scipy.
+"""
+
+import itertools
+import warnings
+
+import numpy as np
+
+from toldesign.model import envelopes as env
+from toldesign.model.bundled import PROBLEMS_DIR, bundled_problems
+
+__all__ = ["ALL_TYPES", "BUNDLED", "brute_force", "fd_jacobian", "fd_twist", "problem_text",
+           "random_configurations", "reference_sample"]
+
+BUNDLED = sorted(bundled_problems())
+
+# One of each envelope kind, in both frames and about each axis where that matters.
+ALL_TYPES = [
+    env.prism((1e-3, 2e-3, 0.5e-3), "tool"),
+    env.prism((1e-3, 1e-3, 1e-3), "base"),
+    env.sphere(1e-3),
+    env.cone("z", 2e-3),
+    env.cone("x", 3e-3),
+    env.pyramid("z", (1e-3, 2e-3)),
+    env.pyramid("y", (2e-3, 1e-3)),
+    env.triangle("y", 1e-3),
+    env.triangle("z", 2e-3),
+]
+
+
+def problem_text(name):
+    """A bundled problem file's text without its own expectations (the [[expect]] tables,
+    which come last): edited copies of it change what those expectations refer to."""
+    return (PROBLEMS_DIR / f"{name}.toml").read_text().split("\n[[expect]]")[0]
+
+
+def random_configurations(robot, count, seed):
+    """(count, N) uniform configurations inside the robot's joint limits."""
+    lo, hi = robot.limits[:, 0], robot.limits[:, 1]
+    return lo + (hi - lo) * np.random.default_rng(seed).random((count, robot.dof))
+
+
+def reference_sample(limits, count, method, seed=0):
+    """The workspace sampling as documented (README, [workspace]), written out: uniform draws
+    of default_rng(seed), a scrambled Sobol sequence of scipy seeded by seed, or a full grid
+    of floor(count^(1/N)) values per joint, the last joint varying fastest."""
+    limits = np.asarray(limits, dtype=float)
+    lo, hi = limits[:, 0], limits[:, 1]
+    dof = len(limits)
+    if method == "random":
+        return lo + (hi - lo) * np.random.default_rng(seed).random((count, dof))
+    if method == "sobol":
+        from scipy.stats import qmc
+
+        with warnings.catch_warnings():  # counts that are no power of two are meant here
+            warnings.simplefilter("ignore", UserWarning)
+            u = qmc.Sobol(d=dof, scramble=True, seed=seed).random(count)
+        return lo + (hi - lo) * u
+    if method == "grid":
+        per_axis = int(np.floor(count ** (1 / dof) + 1e-9))
+        axes = [np.linspace(a, b, per_axis) for a, b in limits]
+        return np.array(list(itertools.product(*axes)))
+    raise ValueError(method)
+
+
+def brute_force(envelope, J, t):
+    """Largest utilisation over the 2^N vertices of the box |dq| <= t, per configuration.
+
+    J: (M, 6, N) Jacobians in the envelope's frame. The requirement is evaluated on the
+    error e = J[rows] (s * t) itself at every sign vector s: max_i |e_i| / c_i, or ||e|| / R.
+    """
+    t = np.asarray(t, dtype=float)
+    vertices = np.array(list(itertools.product((1.0, -1.0), repeat=len(t)))) * t  # (2^N, N)
+    limits = np.asarray(envelope.limits, dtype=float)
+    best = np.empty(len(J))
+    for start in range(0, len(J), 8192):  # bounded memory: (chunk, r, 2^N) errors at a time
+        e = J[start:start + 8192, list(envelope.rows), :] @ vertices.T
+        if envelope.euclidean:
+            value = np.sqrt((e * e).sum(axis=1)) / limits[0]
+        else:
+            value = (np.abs(e) / limits[:, None]).max(axis=1)
+        best[start:start + 8192] = value.max(axis=1)
+    return best
+
+
+def _vee(S):
+    """(M, 3) axial vectors of the skew parts of S (M, 3, 3)."""
+    return np.stack([S[:, 2, 1] - S[:, 1, 2], S[:, 0, 2] - S[:, 2, 0],
+                     S[:, 1, 0] - S[:, 0, 1]], axis=1) / 2
+
+
+def fd_twist(robot, Q, dQ, frame, h):
+    """(M, 6) central difference of fk along dQ: d/dh of fk(Q + h dQ) at h = 0, as [dp, w].
+
+    dp: the tool point's velocity, in base coordinates or (frame "tool") R^T dp; w: the
+    axial vector of the skew part of dR R^T (base) or R^T dR (tool). Truncation ~h^2,
+    rounding ~eps / h relative to the entries of fk (~1).
+    """
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    R = robot.fk(Q)[:, :3, :3]
+    Tp, Tm = robot.fk(Q + h * dQ), robot.fk(Q - h * dQ)
+    dp = (Tp[:, :3, 3] - Tm[:, :3, 3]) / (2 * h)
+    dR = (Tp[:, :3, :3] - Tm[:, :3, :3]) / (2 * h)
+    Rt = np.swapaxes(R, 1, 2)
+    if frame == "base":
+        return np.concatenate([dp, _vee(dR @ Rt)], axis=1)
+    return np.concatenate([np.einsum("mij,mj->mi", Rt, dp), _vee(Rt @ dR)], axis=1)
+
+
+def fd_jacobian(robot, Q, frame, h=1e-6):
+    """(M, 6, N) Jacobians by central differences of fk, one joint at a time (h = 1e-6:
+    truncation ~h^2 |f'''| ~ 1e-12, rounding ~eps / h ~ 2e-10, both absolute)."""
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    columns = [fd_twist(robot, Q, np.eye(Q.shape[1])[j], frame, h) for j in range(Q.shape[1])]
+    return np.stack(columns, axis=2)
