@@ -166,7 +166,8 @@ def test_unreadable_extends_is_named(tmp_path):
     path = tmp_path / "child.toml"
     path.write_text('extends = "."\n')
     result = run("show", str(path))
-    assert result.exit_code == 2 and "cannot read it as a text file" in result.stderr
+    assert result.exit_code == 2 and "is a folder, not a regular file" in result.stderr
+    assert f"named by `extends` in {path}" in result.stderr
 
 
 def test_figure_into_a_missing_folder_is_refused(tmp_path):

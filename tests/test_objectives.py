@@ -17,7 +17,7 @@ import pytest
 from helpers import brute_force, random_configurations
 from scipy.optimize import minimize, minimize_scalar, nnls
 
-from toldesign.errors import InfeasibleError, InputError, SolverError, UnboundedError
+from toldesign.errors import InfeasibleError, InputError, UnboundedError
 from toldesign.model import envelopes as env
 from toldesign.model.costs import MODELS, Reciprocal, cost_model
 from toldesign.model.groups import Bounds, Groups
@@ -340,34 +340,42 @@ def steep(problems):
     return allocator, result, np.array([t1_max(t2), t2]), float(np.exp(best.fun))
 
 
-def test_steep_costs_are_solved_feasibly_near_the_optimum(steep):
-    """min_cost returns on the steep costs, feasibly (brute force, 1e-6: the allowed overrun)
-    and within 1 % of the boundary search's cost. 1 % is only a guard against getting worse:
-    the solution is 0.40 % dearer (issue 10; the strict check is the xfail test below)."""
-    allocator, result, best_t, best_cost = steep
+def test_steep_costs_are_solved_feasibly(steep):
+    """min_cost returns on the steep costs, feasibly (brute force, 1e-6: the allowed
+    overrun), with its certificate passed."""
+    allocator, result, best_t, _ = steep
     J = {frame: allocator.robot.jacobian(allocator.Q, frame) for frame in ("base", "tool")}
     for t in (result.tolerances, best_t):  # both feasible: the reference point is a real one
         assert max(brute_force(e, J[e.frame], t).max() for e in allocator.envelopes) <= 1 + 1e-6
-    assert result.total_cost <= best_cost * 1.01
+    assert result.certificate.passed
 
 
-@pytest.mark.xfail(strict=True, reason="issue 10: min-cost on steep costs stops short of the "
-                   "optimum (0.4 % dearer than a feasible point found by a closed-form "
-                   "boundary search)")
 def test_steep_costs_reach_the_boundary_optimum(steep):
     """The optimum is no dearer than the boundary search's feasible point, to 1e-8 (the
-    program's gap tolerance is 1e-10; the search's point is feasible by brute force, above).
-    Measured: 4.43608e170 (t = 1.431803e-3, 2.2e-7) against 4.41833e170 (t1 = 1.431899e-3, the
-    q1 axis intercept, and t2 ~ 0)."""
+    search's point is feasible by brute force, above). Before the certificate the cone
+    program stopped at 4.43608e170 (t = 1.431803e-3, 2.2e-7), 0.40 % above 4.41833e170
+    (t1 = 1.431899e-3, the q1 axis intercept, and t2 ~ 0): issue 10."""
     _, result, _, best_cost = steep
     assert result.total_cost <= best_cost * (1 + 1e-8)
 
 
-def test_flat_costs_are_refused(problems):
-    """An exponential cost too flat (c = 1e-9 per rad) to locate: refused, not returned."""
+def test_flat_costs_are_solved(problems):
+    """An exponential cost nearly flat (c = 1e-9 per rad) was refused ("too flat"); it is
+    well posed. With c t ~ 1e-12 the cost is b (1 - c t) to 1e-24, so the optimum maximises
+    t1 + t2 on the boundary: found by the test's own closed-form boundary search (grid in
+    t2, then a bounded scalar maximisation), to 1e-7 relative in t1 + t2 (the search's own
+    precision is ~1e-10)."""
     problem = problems["planar2r"]
-    allocator = Allocator(problem.robot, problem.configurations[:100], problem.envelopes,
-                          Groups.each_joint(problem.robot))
+    Q = problem.configurations[:100]
+    allocator = Allocator(problem.robot, Q, problem.envelopes, Groups.each_joint(problem.robot))
     flat = [cost_model("exponential", 0.0, 1.0, 1e-9, "q")] * 2
-    with pytest.raises(SolverError, match="too flat or too steep"):
-        min_cost(allocator, flat, Bounds(np.zeros(2), np.full(2, np.inf)))
+    result = min_cost(allocator, flat, Bounds(np.zeros(2), np.full(2, np.inf)))
+    t1_max = _planar_boundary(problem, Q, 0)
+    y = _planar_boundary(problem, Q, 1)(0.0)
+    grid = np.linspace(0.0, y, 2001)
+    sums = [t1_max(t2) + t2 for t2 in grid]
+    i = int(np.argmax(sums))
+    best = minimize_scalar(lambda t2: -(t1_max(t2) + t2), bounds=(grid[max(i - 1, 0)],
+                           grid[min(i + 1, 2000)]), method="bounded", options={"xatol": 1e-14})
+    assert result.tolerances.sum() == pytest.approx(-best.fun, rel=1e-7)
+    assert result.certificate.passed

@@ -5,7 +5,8 @@ a command-line flag; the CLI maps them to its options. The CLI turns every `Told
 into one line on stderr and exit code 2; anything else escaping is a bug in toldesign.
 """
 
-__all__ = ["InfeasibleError", "InputError", "SolverError", "ToldesignError", "UnboundedError"]
+__all__ = ["InfeasibleError", "InputError", "Note", "SolverError", "ToldesignError",
+           "UnboundedError"]
 
 
 class ToldesignError(Exception):
@@ -34,3 +35,10 @@ class UnboundedError(ToldesignError):
 
 class SolverError(ToldesignError):
     """The numerical solver failed on a problem that should be well posed."""
+
+
+class Note(RuntimeWarning):
+    """A deliberate notice to the user, e.g. that the kernels fall back to the CasADi VM.
+
+    Issued with `warnings.warn`; the command line shows each as one line, `toldesign: note:
+    ...`, and silences every other warning."""

@@ -1,9 +1,17 @@
 """Physical quantities in problem files and on the command line, converted to SI floats.
 
 A bare number is SI already (m, rad). A string is a number and at most one unit name:
-"1 mm", "0.5 deg", "20 arcsec", "0.5mm", "12 inch". Lengths must be lengths and angles
-angles (pint calls radians dimensionless, so "1 percent" would pass as an angle: it does
-not here). No arithmetic is evaluated ("9**9**9 mm" is refused, not computed).
+"1 mm", "0.5 deg", "20 arcsec", "0.5mm", "12 inch"; for angles also the marks of arc,
+`'` (arcminute) and `"` or `''` (arcsecond; also the primes U+2032 and U+2033), which pint
+cannot parse. Lengths must be lengths and angles angles (pint calls radians dimensionless,
+so "1 percent" would pass as an angle: it does not here). No arithmetic is evaluated
+("9**9**9 mm" is refused, not computed).
+
+One slip of case is refused rather than taken at its word: a length over 1 km or an angle
+over 1000 rad written in a unit whose first letter, in the other case, makes another unit of
+the same kind ("1 Mm", megametres, for "1 mm"; "2 Mrad" for "2 mrad"; "5 Pm" for "5 pm").
+No robot's dimension or tolerance is that large; write such a value in "km", "m" or a bare
+number if it is meant.
 """
 
 import math
@@ -18,7 +26,12 @@ __all__ = ["Kind", "article", "to_si"]
 Kind = Literal["length", "angle"]
 _SI = {"length": "meter", "angle": "radian"}
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:nan|inf))"
-                       r"\s*([A-Za-zµμ°'\"]\w*)?\s*$", re.IGNORECASE)
+                       r"\s*(''|[\"'\u2032\u2033]|[A-Za-zµμ°Å]\w*)?\s*$", re.IGNORECASE)
+# the marks of arc, which pint's parser cannot read (it fails on quotes)
+MARKS = {"'": "arcminute", "\u2032": "arcminute", '"': "arcsecond", "''": "arcsecond",
+         "\u2033": "arcsecond"}
+# a value over these, in SI, written in a unit one case-slip away from another: refused
+IMPLAUSIBLE = {"length": 1e3, "angle": 1e3}
 
 
 @cache
@@ -59,23 +72,59 @@ def _parse(text: str, kind: Kind) -> float:
     number, unit = float(match.group(1)), match.group(2)
     if unit is None:
         return number
-    import pint
-
+    if unit in MARKS:
+        if kind == "length":
+            raise InputError("", f"{text!r} is not a length: ' and \" are taken as minutes and "
+                             "seconds of arc, not feet and inches; write e.g. '12 inch' or "
+                             "'2 ft'")
+        unit = MARKS[unit]
     ureg = _registry()
-    try:
-        units = ureg.parse_units(unit)
-    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, ValueError):
-        raise InputError("", f"unknown unit {unit!r} in {text!r}") from None
+    units = _units(unit, kind, ureg)
+    if units is None:
+        raise InputError("", f"unknown unit {unit!r} in {text!r}")
     if not _is(units, kind, ureg):
         raise InputError("", f"{text!r} is not {article(kind)} (its unit is {unit}); "
                          f"write e.g. {_example(kind)!r}")
-    return float(ureg.Quantity(number, units).to(_SI[kind]).magnitude)
+    value = _convert(number, units, kind, ureg)
+    if abs(value) > IMPLAUSIBLE[kind] and unit[0].isupper():
+        slip = unit[0].lower() + unit[1:]
+        other = _units(slip, kind, ureg)
+        if other is not None and _is(other, kind, ureg):
+            over, instead = _SLIP[kind]
+            raise InputError("", f"{text!r} is {value:g} {_SI_SYMBOL[kind]}: {unit} is {units}s;"
+                             f" did you mean {slip}? ({article(kind)} over {over} in a unit that "
+                             f"differs from {slip} only by case is refused as a slip; write it "
+                             f"in {instead} if it is meant)")
+    return value
+
+
+_SI_SYMBOL = {"length": "m", "angle": "rad"}
+_SLIP = {"length": ("1 km", "km or m"), "angle": ("1000 rad", "rad or turns")}
+
+
+def _units(unit: str, kind: Kind, ureg):
+    """pint's unit for the name, or None if pint cannot read it (its parser raises
+    more than its own errors on odd names, e.g. AssertionError or KeyError)."""
+    try:
+        return ureg.parse_units(unit)
+    except Exception:  # noqa: BLE001 - any failure to read a user's unit name is "unknown"
+        return None
+
+
+def _convert(number: float, units, kind: Kind, ureg) -> float:
+    try:
+        return float(ureg.Quantity(number, units).to(_SI[kind]).magnitude)
+    except Exception:  # noqa: BLE001 - e.g. logarithmic units, which pint will not scale
+        raise InputError("", f"cannot convert {number:g} {units} to {_SI[kind]}s") from None
 
 
 def _is(units, kind: Kind, ureg) -> bool:
-    if kind == "length":
-        return units.dimensionality == ureg.meter.dimensionality
-    _, root = ureg.get_root_units(units)
+    try:
+        if kind == "length":
+            return units.dimensionality == ureg.meter.dimensionality
+        _, root = ureg.get_root_units(units)
+    except Exception:  # noqa: BLE001 - pint refuses some units' roots (logarithmic ones)
+        return False
     return dict(root._units) == {"radian": 1}  # degrees, arcsec, mrad; not percent or mm/m
 
 

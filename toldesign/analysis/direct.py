@@ -70,8 +70,20 @@ class Analysis:
 
 
 def jacobians(robot: Robot, Q: np.ndarray, envelopes: list[Envelope]) -> dict[str, np.ndarray]:
-    """The (M, 6, N) Jacobians in each frame the envelopes need, computed once per frame."""
-    return {frame: robot.jacobian(Q, frame) for frame in sorted({e.frame for e in envelopes})}
+    """The (M, 6, N) Jacobians in each frame the envelopes need, computed once per frame.
+
+    A Jacobian that is not finite (links of 1e308 m overflow the forward kinematics) is
+    refused: every answer computed from it would be nan or inf."""
+    out = {frame: robot.jacobian(Q, frame) for frame in sorted({e.frame for e in envelopes})}
+    for J in out.values():
+        bad = ~np.isfinite(J).all(axis=(1, 2))
+        if bad.any():
+            m = int(np.argmax(bad))
+            raise InputError("robot", f"its Jacobian is not finite at configuration {m} "
+                                      f"({np.asarray(Q)[m].tolist()}): the chain's lengths "
+                                      "or offsets overflow double precision (keep them below "
+                                      "about 1e150 m)")
+    return out
 
 
 def analyze_problem(problem: "Problem", t: np.ndarray, semantics: Semantics,

@@ -16,6 +16,16 @@ The joint errors tried at each configuration are every sign vertex dq = s * t of
 |dq_j| <= t_j (joints with t_j = 0 stay exact and add no vertices) and, optionally, uniform
 samples inside the box. The linearised worst case over the same configurations is computed
 alongside (`Envelope.utilisation`, worst-case semantics), so the two can be compared.
+
+Double precision bounds what fk(q + dq) - fk(q) can measure: coordinates of size S (the
+largest tool-point distance from the base origin over the configurations; 1 for rotations)
+round to about ROUNDING * eps * S, which in an envelope of limit c is a utilisation of
+`rounding` = ROUNDING * eps * S / c. An envelope whose linearised utilisation is not at
+least rounding / RESOLUTION (errors below a million roundings) has no measurable ratio
+(`ratio` is nan, and `Validation.notes` says why); if moreover the rounding is more than
+RESOLUTION of the limit itself, the nonlinear utilisation is not resolved (a false FAIL
+is possible: tolerances of 1e-16 in an envelope of 1e-16), and `validate` refuses the
+tolerances.
 """
 
 import itertools
@@ -40,6 +50,9 @@ MAX_JOINTS = 12  # 2**12 = 4096 sign vertices per configuration is the most we e
 EVALUATIONS = 2**17  # fk evaluations per chunk (by default): ~2000 configurations x 64 vertices
 SMALL_ANGLE = 1e-4  # below it theta / sin(theta) is its series, 1 + theta^2 / 6 (error ~theta^4)
 CONE_AXES = {tuple(3 + i for i in rows): axis for axis, rows in PERPENDICULAR.items()}
+# fk's coordinates of size S round to about ROUNDING eps S (measured: 0.5 to 2 eps S)
+ROUNDING = 8.0
+RESOLUTION = 1e-6  # the relative resolution a ratio (printed to 1e-6) and a verdict need
 
 
 @dataclass(frozen=True)
@@ -56,11 +69,18 @@ class ValidationResult:
     uniform_utilisation: float  # largest over the uniform samples only; nan without samples
     linear: float  # largest linearised worst-case utilisation on the same configurations
     linear_configuration_index: int
+    rounding: float = 0.0  # fk's rounding of the errors, as a utilisation of this envelope
+
+    @property
+    def resolved(self) -> bool:
+        """The envelope sees linearised errors of at least a million roundings of fk."""
+        return self.linear > 0 and self.rounding <= RESOLUTION * self.linear
 
     @property
     def ratio(self) -> float:
-        """nonlinear / linear; nan when the envelope sees no linearised error."""
-        return self.nonlinear / self.linear if self.linear > 0 else math.nan
+        """nonlinear / linear; nan when the envelope sees no linearised error, or errors too
+        small for double precision to resolve (see `resolved`)."""
+        return self.nonlinear / self.linear if self.resolved else math.nan
 
     @property
     def passed(self) -> bool:
@@ -89,6 +109,12 @@ class Validation:
     @property
     def passed(self) -> bool:
         return all(e.passed for e in self.envelopes)
+
+    @property
+    def notes(self) -> list[str]:
+        """Why an envelope's ratio is not given, when its errors are too small to resolve."""
+        return ["the tolerances are " + _unresolved(e, "its ratio is not given")
+                for e in self.envelopes if e.linear > 0 and not e.resolved]
 
     def to_dict(self) -> dict:
         p = self.problem
@@ -173,30 +199,59 @@ def validate(robot: Robot, Q, envelopes: list[Envelope], t, uniform_samples: int
     rng = np.random.default_rng(seed)
     frames = sorted({e.frame for e in envelopes})
     trackers = [_Tracker() for _ in envelopes]
+    reach = 0.0  # the largest tool-point distance from the base origin: fk's rounding scale
     for start in range(0, len(Q), chunk):
         block = Q[start:start + chunk]
         uniform = t * rng.uniform(-1.0, 1.0, (len(block), uniform_samples, robot.dof))
         dQ = np.concatenate([np.broadcast_to(vertices, (len(block), *vertices.shape)),
                              uniform], axis=1)
-        values = nonlinear_utilisation(robot, block, dQ, envelopes)
+        values, desired = _measure(robot, block, dQ, envelopes)
+        reach = max(reach, float(np.linalg.norm(desired[:, :3, 3], axis=-1).max(initial=0.0)))
         J = {frame: robot.jacobian(block, frame) for frame in frames}
         for envelope, tracker, value in zip(envelopes, trackers, values, strict=True):
             linear, _ = envelope.utilisation(envelope.scaled_rows(J[envelope.frame]), t,
                                             "worst-case")
             tracker.update(start, value, len(vertices), dQ, linear)
-    return [tracker.result(i, envelope)
-            for i, (envelope, tracker) in enumerate(zip(envelopes, trackers, strict=True))]
+    results = [tracker.result(i, envelope, _rounding(envelope, reach))
+               for i, (envelope, tracker) in enumerate(zip(envelopes, trackers, strict=True))]
+    for r in results:
+        if not r.resolved and max(r.linear, r.nonlinear) > 0 and r.rounding > RESOLUTION:
+            raise InputError("tolerances", _unresolved(r, "validating them would measure "
+                                                          "rounding, not error"))
+    return results
+
+
+def _rounding(envelope: Envelope, reach: float) -> float:
+    """fk's rounding of this envelope's errors, as a utilisation: ROUNDING eps S / c."""
+    scale = reach if envelope.rows[0] < 3 else 1.0  # positions in m; rotations ~1
+    return ROUNDING * np.finfo(float).eps * scale / float(np.min(envelope.limits))
+
+
+def _unresolved(r: ValidationResult, consequence: str) -> str:
+    """Why an envelope's errors are too small for fk(q + dq) - fk(q) in double precision."""
+    unit = "m" if r.envelope.rows[0] < 3 else "rad"
+    limit = float(np.min(r.envelope.limits))
+    return (f"too small for fk(q + dq) - fk(q) to resolve in double precision: in envelope "
+            f"[{r.index}] ({r.envelope.label}) their largest error, {r.linear * limit:.2g} "
+            f"{unit}, is less than {1 / RESOLUTION:.0e} times fk's rounding there "
+            f"({r.rounding * limit:.2g} {unit}); {consequence} (the linearised worst case is "
+            "exact to first order at this size)")
 
 
 def nonlinear_utilisation(robot: Robot, Q, dQ, envelopes: list[Envelope]) -> list[np.ndarray]:
     """Per envelope, the (M, K) utilisations of the joint errors dQ (M, K, N) at Q (M, N)."""
+    return _measure(robot, Q, dQ, envelopes)[0]
+
+
+def _measure(robot: Robot, Q, dQ, envelopes: list[Envelope]):
+    """`nonlinear_utilisation`, and the desired poses fk(Q) (M, 4, 4)."""
     Q = np.asarray(Q, dtype=float)
     dQ = np.asarray(dQ, dtype=float)
     M, K, N = dQ.shape
     desired = robot.fk(Q).reshape(M, 4, 4)
     actual = robot.fk((Q[:, None, :] + dQ).reshape(M * K, N)).reshape(M, K, 4, 4)
     errors = _Errors(desired, actual)
-    return [errors.utilisation(envelope) for envelope in envelopes]
+    return [errors.utilisation(envelope) for envelope in envelopes], desired
 
 
 def box_vertices(t) -> np.ndarray:
@@ -308,7 +363,7 @@ class _Tracker:
         if linear[m] > self.linear:
             self.linear, self.linear_at = float(linear[m]), start + m
 
-    def result(self, index: int, envelope: Envelope) -> ValidationResult:
+    def result(self, index: int, envelope: Envelope, rounding: float = 0.0) -> ValidationResult:
         if self.dq is None:  # no configurations, or every value nan
             raise InputError("configurations", "nothing to validate: no finite utilisation")
         return ValidationResult(
@@ -316,4 +371,4 @@ class _Tracker:
             configuration_index=int(self.where[0]), dq=self.dq, at_vertex=bool(self.at_vertex),
             vertex_utilisation=self.vertex,
             uniform_utilisation=self.uniform if self.uniform > -math.inf else math.nan,
-            linear=self.linear, linear_configuration_index=self.linear_at)
+            linear=self.linear, linear_configuration_index=self.linear_at, rounding=rounding)

@@ -19,6 +19,7 @@ from ..model.expectations import (
     GroupTolerance,
     Tolerates,
 )
+from ..model.loader import read_text_file
 from ..model.problem import Problem
 from . import report
 
@@ -57,8 +58,8 @@ def problem_files(targets: list[str]) -> list[Path]:
 
 def _is_problem_file(path: Path) -> bool:
     try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        data = tomllib.loads(read_text_file(path))  # capped, and never a FIFO's wait
+    except (InputError, tomllib.TOMLDecodeError, RecursionError):
         return True  # a broken problem file is reported when it is loaded, not skipped
     return "robot" in data or "extends" in data
 

@@ -4,14 +4,16 @@ Text comes from `report`, JSON from each result's `to_dict()`; the core's errors
 parameters (`samples`, `held`, ...), which `_flag` maps to this command line's options.
 """
 
+import contextlib
 import json
 import os
 import sys
+import warnings
 from pathlib import Path
 
 import click
 
-from ..errors import InputError, ToldesignError
+from ..errors import InputError, Note, ToldesignError
 from ..model import bundled
 from ..model.loader import load_problem
 from ..model.problem import Problem
@@ -54,6 +56,10 @@ class _Group(click.Group):
     exit code 2; a bug into one line and exit code 3; an interrupt into 130."""
 
     def main(self, *args, **kwargs):
+        with _notes():
+            return self._main(*args, **kwargs)
+
+    def _main(self, *args, **kwargs):
         kwargs["standalone_mode"] = False
         try:
             code = super().main(*args, **kwargs)  # an exit code, once ctx.exit has run
@@ -88,6 +94,31 @@ class _Group(click.Group):
             click.echo(f"toldesign: internal error ({type(exc).__name__}: {exc}); please "
                        "report it, with TOLDESIGN_DEBUG=1 for the traceback", err=True)
             ctx.exit(INTERNAL)
+
+
+@contextlib.contextmanager
+def _notes():
+    """Python warnings never reach stderr as Python prints them: toldesign's own notices
+    (`Note`, e.g. the fall-back to the CasADi VM) are one line each, `toldesign: note: ...`,
+    each text once; every other warning is silenced (TOLDESIGN_DEBUG=1 shows them)."""
+    debug = bool(os.environ.get("TOLDESIGN_DEBUG"))
+    python_shows = warnings.showwarning
+    shown: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, Note):
+            text = " ".join(str(message).split())
+            if text not in shown:
+                shown.add(text)
+                click.echo(f"toldesign: note: {text}", err=True)
+        elif debug:
+            python_shows(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default" if debug else "ignore")
+        warnings.simplefilter("always", Note)
+        warnings.showwarning = show
+        yield
 
 
 @click.group(cls=_Group, epilog=EXIT_CODES)
@@ -227,6 +258,8 @@ def validate_command(problem, tolerances, uniform_samples, seed, samples, as_jso
         _print_json(result.to_dict())
     else:
         click.echo(report.validation(result))
+    for note in result.notes:  # the ratios not given ("-", JSON null), and why
+        click.echo(f"toldesign: note: {note}", err=True)
     _failed_if(not result.passed)
 
 
@@ -243,10 +276,12 @@ def validate_command(problem, tolerances, uniform_samples, seed, samples, as_jso
 @json_option
 def reproduce_command(study, overrun_samples, figures, run_checks, as_json):
     """The paper's Tables I and II: printed, recomputed in its reading, and exact."""
-    reproduction = paper.reproduce(overrun_samples)
     if figures is not None:
         from . import figures as paper_figures
 
+        paper_figures.prepare(figures)  # refused now, not after the tables are computed
+    reproduction = paper.reproduce(overrun_samples)
+    if figures is not None:
         written = paper_figures.write(figures, reproduction.table_two)
         click.echo(f"wrote {', '.join(written)}", err=True)
     if as_json:
@@ -295,10 +330,12 @@ def check_command(targets, junit):
 def domain(problem, x, y, held, semantics, out, as_json):
     """The exact feasible domain of two joint groups: vertices and active pieces."""
     p = _load(problem)
+    if out is not None:
+        from . import figures, plot
+
+        plot.check_target(out)  # refused now, not after the domain is computed
     result = p.domain(x, y, parse_assignments(held, "--hold"), semantics)
     if out is not None:
-        from . import figures
-
         figures.draw_domain(result, out)
     if as_json:
         _print_json(result.to_dict())

@@ -1,5 +1,6 @@
 """Figures of feasible domains: one problem's (`domain --out`), and the paper's Figs. 9, 10."""
 
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ from ..synthesis.inverse import DomainResult, solve_rays
 from . import plot
 from .reproduce import TABLE_I, TableTwoRow
 
-__all__ = ["domain_curves", "draw_domain", "write"]
+__all__ = ["domain_curves", "draw_domain", "prepare", "write"]
 
 
 def draw_domain(result: DomainResult, out: Path) -> None:
@@ -44,12 +45,26 @@ def domain_curves(problem: Problem, label: str, color: str, filled: bool = False
     return curves
 
 
-def write(folder: Path, table_two: list[TableTwoRow]) -> list[str]:
-    """Figs. 9 and 10 as PNG and SVG into `folder` (made if missing); what was written."""
+def prepare(folder: Path) -> None:
+    """Make `folder` (if missing) and check that files can be written into it and that
+    matplotlib is there, before anything is computed; refused naming `figures`."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise InputError("figures", f"cannot make folder {str(folder)!r} ({exc})") from None
+        raise InputError("figures", f"cannot make folder {str(folder)!r} "
+                                    f"({exc.strerror or exc})") from None
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise InputError("figures", f"cannot write into folder {str(folder)!r} "
+                                    f"({exc.strerror or exc})") from None
+    plot.check_target(folder / "fig9.png", "figures")
+
+
+def write(folder: Path, table_two: list[TableTwoRow]) -> list[str]:
+    """Figs. 9 and 10 as PNG and SVG into `folder` (made if missing); what was written."""
+    prepare(folder)
     nine = (domain_curves(load_problem("benhabib1987"), "c = 1.0 mm", "C0", filled=True,
                           printed=True)
             + domain_curves(load_problem("benhabib1987-c05"), "c = 0.5 mm", "C2"))

@@ -15,7 +15,7 @@ from ..errors import InputError
 if TYPE_CHECKING:
     from ..synthesis.domain import Domain
 
-__all__ = ["Curve", "draw"]
+__all__ = ["Curve", "check_target", "draw"]
 
 
 @dataclass
@@ -48,10 +48,7 @@ def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
          levels: tuple[tuple[float, str], ...] = (), field: str = "out") -> None:
     """Write the figure to `path` (.png or .svg): axes in mm / mrad; `levels` are horizontal
     lines (y value SI, label), e.g. limits that do not depend on x."""
-    if path.suffix not in (".png", ".svg"):
-        raise InputError(field, f"write a .png or .svg file, not {path.name!r}")
-    if not path.parent.is_dir():
-        raise InputError(field, f"no folder {str(path.parent)!r} to write {path.name!r} into")
+    check_target(path, field)
     plt = _pyplot(field)
     factor = np.array([1e3, 1e3])  # m -> mm, rad -> mrad
     shown = {"m": "mm", "rad": "mrad"}
@@ -85,5 +82,19 @@ def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
     ax.legend(fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=130)
+    except OSError as exc:
+        raise InputError(field, f"cannot write {str(path)!r} ({exc.strerror or exc})") from None
+    finally:
+        plt.close(fig)
+
+
+def check_target(path: Path, field: str = "out") -> None:
+    """Refuse, before anything is computed, a figure that cannot be written: a suffix
+    other than .png or .svg, a missing folder, no matplotlib."""
+    if path.suffix not in (".png", ".svg"):
+        raise InputError(field, f"write a .png or .svg file, not {path.name!r}")
+    if not path.parent.is_dir():
+        raise InputError(field, f"no folder {str(path.parent)!r} to write {path.name!r} into")
+    _pyplot(field)

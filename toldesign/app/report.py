@@ -93,8 +93,9 @@ def validation(v: Validation) -> str:
     rows = []
     for r in v.envelopes:
         signs = "".join("0" if x == 0 else "+" if x > 0 else "-" for x in r.dq)
+        ratio = "-" if math.isnan(r.ratio) else f"{r.ratio:.6f}"  # no error, or unresolved
         rows.append((r.index, r.envelope.label, f"{r.nonlinear:.4f}", f"{r.linear:.4f}",
-                     f"{r.ratio:.6f}", "pass" if r.passed else "FAIL",
+                     ratio, "pass" if r.passed else "FAIL",
                      r.configuration_index, signs if r.at_vertex else "uniform sample"))
     return "\n".join([
         f"{p.title}: nonlinear validation, {len(p.configurations):,} configurations x "
@@ -292,5 +293,11 @@ def optimal(problem, result, sampled=None) -> str:
                               "active" if e.utilisation >= 1 - 1e-6 else "slack"]
                              + ([f"{e.saving_per_percent:.4g}"] if setup.costs else []))
     lines.append(table(["envelope", "utilisation", "worst at", ""]
-                       + (["saving if loosened 1 %"] if setup.costs else []), envelope_rows))
+                       + (["first-order saving if loosened 1 %"] if setup.costs else []),
+                       envelope_rows))
+    c = result.certificate
+    lines.append(f"optimum certified ({c.solver}): at every row, utilisation - 1 = "
+                 f"{c.feasibility:.1e}; KKT stationarity {c.stationarity:.1e}, "
+                 f"complementarity {c.complementarity:.1e} (each <= {c.to_dict()['tolerance']:g}); "
+                 f"{c.active_pieces} active pieces")
     return "\n".join(lines)

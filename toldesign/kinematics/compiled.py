@@ -5,8 +5,10 @@ machine and loads each function back with `casadi.external`. The library is cach
 `$XDG_CACHE_HOME/toldesign` (else `~/.cache/toldesign`), named by a hash of the C source, the
 compiler, its version and the flags, so a second run, or a robot with the same chain, loads it
 without compiling. `load` returns None, and the caller evaluates in the CasADi VM instead, when
-`TOLDESIGN_NO_COMPILE` is set (to anything but 0), when no compiler is found (`$CC`, else
-`gcc`, else `cc`), or when compiling or loading fails (then with a warning that says why).
+`TOLDESIGN_NO_COMPILE` is set (to anything but 0), when no compiler is found (`gcc`, else
+`cc`), or when compiling or loading fails; and when `$CC` is set but does not run (`$CC`, if
+set, is the one compiler tried). The last two issue a `Note` (a RuntimeWarning) that says
+why: the command line prints it as one `toldesign: note:` line; nothing here prints.
 
 Flags: `-O3` without `-ffast-math`, and `-ffp-contract=off`: no fused multiply-adds, so each
 operation rounds as it does in the VM.
@@ -25,10 +27,13 @@ from pathlib import Path
 
 import casadi as ca
 
+from ..errors import Note
+
 __all__ = ["cache_dir", "compiler", "load"]
 
 FLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared")
 TIMEOUT = 120  # seconds for one compiler run
+VM = "using the CasADi virtual machine instead (the same numbers, about half as fast)"
 
 
 def load(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
@@ -37,6 +42,9 @@ def load(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
         return None
     cc = compiler()
     if cc is None:
+        if os.environ.get("CC", "").strip():
+            warnings.warn(f"could not compile kinematics to C: $CC ({os.environ['CC']!r}) "
+                          f"is not found or its --version fails; {VM}", Note, stacklevel=2)
         return None
     generator = ca.CodeGenerator("toldesign.c")
     for f in functions:
@@ -49,8 +57,8 @@ def load(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
             build(source, library, cc)
         return [ca.external(f.name(), str(library)) for f in functions]
     except (OSError, RuntimeError, subprocess.SubprocessError) as error:
-        warnings.warn(f"toldesign: could not compile kinematics to C, using the CasADi VM "
-                      f"instead: {error}", RuntimeWarning, stacklevel=2)
+        warnings.warn(f"could not compile kinematics to C ({error}); {VM}", Note,
+                      stacklevel=2)
         return None
 
 
@@ -60,9 +68,13 @@ def cache_dir() -> Path:
 
 
 def compiler() -> tuple[str, ...] | None:
-    """The C compiler's command line: $CC, else gcc, else cc; None if none runs."""
-    command = tuple(shlex.split(os.environ.get("CC", ""))) or ("gcc",)
-    for cc in (command, ("cc",)):
+    """The C compiler's command line: $CC if set (None if it does not run: no other is
+    tried in its place), else gcc, else cc; None if none runs."""
+    try:
+        command = tuple(shlex.split(os.environ.get("CC", "")))
+    except ValueError:  # e.g. an unclosed quote: not a command line that runs
+        return None
+    for cc in (command,) if command else (("gcc",), ("cc",)):
         if shutil.which(cc[0]) and _version(cc):
             return cc
     return None
@@ -77,10 +89,10 @@ def build(source: str, library: Path, cc: Sequence[str]) -> None:
         c_file.write_text(source)
         run = subprocess.run([*cc, *FLAGS, str(c_file), "-o", str(so_file), "-lm"],
                              capture_output=True, text=True, timeout=TIMEOUT)
-        if run.returncode != 0:
-            message = (run.stderr or run.stdout).strip().splitlines()[-5:]
+        if run.returncode != 0:  # its last lines, without the temporary folder's name
+            message = (run.stderr or run.stdout).replace(tmp + os.sep, "")
             raise RuntimeError(f"{shlex.join(cc)} exited with {run.returncode}: "
-                               + " | ".join(message))
+                               + " | ".join(message.strip().splitlines()[-5:]))
         os.replace(so_file, library)
 
 

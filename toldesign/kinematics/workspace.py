@@ -185,6 +185,12 @@ class Workspace:
             raise InputError("configurations", "give a non-empty (M, N) array of finite values")
         return cls(None, "random", 0, Q)
 
+    def check(self, dof: int, field: str = "workspace.samples") -> None:
+        """Raise `InputError` naming `field` if this sampling cannot cover `dof` joints: a
+        grid needs at least 2 values per joint, 2**dof samples."""
+        if self.configurations is None and self.method == "grid":
+            _per_axis(self.samples, dof, field)
+
     def sampler(self, limits: np.ndarray) -> "Sampler":
         """The sampled configurations inside `limits` (N, 2), regenerated chunk by chunk."""
         return Sampler(limits, self.samples, self.method, self.seed)
@@ -196,9 +202,9 @@ class Workspace:
         return Workspace(count, self.method, self.seed)
 
 
-def _per_axis(count: int, dof: int) -> int:
+def _per_axis(count: int, dof: int, field: str = "workspace.samples") -> int:
     per_axis = math.floor(count ** (1.0 / dof) + 1e-9)
     if per_axis < 2:
-        raise InputError("workspace.samples", f"a grid over {dof} joints needs at least "
-                                              f"2**{dof} = {2 ** dof} samples, got {count}")
+        raise InputError(field, f"a grid over {dof} joints needs at least "
+                                f"2**{dof} = {2 ** dof} samples, got {count}")
     return per_axis

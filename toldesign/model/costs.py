@@ -31,6 +31,10 @@ class CostModel:
     def value(self, t):
         raise NotImplementedError
 
+    def slope(self, t):
+        """dC/dt at t (negative: looser is cheaper); the optimum's certificate uses it."""
+        raise NotImplementedError
+
     def problem(self) -> tuple[str, str] | None:
         """(coefficient, reason) when the coefficients make the cost non-convex or let it
         rise as the tolerance loosens; None when they are fine."""
@@ -73,6 +77,9 @@ class Reciprocal(CostModel):
     def value(self, t):
         return self.a + self.b / np.asarray(t, dtype=float)
 
+    def slope(self, t):
+        return -self.b / np.asarray(t, dtype=float) ** 2
+
     def problem(self):
         return super().problem() or _no_c(self)
 
@@ -90,6 +97,9 @@ class ReciprocalSquare(CostModel):
 
     def value(self, t):
         return self.a + self.b / np.asarray(t, dtype=float) ** 2
+
+    def slope(self, t):
+        return -2 * self.b / np.asarray(t, dtype=float) ** 3
 
     def problem(self):
         return super().problem() or _no_c(self)
@@ -109,6 +119,9 @@ class Exponential(CostModel):
     def value(self, t):
         return self.a + self.b * np.exp(-self.c * np.asarray(t, dtype=float))
 
+    def slope(self, t):
+        return -self.b * self.c * np.exp(-self.c * np.asarray(t, dtype=float))
+
     def problem(self):
         return super().problem() or _positive_c(self)
 
@@ -126,6 +139,9 @@ class Power(CostModel):
 
     def value(self, t):
         return self.a + self.b * np.asarray(t, dtype=float) ** (-self.c)
+
+    def slope(self, t):
+        return -self.b * self.c * np.asarray(t, dtype=float) ** (-self.c - 1)
 
     def problem(self):
         return super().problem() or _positive_c(self)
@@ -145,6 +161,10 @@ class MichaelSiddall(CostModel):
     def value(self, t):
         t = np.asarray(t, dtype=float)
         return self.a * t ** (-self.b) * np.exp(-self.c * t)
+
+    def slope(self, t):
+        t = np.asarray(t, dtype=float)
+        return -self.value(t) * (self.b / t + self.c)
 
     def problem(self):
         if self.a < 0:

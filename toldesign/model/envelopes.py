@@ -64,7 +64,17 @@ class Envelope:
                      rows: bool = True):
         """Utilisation of each tolerance vector T[d] (D, N) at each configuration: (M, D),
         and (unless `rows` is False) the limiting row (M, D), -1 for a Euclidean envelope."""
-        return as_semantics(semantics).utilisations(self, A, T, rows)
+        # utilisation is homogeneous of degree 1 in A and in T: rows or tolerances far from 1
+        # (a 1e-200 m sphere, a 1e9 m one) are scaled to 1 first, so that no square
+        # overflows or underflows, and the scales multiplied back
+        a = float(np.abs(A).max()) if A.size else 0.0
+        t = float(np.abs(T).max()) if T.size else 0.0
+        ordinary = (1e-100 < a < 1e100 and 1e-100 < t < 1e100) or a == 0 or t == 0
+        if ordinary or not (np.isfinite(a) and np.isfinite(t)):
+            return as_semantics(semantics).utilisations(self, A, T, rows)
+        values, limiting = as_semantics(semantics).utilisations(self, A / a, T / t, rows)
+        with np.errstate(over="ignore", under="ignore"):  # beyond 1e308: inf, a FAIL
+            return values * a * t, limiting
 
     def pieces(self, A: np.ndarray, semantics: Semantics | str) -> np.ndarray:
         """The envelope as maps whose |.| or ||.|| must stay <= 1: (M, P, r', N)."""

@@ -147,6 +147,19 @@ class EnvelopeShadowOut(Response):
     saving_per_percent: float  # first-order (dual) estimate of loosening it by 1 %
 
 
+class CertificateOut(Response):
+    """An optimum's own proof (min-cost, max-volume): feasibility at every row and the KKT
+    conditions, computed apart from the solver; `solver` the form that produced it."""
+
+    solver: Literal["clarabel", "ipopt-log"]
+    passed: bool
+    tolerance: float
+    feasibility: float  # largest utilisation - 1 over every row
+    stationarity: float  # relative KKT residual, log-scaled units
+    complementarity: float
+    active_pieces: int
+
+
 class CertificationOut(Response):
     sampled_tolerances: dict[str, float]
     sampled_worst_in_box: list[float]
@@ -185,6 +198,7 @@ class ResultOut(Response):
     envelopes: list[EnvelopeShadowOut] | None = None
     tolerances: dict[str, float]
     utilisation: float
+    certificate: CertificateOut | None = None
     certification: CertificationOut | None = None
     # "yield" is a Python keyword: the field is named by its alias
     yield_: YieldReportOut | None = None
@@ -214,6 +228,7 @@ class SolutionResponse(Response):
     envelopes: list[EnvelopeShadowOut] | None = None
     tolerances: dict[str, float] | None = None
     utilisation: float | None = None
+    certificate: CertificateOut | None = None
     certification: CertificationOut | None = None
     yield_: YieldReportOut | None = None
 

@@ -28,7 +28,7 @@ from .constraints import envelope_constraints
 __all__ = ["AGREEMENT", "Active", "Allocator", "RayResult", "solve"]
 
 AGREEMENT = 1e-6  # relative: cvxpy vs closed form, and the allowed utilisation overrun
-UNBOUNDED_GAIN = 1e-9  # a joint whose scaled rows stay below this may move 1e9 m or rad
+UNBOUNDED_GAIN = 1e-12  # relative to the largest scaled row entry: round-off, not a limit
 WORKING_SET_ROUNDS = 50
 WORKING_SET_GROWTH = 64  # configurations added per envelope and round, worst first
 
@@ -82,6 +82,8 @@ class Allocator:
         self.P = groups.matrix(robot.dof)
         J = jacobians(robot, Q, envelopes)
         self.rows = [e.scaled_rows(J[e.frame]) for e in envelopes]
+        # the rows' magnitude: what "no limit" is judged against (scale-free, any units)
+        self.gain = max((float(np.abs(A).max()) for A in self.rows if A.size), default=0.0)
         self._check_fixed()
 
     def utilisation(self, t: np.ndarray) -> tuple[float, Active]:
@@ -105,9 +107,10 @@ class Allocator:
             if not moving.size:
                 continue
             step = max(1, 2**16 // envelope.pieces(A[:1, :, moving], self.semantics).shape[1])
+            floor = UNBOUNDED_GAIN * self.gain * float(np.abs(direction).max())
             for start in range(0, len(A), step):  # bounded memory: pieces are M x K x r x N
                 pieces = envelope.pieces(A[start:start + step, :, moving], self.semantics)
-                roots = _roots(pieces @ direction[moving], pieces @ self.t0[moving])
+                roots = _roots(pieces @ direction[moving], pieces @ self.t0[moving], floor)
                 m, piece = np.unravel_index(np.argmin(roots), roots.shape)
                 if roots[m, piece] < best:
                     best = float(roots[m, piece])
@@ -162,7 +165,7 @@ class Allocator:
         """Groups that no envelope row depends on, at any sampled configuration."""
         gain = np.max([np.abs(A).max(axis=(0, 1)) for A in self.rows], axis=0)  # per joint
         return [g for g, joints in enumerate(self.groups.members)
-                if gain[list(joints)].max() < UNBOUNDED_GAIN]
+                if not gain[list(joints)].max() > UNBOUNDED_GAIN * self.gain]
 
     def unbounded_error(self, groups: list[int], hint: str) -> UnboundedError:
         joints = ", ".join(self.robot.joint_names[j] for g in groups
@@ -214,13 +217,21 @@ class Allocator:
                 f"{worst:.4g} at sample {active.configuration}: loosen it or tighten them")
 
 
-def _roots(U: np.ndarray, W: np.ndarray) -> np.ndarray:
+def _roots(U: np.ndarray, W: np.ndarray, floor: float) -> np.ndarray:
     """Smallest positive s with ||U s + W|| = 1 per piece (U, W: (..., r)); inf where the
-    piece does not grow along the ray (||U|| below UNBOUNDED_GAIN: round-off, not a limit)."""
-    uu, uw, ww = (U * U).sum(-1), (U * W).sum(-1), (W * W).sum(-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(uu > UNBOUNDED_GAIN**2,
-                        (-uw + np.sqrt(np.maximum(uw**2 - uu * (ww - 1), 0))) / uu, np.inf)
+    piece does not grow along the ray (||U|| <= floor: round-off, not a limit).
+
+    With u = U / ||U|| (||U|| computed without overflow), s = (-u.W + sqrt((u.W)^2 - |W|^2
+    + 1)) / ||U||: no square of U, so rows of any magnitude (a 1e-200 m sphere) are exact.
+    """
+    largest = np.abs(U).max(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        size = largest * np.linalg.norm(U / np.where(largest > 0, largest, 1.0)[..., None],
+                                        axis=-1)
+        u = U / np.where(size > 0, size, 1.0)[..., None]
+        uw, ww = (u * W).sum(-1), (W * W).sum(-1)
+        root = (-uw + np.sqrt(np.maximum(uw**2 - (ww - 1), 0))) / size
+        return np.where(size > floor, root, np.inf)
 
 
 # Clarabel's default step (0.99 of the way to the cone boundary) can stall ("insufficient

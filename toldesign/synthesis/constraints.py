@@ -25,6 +25,9 @@ def envelope_constraints(envelope: Envelope, A: np.ndarray, semantics: Semantics
         form = _FORMS[type(semantics)]
     except KeyError:
         raise TypeError(f"no cvxpy form for semantics {type(semantics).__name__}") from None
+    moving = np.any((np.any(T != 0, axis=1) | (t0 != 0)) & np.any(A != 0, axis=(0, 1)))
+    if not moving:  # no joint moves this envelope here (a planar arm's tilt): no constraint
+        return []
     return form(envelope, A, semantics, T, t0, x)
 
 

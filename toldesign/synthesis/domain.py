@@ -120,6 +120,11 @@ def feasible_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
     linear = all(allocator.semantics.linear_pieces(e) for e in allocator.envelopes)
     if np.any(allocator.t0) and not linear:  # affine pieces: no closed-form crossings
         return bracketed_domain(allocator, gap)
+    if not 1e-150 < allocator.gain < 1e150:
+        raise InputError("envelopes", f"the envelopes' rows reach {allocator.gain:.3g} per SI "
+                         "unit of tolerance: the domain's pieces v' G v <= 1 (G in SI) are not "
+                         "representable in double precision; state the envelopes' sizes "
+                         "between about 1e-140 and 1e140 of the robot's lengths")
     G, labels = _quadratics(allocator)
     scale = np.array([G[:, 0, 0].max(), G[:, 1, 1].max()])
     X, Y = 1 / np.sqrt(scale)  # the axis intercepts; the sweep runs in (x/X, y/Y)

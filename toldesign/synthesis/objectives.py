@@ -8,18 +8,20 @@ against the numeric utilisation at every configuration.
 import warnings
 from dataclasses import dataclass
 
+import casadi as ca
 import cvxpy as cp
 import numpy as np
 
-from ..errors import InfeasibleError, InputError, SolverError
+from ..errors import InfeasibleError, SolverError, UnboundedError
 from ..model.costs import CostModel
 from ..model.groups import Bounds
-from .allocator import AGREEMENT, Active, Allocator
-from .cost_expressions import cost_expression
+from .allocator import Active, Allocator
+from .certificate import ACTIVE, Certificate, certify_optimum
+from .cost_expressions import casadi_cost_change, cost_expression
+from .log_program import FLOOR, solve_in_logs
 
 __all__ = ["EnvelopeShadow", "OptimalResult", "max_volume", "min_cost"]
 
-ACTIVE = 1e-6  # relative: a constraint within this of its limit is active
 RENORMALISE = 6  # re-solves with the objective rescaled at the last solution
 
 
@@ -46,6 +48,7 @@ class OptimalResult:
     utilisation: float
     envelopes: list[EnvelopeShadow]
     at_bound: dict[str, str]  # group -> "lower" | "upper" for process limits that bind
+    certificate: Certificate  # its proof: feasibility and KKT residuals, and the solver
 
     def to_dict(self, joint_names, envelopes) -> dict:
         def by_joint(values):
@@ -55,42 +58,63 @@ class OptimalResult:
                 "costs": None if self.joint_costs is None else by_joint(self.joint_costs),
                 "total_cost": self.total_cost, "at_bound": self.at_bound,
                 "envelopes": [e.to_dict(envelopes) for e in self.envelopes],
-                "tolerances": by_joint(self.tolerances), "utilisation": self.utilisation}
+                "tolerances": by_joint(self.tolerances), "utilisation": self.utilisation,
+                "certificate": self.certificate.to_dict()}
 
 
 def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
              working_set: bool = True) -> OptimalResult:
-    """Minimise the sum over joints of C_g(t_g) subject to every envelope and the bounds."""
+    """Minimise the sum over joints of C_g(t_g) subject to every envelope and the bounds.
+
+    Solved as a cone program (Clarabel) with the objective in units of its slope; the answer
+    must pass its certificate (`synthesis.certificate`: feasibility at every row, KKT to
+    1e-6). One that does not is solved again in log variables (IPOPT); refused, with both
+    certificates' residuals, if neither passes.
+    """
     sizes = np.array([len(m) for m in allocator.groups.members])
     d, tau, limits = _program(allocator, bounds)
-    ref = _start(bounds, d)
 
-    def total(x):
-        with np.errstate(over="ignore", under="ignore"):  # judged as inf or 0 below
-            return sum(sizes[g] * float(costs[g].value(d[g] * x[g])) for g in range(len(costs)))
+    def gradient(x):  # x * grad f, log-scaled
+        with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+            return np.array([x[g] * sizes[g] * float(costs[g].slope(x[g]))
+                             for g in range(len(costs))])
 
-    for _ in range(RENORMALISE):  # the solver sees the objective in units of its optimum
-        reference = abs(total(ref))
-        if not np.isfinite(reference) or reference == 0:
-            raise InputError("allocation.costs", f"the costs are {reference:g} at tolerances "
-                             f"{_listing(d * ref)}: rescale their coefficients")
-        terms = [sizes[g] * cost_expression(costs[g], tau[g], d[g], ref[g])
-                 for g in range(len(costs))]
-        objective = cp.Minimize(cp.sum(cp.hstack(terms)) / reference)
-        per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits,
-                                               "min-cost", working_set)
-        found = np.maximum(tau.value, 1e-300)
-        if abs(total(found)) >= 0.5 * reference:
-            break
-        ref = found
-    result = _result("min-cost", allocator, d, tau, bounds, per_envelope, reference)
-    if not result.at_bound and max(e.utilisation for e in result.envelopes) < 1 - ACTIVE:
-        raise SolverError("no envelope and no process limit is active at the min-cost "
-                          "solution, so it is not the optimum (every cost falls as tolerances "
-                          "loosen): the costs are too flat or too steep for the solver here; "
-                          "rescale their coefficients")
-    group_costs = np.array([float(costs[g].value(result.group_tolerances[g]))
-                            for g in range(len(costs))])
+    def cone_solve():
+        ref = _start(bounds, d)
+        for _ in range(RENORMALISE):  # the solver sees the objective in units of its slope
+            slope = float(np.sum(np.abs(gradient(d * ref))))
+            if not np.isfinite(slope) or slope == 0:
+                raise SolverError(f"the costs' slope is {slope:g} at tolerances "
+                                  f"{_listing(d * ref)}")
+            terms = [sizes[g] * (cost_expression(costs[g], tau[g], d[g], ref[g])
+                                 - float(costs[g].value(d[g] * ref[g])))
+                     for g in range(len(costs))]
+            objective = cp.Minimize(cp.sum(cp.hstack(terms)) / slope)
+            per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits,
+                                                   "min-cost", working_set)
+            found = np.clip(tau.value, 0.0, None)
+            moved = np.abs(np.log(np.maximum(found, 1e-300) / ref))
+            ref = np.maximum(found, 1e-12)
+            if moved.max() < 1e-3:  # the objective's scale was set where the optimum is
+                break
+        return d * found, 0.01 * slope * _duals(per_envelope)
+
+    def log_objective(at):
+        """The objective less its value at `at`, in units of its slope there."""
+        scale = float(np.sum(np.abs(gradient(at))))
+        if not (np.isfinite(scale) and scale > 0):
+            scale = abs(_total(costs, sizes, at)) or 1.0
+
+        def objective(x):
+            return sum(sizes[g] * casadi_cost_change(costs[g], x[g], float(at[g]), scale)
+                       for g in range(len(costs)))
+
+        return objective, scale
+
+    x, certificate, savings = _certified(allocator, "min-cost", cone_solve, log_objective,
+                                         gradient, d, bounds, zero_allowed=True)
+    result = _result("min-cost", allocator, x, bounds, certificate, savings)
+    group_costs = np.array([float(costs[g].value(x[g])) for g in range(len(costs))])
     joint_costs = allocator.P @ group_costs
     return OptimalResult(**{**result.__dict__, "joint_costs": joint_costs,
                             "total_cost": float(joint_costs.sum())})
@@ -101,16 +125,75 @@ def max_volume(allocator: Allocator, weights: np.ndarray, bounds: Bounds,
     """Maximise sum_j w_j log t_j: the largest (weighted) box of joint errors that fits.
 
     Solved as a weighted geometric mean (second-order cones), which has the same optimum and
-    is robust where Clarabel's exponential cone is not.
+    is robust where Clarabel's exponential cone is not; certified like `min_cost`, and solved
+    again in log variables, where the objective is linear, when the certificate fails.
     """
     sizes = np.array([len(m) for m in allocator.groups.members])
+    p = np.asarray(weights, dtype=float) * sizes
     d, tau, limits = _program(allocator, bounds)
-    with warnings.catch_warnings():  # cvxpy notes that geo_mean uses SOCs: that is the point
-        warnings.simplefilter("ignore", UserWarning)
-        objective = cp.Maximize(cp.geo_mean(tau, p=list(weights * sizes)))
-        per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits,
-                                               "max-volume", working_set)
-    return _result("max-volume", allocator, d, tau, bounds, per_envelope, None)
+
+    def cone_solve():
+        with warnings.catch_warnings():  # cvxpy notes that geo_mean uses SOCs: the point
+            warnings.simplefilter("ignore", UserWarning)
+            objective = cp.Maximize(cp.geo_mean(tau, p=list(p)))
+            allocator.solve_program(objective, tau, allocator.P * d, limits, "max-volume",
+                                    working_set)
+        return d * np.clip(tau.value, 0.0, None), None
+
+    def log_objective(at):  # linear in the log variables: one scale fits everywhere
+        return (lambda x: -sum(p[g] * ca.log(x[g] / d[g]) for g in range(len(p))) / p.sum(),
+                1.0)
+
+    x, certificate, _ = _certified(allocator, "max-volume", cone_solve, log_objective,
+                                   lambda x: -p, d, bounds, zero_allowed=False)
+    return _result("max-volume", allocator, x, bounds, certificate, None)
+
+
+def _certified(allocator, objective, cone_solve, log_objective, gradient, d, bounds,
+               zero_allowed):
+    """The cone program's answer if it passes its certificate, else the log program's
+    (re-solved with the objective rescaled at its last answer, as the cone program is):
+    (group tolerances, certificate, first-order saving per envelope loosened by 1 %)."""
+    tried = []
+    start = _start(bounds, d) * d
+    try:
+        x, savings = cone_solve()
+        certificate = certify_optimum(allocator, x, gradient(x), bounds, d, "clarabel",
+                                      zero_allowed)
+        if certificate.passed:
+            return x, certificate, savings
+        tried.append(certificate)
+        start = x
+    except (SolverError, InfeasibleError, UnboundedError) as exc:  # bounded and feasible
+        tried.append(exc)
+    x = np.maximum(start, d * FLOOR)
+    for _ in range(RENORMALISE):
+        builder, scale = log_objective(x)
+        found, multipliers = solve_in_logs(allocator, builder, d, bounds, x)
+        certificate = certify_optimum(allocator, found, gradient(found), bounds, d,
+                                      "ipopt-log", zero_allowed)
+        if certificate.passed:
+            return found, certificate, 0.02 * scale * multipliers
+        moved = float(np.max(np.abs(np.log(found / x))))
+        x = found
+        if moved < 1e-6:
+            break
+    first = tried[0]
+    reason = first.describe() if isinstance(first, Certificate) else str(first)
+    raise SolverError(f"the {objective} answer fails its certificate in both forms: the cone "
+                      f"program ({reason}); in log variables ({certificate.describe()})")
+
+
+def _duals(per_envelope) -> np.ndarray:
+    """Per envelope, the sum of its constraints' duals."""
+    return np.array([sum(float(np.sum(c.dual_value)) for c in constraints)
+                     for constraints in per_envelope])
+
+
+def _total(costs, sizes, x) -> float:
+    with np.errstate(over="ignore", under="ignore"):
+        total = sum(sizes[g] * float(costs[g].value(x[g])) for g in range(len(costs)))
+    return total if np.isfinite(total) else 0.0
 
 
 def _program(allocator: Allocator, bounds: Bounds):
@@ -143,8 +226,8 @@ def _start(bounds: Bounds, d: np.ndarray) -> np.ndarray:
     return np.clip(0.5 * np.ones(len(d)), bounds.lower / d, bounds.upper / d)
 
 
-def _result(objective, allocator, d, tau, bounds, per_envelope, cost_unit) -> OptimalResult:
-    group_t = d * np.maximum(tau.value, 0.0)
+def _result(objective, allocator, group_t, bounds, certificate, savings) -> OptimalResult:
+    """The result at group tolerances `group_t`; `savings` per envelope (min-cost) or None."""
     t = allocator.t0 + allocator.P @ group_t
     shadows = []
     worst = 0.0
@@ -152,20 +235,17 @@ def _result(objective, allocator, d, tau, bounds, per_envelope, cost_unit) -> Op
         values, rows = envelope.utilisation(A, t, allocator.semantics)
         m = int(np.argmax(values))
         worst = max(worst, float(values[m]))
-        dual = sum(float(np.sum(c.dual_value)) for c in per_envelope[i])
-        saving = 0.01 * dual * cost_unit if cost_unit is not None else 0.0
+        saving = float(savings[i]) if savings is not None else 0.0
         shadows.append(EnvelopeShadow(i, float(values[m]),
                                       allocator.active(i, int(rows[m]), m), saving))
-    if worst > 1 + AGREEMENT:
-        raise SolverError(f"the {objective} solution overruns an envelope (utilisation "
-                          f"{worst:.9g}); the solver's accuracy is not enough here")
     at_bound = {}
     for g, name in enumerate(allocator.groups.names):
         if bounds.lower[g] > 0 and group_t[g] <= bounds.lower[g] * (1 + ACTIVE):
             at_bound[name] = "lower"
         elif np.isfinite(bounds.upper[g]) and group_t[g] >= bounds.upper[g] * (1 - ACTIVE):
             at_bound[name] = "upper"
-    return OptimalResult(objective, t, group_t, None, None, worst, shadows, at_bound)
+    return OptimalResult(objective, t, group_t, None, None, worst, shadows, at_bound,
+                         certificate)
 
 
 def _check_bounds(allocator: Allocator, bounds: Bounds) -> None:
