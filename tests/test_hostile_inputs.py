@@ -11,6 +11,7 @@ import threading
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 from helpers import problem_text
@@ -378,3 +379,56 @@ def test_a_folder_named_like_a_bundled_problem_does_not_hide_it(tmp_path, monkey
     result = run("show", "planar2r")
     assert result.exit_code == 0 and result.stdout.startswith("Planar 2R arm"), result.output
     one_error(run("show", "./planar2r"), "a folder")
+
+
+TWO_R = """
+[robot]
+name = "planar 2R"
+ets = "rz(q1) tx({l1}) rz(q2) tx({l2})"
+
+[[robot.joints]]
+name = "q1"
+type = "revolute"
+limits = ["-180 deg", "180 deg"]
+
+[[robot.joints]]
+name = "q2"
+type = "revolute"
+limits = ["-150 deg", "150 deg"]
+
+[workspace]
+samples = 200
+seed = 1
+
+[[envelopes]]
+type = "sphere"
+radius = {radius}
+"""
+
+
+@pytest.mark.parametrize("radius", [1e-200, 1e-3, 1e9])
+def test_extreme_envelope_sizes_are_solved_exactly(tmp_path, radius):
+    """A 1e-200 m sphere gave a RuntimeWarning and "unbounded"; a 1e9 m one "q1, q2 move no
+    envelope". Closed form: with t1 = t2 = s the worst sign vertex of the 2R arm's sphere is
+    ||c1 + c2|| s = s sqrt(0.52 + 0.48 cos q2) (the columns 0.4 n1 + 0.3 n12 and 0.3 n12),
+    so s = R / max over the samples of sqrt(0.52 + 0.48 cos q2), to 1e-9."""
+    path = write(tmp_path, "arm", TWO_R.format(l1="0.4", l2="0.3", radius=repr(radius)))
+    result = run("solve", str(path), "--json")
+    assert result.exit_code == 0 and result.stderr == "", result.output
+    data = json.loads(result.stdout)
+    from toldesign import load_problem
+
+    Q = load_problem(path).configurations
+    expected = radius / np.sqrt(0.52 + 0.48 * np.cos(Q[:, 1])).max()
+    for value in data["results"][0]["tolerances"].values():
+        assert value == pytest.approx(expected, rel=1e-9)
+    analysis = run("analyze", str(path), "-t", f"q1={expected}", "-t", f"q2={expected}")
+    assert analysis.exit_code == 0 and " 1.0000 " in analysis.stdout, analysis.output
+
+
+def test_a_chain_that_overflows_is_refused_not_nan(tmp_path):
+    """Links of 1e308 m: analyze printed `nan ... FAIL` with exit 0."""
+    path = write(tmp_path, "huge", TWO_R.format(l1="1e308", l2="1e308", radius="0.001"))
+    for args in (("analyze", str(path), "-t", "q1=1mrad"), ("solve", str(path))):
+        result = run(*args)
+        one_error(result, "robot: its Jacobian is not finite", "overflow double precision")

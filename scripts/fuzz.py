@@ -1,0 +1,61 @@
+"""The large fuzz run, by hand: `python scripts/fuzz.py [--cases 10000] [--seed 0]`.
+
+Draws cases from tests/fuzzing.py (generated and mutated problem files, mangled flags),
+runs each through the command line in-process on CasADi's virtual machine, and reports how
+many ended with each exit code, and every finding (an internal error, a traceback, a
+warning, a nan in an answer, a hang) with the case that caused it. Exits 1 if any.
+"""
+
+import argparse
+import collections
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int, default=10_000)
+    parser.add_argument("--seed", type=int, default=0)
+    options = parser.parse_args()
+    os.environ["TOLDESIGN_NO_COMPILE"] = "1"
+    os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp()
+    from fuzzing import cases, run
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import seed as hypothesis_seed
+
+    from toldesign.app.cli import cli
+
+    codes, findings = collections.Counter(), []
+    start = time.perf_counter()
+
+    @hypothesis_seed(options.seed)
+    @settings(max_examples=options.cases, deadline=None, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(cases())
+    def one(case):
+        problem, code = run(cli, case)
+        codes[code] += 1
+        if problem is not None:
+            findings.append((problem, case))
+        done = sum(codes.values())
+        if done % 500 == 0:
+            print(f"{done:,} cases, {len(findings)} findings, "
+                  f"{time.perf_counter() - start:.0f} s", file=sys.stderr)
+
+    one()
+    done = sum(codes.values())
+    exits = ", ".join(f"exit {c}: {n:,}" for c, n in sorted(codes.items(), key=str))
+    print(f"{done:,} cases in {time.perf_counter() - start:.0f} s ({exits}); "
+          f"findings: {len(findings)}")
+    for problem, (args, files) in findings[:50]:
+        print(f"- {problem}\n  args: {args}\n  file: {files['problem.toml']!r}")
+    raise SystemExit(1 if findings else 0)
+
+
+if __name__ == "__main__":
+    main()
