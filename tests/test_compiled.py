@@ -129,3 +129,32 @@ def test_no_compiler_falls_back_silently(problems, monkeypatch, tmp_path):
         warnings.simplefilter("error")
         twin = rebuilt(problems["planar2r"].robot, monkeypatch, compile=True)
     assert twin.backend == "vm"
+
+
+@needs_compiler
+def test_the_cache_is_capped_least_recently_used_first(monkeypatch, tmp_path):
+    """Three robots' libraries under a cap that holds two: the one used least recently goes,
+    the one just built and the one just loaded stay; `toldesign cache` reports and clears."""
+    from click.testing import CliRunner
+
+    from toldesign import Robot, revolute
+    from toldesign.app.cli import cli
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    arms = [Robot.from_ets(f"rz(q1) tx({0.1 * k:g})", [revolute("q1", -1, 1)])
+            for k in (1, 2, 3)]
+    first = rebuilt(arms[0], monkeypatch, compile=True)
+    (library,) = compiled.cache_state().libraries
+    monkeypatch.setenv("TOLDESIGN_CACHE_MB", str(2.5 * library[1] / 2**20))  # two fit
+    rebuilt(arms[1], monkeypatch, compile=True)
+    assert len(compiled.cache_state().libraries) == 2
+    assert rebuilt(arms[0], monkeypatch, compile=True).backend == "compiled"  # used again
+    rebuilt(arms[2], monkeypatch, compile=True)
+    kept = {path for path, _, _ in compiled.cache_state().libraries}
+    assert len(kept) == 2 and library[0] in kept  # the second robot's library went
+    assert first.fk([0.5])[0, 3] == pytest.approx(0.1 * np.cos(0.5), abs=1e-15)
+    shown = CliRunner().invoke(cli, ["cache", "--json"])
+    assert shown.exit_code == 0 and '"libraries": 2' in shown.stdout
+    cleared = CliRunner().invoke(cli, ["cache", "--clear"])
+    assert cleared.exit_code == 0 and "0 libraries" in cleared.stdout
+    assert compiled.cache_state().libraries == []

@@ -297,6 +297,26 @@ def reproduce_command(study, overrun_samples, figures, run_checks, as_json):
         _failed_if(not all(o.passed for o in outcomes))
 
 
+@cli.command("cache")
+@click.option("--clear", is_flag=True, help="Remove every compiled kernel in the cache.")
+@json_option
+def cache_command(clear, as_json):
+    """The compiled-kernel cache: its folder, libraries and size against its cap
+    ($TOLDESIGN_CACHE_MB, least recently used evicted first)."""
+    from ..kinematics import compiled
+
+    if clear:
+        count = compiled.clear_cache()
+        click.echo(f"removed {count} libraries from {compiled.cache_dir()}", err=True)
+    state = compiled.cache_state()
+    if as_json:
+        _print_json(state.to_dict())
+        return
+    click.echo(f"cache: {state.folder}\n{len(state.libraries)} libraries, "
+               f"{state.size / 2**20:.1f} MB of {state.limit / 2**20:.0f} MB "
+               "(least recently used evicted first; TOLDESIGN_CACHE_MB sets the cap)")
+
+
 @cli.command("check")
 @click.argument("targets", nargs=-1, required=True, metavar="FILE_OR_NAME...")
 @click.option("--junit", type=click.Path(dir_okay=False, path_type=Path), default=None,

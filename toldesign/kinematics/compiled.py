@@ -23,15 +23,18 @@ import subprocess
 import tempfile
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
 from ..errors import Note
 
-__all__ = ["cache_dir", "compiler", "load"]
+__all__ = ["CacheState", "cache_dir", "cache_limit", "cache_state", "clear_cache", "compiler",
+           "load"]
 
 FLAGS = ("-O3", "-ffp-contract=off", "-fPIC", "-shared")
+CACHE_MB = 256  # default cap of the library cache ($TOLDESIGN_CACHE_MB), least recently used out
 TIMEOUT = 120  # seconds for one compiler run
 VM = "using the CasADi virtual machine instead (the same numbers, about half as fast)"
 
@@ -53,8 +56,11 @@ def load(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
     key = hashlib.sha256("\0".join([source, *cc, _version(cc), *FLAGS]).encode()).hexdigest()
     library = cache_dir() / f"{key[:32]}.so"
     try:
-        if not library.exists():
+        if library.exists():
+            os.utime(library)  # used now: the last to be evicted
+        else:
             build(source, library, cc)
+            evict(keep=library)
         return [ca.external(f.name(), str(library)) for f in functions]
     except (OSError, RuntimeError, subprocess.SubprocessError) as error:
         warnings.warn(f"could not compile kinematics to C ({error}); {VM}", Note,
@@ -65,6 +71,79 @@ def load(functions: Sequence[ca.Function]) -> list[ca.Function] | None:
 def cache_dir() -> Path:
     root = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(root) / "toldesign"
+
+
+def cache_limit() -> int:
+    """The cache's cap in bytes: $TOLDESIGN_CACHE_MB megabytes (default CACHE_MB)."""
+    text = os.environ.get("TOLDESIGN_CACHE_MB", "")
+    try:
+        megabytes = float(text) if text.strip() else CACHE_MB
+    except ValueError:
+        megabytes = CACHE_MB
+    return int(max(megabytes, 0) * 2**20)
+
+
+@dataclass(frozen=True)
+class CacheState:
+    """What the library cache holds: its folder, libraries (newest use first), their bytes."""
+
+    folder: Path
+    libraries: list[tuple[Path, int, float]]  # (path, bytes, last used, epoch seconds)
+    limit: int
+
+    @property
+    def size(self) -> int:
+        return sum(size for _, size, _ in self.libraries)
+
+    def to_dict(self) -> dict:
+        return {"folder": str(self.folder), "libraries": len(self.libraries),
+                "bytes": self.size, "limit_bytes": self.limit,
+                "entries": [{"file": p.name, "bytes": b, "last_used": t}
+                            for p, b, t in self.libraries]}
+
+
+def cache_state() -> CacheState:
+    folder = cache_dir()
+    entries = []
+    for path in folder.glob("*.so") if folder.is_dir() else []:
+        try:
+            info = path.stat()
+        except OSError:  # removed meanwhile by another process
+            continue
+        entries.append((path, info.st_size, info.st_mtime))
+    entries.sort(key=lambda e: e[2], reverse=True)
+    return CacheState(folder, entries, cache_limit())
+
+
+def evict(keep: Path | None = None) -> list[Path]:
+    """Remove the least recently used libraries until the cache fits its cap (never `keep`,
+    the one just built); what was removed."""
+    state = cache_state()
+    total, removed = state.size, []
+    for path, size, _ in reversed(state.libraries):  # oldest first
+        if total <= state.limit:
+            break
+        if path == keep:
+            continue
+        try:
+            path.unlink()
+        except OSError:
+            continue
+        total -= size
+        removed.append(path)
+    return removed
+
+
+def clear_cache() -> int:
+    """Remove every cached library; how many."""
+    count = 0
+    for path, _, _ in cache_state().libraries:
+        try:
+            path.unlink()
+            count += 1
+        except OSError:
+            pass
+    return count
 
 
 def compiler() -> tuple[str, ...] | None:
