@@ -20,7 +20,7 @@ from ..model.semantics import Semantics
 from .direct import EnvelopeResult, jacobians, peak
 
 __all__ = ["ADD", "VIOLATION", "WORKERS", "Envelopewise", "Progress", "direct_streaming",
-           "each_chunk", "verify"]
+           "each_chunk", "verify", "verify_all"]
 
 ADD = 64  # violated configurations added per chunk and envelope in a verification pass
 VIOLATION = 1e-9  # relative: a configuration over 1 + this is violated
@@ -43,28 +43,46 @@ def verify(robot: Robot, sampler: Sampler, envelopes: list[Envelope], t: np.ndar
            progress: Progress | None = None):
     """Every configuration checked at t: per envelope its worst, and the violated
     configurations (worst first, at most ADD per chunk and envelope) not in `exclude`."""
+    return verify_all(robot, sampler, envelopes, np.asarray(t, dtype=float)[None], semantics,
+                      [exclude], progress)[0]
+
+
+def verify_all(robot: Robot, sampler: Sampler, envelopes: list[Envelope], T: np.ndarray,
+               semantics: Semantics, excludes: list[np.ndarray | None],
+               progress: Progress | None = None):
+    """`verify` of every tolerance vector T[d] (D, N) in one pass: one Jacobian evaluation
+    per configuration, D utilisations. Per d: (worst per envelope, violated configurations
+    not in excludes[d], their indices)."""
+    D = len(T)
+    known = [set() if e is None else set(np.asarray(e).tolist()) for e in excludes]
+
     def check(start, Q):
         J = jacobians(robot, Q, envelopes)
-        worst, violated = [], set()
+        worst = [[] for _ in range(D)]
+        violated = [set() for _ in range(D)]
         for envelope in envelopes:
-            values, rows = envelope.utilisation(envelope.scaled_rows(J[envelope.frame]), t,
-                                                semantics)
-            m = int(np.argmax(values))
-            worst.append(Envelopewise(float(values[m]), int(rows[m]), start + m, Q[m].copy()))
-            over = np.flatnonzero(values > 1 + VIOLATION)
-            violated.update(over[np.argsort(values[over])[::-1][:ADD]].tolist())
-        fresh = [m for m in sorted(violated) if start + m not in known]
-        return worst, Q[fresh], start + np.array(fresh, dtype=int)
+            values, rows = envelope.utilisations(envelope.scaled_rows(J[envelope.frame]), T,
+                                                 semantics)  # (M, D)
+            for d in range(D):
+                v = values[:, d]
+                m = int(np.argmax(v))
+                worst[d].append(Envelopewise(float(v[m]), int(rows[m, d]), start + m,
+                                             Q[m].copy()))
+                over = np.flatnonzero(v > 1 + VIOLATION)
+                violated[d].update(over[np.argsort(v[over])[::-1][:ADD]].tolist())
+        fresh = [[m for m in sorted(violated[d]) if start + m not in known[d]]
+                 for d in range(D)]
+        return worst, [(Q[f], start + np.array(f, dtype=int)) for f in fresh]
 
-    known = set() if exclude is None else set(exclude.tolist())
-    best = [Envelopewise(-1.0, -1, -1) for _ in envelopes]
-    added_Q, added_index = [np.empty((0, robot.dof))], [np.empty(0, dtype=int)]
-    for worst, Q, index in each_chunk(sampler, check, progress, "verifying"):
-        best = [w if w.utilisation > b.utilisation else b for w, b in zip(worst, best,
-                                                                          strict=True)]
-        added_Q.append(Q)
-        added_index.append(index)
-    return best, np.vstack(added_Q), np.concatenate(added_index)
+    best = [[Envelopewise(-1.0, -1, -1) for _ in envelopes] for _ in range(D)]
+    added = [([np.empty((0, robot.dof))], [np.empty(0, dtype=int)]) for _ in range(D)]
+    for worst, fresh in each_chunk(sampler, check, progress, "verifying"):
+        for d in range(D):
+            best[d] = [w if w.utilisation > b.utilisation else b
+                       for w, b in zip(worst[d], best[d], strict=True)]
+            added[d][0].append(fresh[d][0])
+            added[d][1].append(fresh[d][1])
+    return [(best[d], np.vstack(added[d][0]), np.concatenate(added[d][1])) for d in range(D)]
 
 
 def each_chunk(sampler: Sampler, work, progress: Progress | None = None, stage: str = ""):

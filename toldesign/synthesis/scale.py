@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..analysis.direct import jacobians
-from ..analysis.streaming import Envelopewise, Progress, each_chunk, verify
+from ..analysis.streaming import Envelopewise, Progress, each_chunk, verify_all
 from ..errors import SolverError
 from ..kinematics.robot import Robot
 from ..kinematics.workspace import Sampler
@@ -50,25 +50,36 @@ def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], g
                     solves: list[Callable[[Allocator], RayResult | OptimalResult]],
                     progress: Progress | None = None):
     """Each of `solves` (e.g. `lambda a: a.ray(k)`) over every configuration of `sampler`,
-    from one shared screening pass: a list of (result, ScaleReport). `progress(stage, done,
-    total)` is called after every chunk."""
+    from one shared screening pass: a list of (result, ScaleReport). Every solve still
+    unverified is verified in the same pass (one Jacobian evaluation per configuration for
+    all of them): a problem's six ratios cost one verification pass, not six. `progress(
+    stage, done, total)` is called after every chunk."""
     screened = _screen(robot, sampler, envelopes, groups, semantics, fixed, progress)
-    out = []
-    for solve in solves:
-        Q, index = screened
-        for round_ in range(1, MAX_ROUNDS + 1):
-            allocator = Allocator(robot, Q, envelopes, groups, semantics, fixed)
-            result = solve(allocator)
-            worst, extra_Q, extra_index = verify(robot, sampler, envelopes, result.tolerances,
-                                                 semantics, exclude=index, progress=progress)
+    states = [screened for _ in solves]  # each solve's candidates (Q, their indices)
+    out: list = [None] * len(solves)
+    pending = list(range(len(solves)))
+    for round_ in range(1, MAX_ROUNDS + 1):
+        solved = {}
+        for i in pending:
+            allocator = Allocator(robot, states[i][0], envelopes, groups, semantics, fixed)
+            solved[i] = (allocator, solves[i](allocator))
+        checks = verify_all(robot, sampler, envelopes,
+                            np.array([solved[i][1].tolerances for i in pending]), semantics,
+                            [states[i][1] for i in pending], progress)
+        still = []
+        for i, (worst, extra_Q, extra_index) in zip(pending, checks, strict=True):
+            allocator, result = solved[i]
             if not len(extra_index):
-                out.append((_relabel(result, worst, allocator),
-                            ScaleReport(sampler.size, len(index), round_)))
-                break
-            Q, index = np.vstack([Q, extra_Q]), np.concatenate([index, extra_index])
-        else:
-            raise SolverError(f"verification did not settle in {MAX_ROUNDS} rounds")
-    return out
+                out[i] = (_relabel(result, worst, allocator),
+                          ScaleReport(sampler.size, len(states[i][1]), round_))
+                continue
+            Q, index = states[i]
+            states[i] = (np.vstack([Q, extra_Q]), np.concatenate([index, extra_index]))
+            still.append(i)
+        pending = still
+        if not pending:
+            return out
+    raise SolverError(f"verification did not settle in {MAX_ROUNDS} rounds")
 
 
 def _screen(robot, sampler, envelopes, groups, semantics, fixed, progress=None):
