@@ -12,6 +12,8 @@ flat along the boundary, so a displacement d changes it by O(d^2); costs that ag
 (as measured here) pin the tolerances only to ~3e-5.
 """
 
+import warnings
+
 import numpy as np
 import pytest
 from helpers import brute_force, reference_sample
@@ -142,3 +144,38 @@ def test_progress_reports_every_chunk_of_each_pass(problems):
                          ("screening", 2500, 2500)]
     assert calls[3:] == [("verifying", 1000, 2500), ("verifying", 2000, 2500),
                          ("verifying", 2500, 2500)]
+
+
+@pytest.mark.parametrize("method", ["random", "sobol", "grid"])
+def test_streamed_chunks_are_made_alone_in_any_order(method):
+    """A streamed workspace's chunk k is the documented counter-based draw (random:
+    default_rng([seed, k]); Sobol: the scrambled sequence fast-forwarded; grid: its indices),
+    the same made alone, in reverse order, as in the one sequential pass; and a workspace
+    held in memory is still one default_rng(seed) stream."""
+    from scipy.stats import qmc
+
+    limits = np.array([[0.0, 1.0], [-2.0, 2.0], [0.5, 0.7]])
+    count, size, seed = 7**3 if method == "grid" else 250_007, 100_000, 11
+    sampler = Sampler(limits, count if method != "grid" else 300_000, method, seed, size)
+    sequential = dict(sampler.chunks())
+    starts = sorted(sequential)
+    for start in reversed(starts):
+        np.testing.assert_array_equal(sampler.chunk_at(start), sequential[start])
+    lo, hi = limits[:, 0], limits[:, 1]
+    for start in starts:
+        n = len(sequential[start])
+        if method == "random":
+            unit = np.random.default_rng([seed, start // size]).random((n, 3))
+        elif method == "sobol":
+            engine = qmc.Sobol(d=3, scramble=True, seed=seed)
+            if start:  # scipy refuses to fast-forward by 0
+                engine.fast_forward(start)
+            with warnings.catch_warnings():  # n is no power of two: fine for a reference
+                warnings.simplefilter("ignore", UserWarning)
+                unit = engine.random(n)
+        else:
+            continue  # a grid's points: test_sampler_matches_its_definition
+        np.testing.assert_array_equal(sequential[start], lo + (hi - lo) * unit)
+    small = Sampler(limits, 1000, "random", seed).sample()
+    np.testing.assert_array_equal(small, lo + (hi - lo) * np.random.default_rng(seed).random(
+        (1000, 3)))

@@ -14,8 +14,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["CHUNK", "IN_MEMORY", "MAX_SAMPLES", "Method", "Sampler", "Workspace", "chunks",
-           "sample"]
+__all__ = ["CHUNK", "IN_MEMORY", "MAX_SAMPLES", "Method", "Sampler", "Workspace", "chunk_at",
+           "chunks", "sample"]
 
 Method = Literal["random", "sobol", "grid"]
 MAX_SAMPLES = 100_000_000
@@ -30,39 +30,65 @@ def sample(limits: np.ndarray, count: int, method: Method = "random", seed: int 
 
 def chunks(limits: np.ndarray, count: int, method: Method = "random", seed: int = 0,
            size: int = CHUNK) -> Iterator[tuple[int, np.ndarray]]:
-    """(start index, configurations) in chunks of at most `size`: the sequence of `sample`."""
-    if not 1 <= count <= MAX_SAMPLES:
-        raise InputError("workspace.samples", f"must be between 1 and {MAX_SAMPLES:,}, got {count}")
-    lower, upper = limits[:, 0], limits[:, 1]
+    """(start index, configurations) in chunks of at most `size`: the sequence of `sample`.
+
+    A workspace held in memory (at most IN_MEMORY random samples) is one stream of
+    `default_rng(seed)`, as it always was. A streamed one is counter-based: chunk k of a
+    random workspace comes from `default_rng([seed, k])`, of a Sobol one from the scrambled
+    sequence fast-forwarded to k * size, of a grid from its indices, so that any chunk can be
+    made alone, in any order, on any worker (`chunk_at`).
+    """
+    count = _checked(limits, count, method)
+    if method == "random" and count <= IN_MEMORY:
+        rng = np.random.default_rng(seed)
+        lower, upper = limits[:, 0], limits[:, 1]
+        for start in range(0, count, size):
+            n = min(size, count - start)
+            yield start, lower + (upper - lower) * rng.random((n, limits.shape[0]))
+        return
+    for start in range(0, count, size):
+        yield start, chunk_at(limits, count, method, seed, start, size)
+
+
+def chunk_at(limits: np.ndarray, count: int, method: Method, seed: int, start: int,
+             size: int = CHUNK) -> np.ndarray:
+    """The chunk of a streamed workspace that begins at `start` (a multiple of `size`),
+    made alone: the same configurations `chunks` gives there."""
+    count = _checked(limits, count, method)
+    if start % size or not 0 <= start < count:
+        raise InputError("start", f"must be a multiple of {size} below {count}, got {start}")
+    n = min(size, count - start)
     dof = limits.shape[0]
     if method == "random":
-        rng = np.random.default_rng(seed)
-        draw = lambda n, start: rng.random((n, dof))  # noqa: E731
+        unit = np.random.default_rng([seed, start // size]).random((n, dof))
     elif method == "sobol":
         from scipy.stats import qmc
 
         engine = qmc.Sobol(d=dof, scramble=True, seed=seed)
-
-        def draw(n, start):
-            with warnings.catch_warnings():  # a count that is no power of two is fine here
-                warnings.simplefilter("ignore", UserWarning)
-                return engine.random(n)
-    elif method == "grid":
-        per_axis = _per_axis(count, dof)
-        count = per_axis**dof
-        axis = np.linspace(0.0, 1.0, per_axis)
-
-        def draw(n, start):
-            index = np.arange(start, start + n)
-            digits = np.stack([(index // per_axis ** (dof - 1 - k)) % per_axis
-                               for k in range(dof)], axis=1)
-            return axis[digits]
+        with warnings.catch_warnings():  # a count that is no power of two is fine here
+            warnings.simplefilter("ignore", UserWarning)
+            if start:
+                engine.fast_forward(start)
+            unit = engine.random(n)
     else:
+        per_axis = _per_axis(count, dof)
+        index = np.arange(start, start + n)
+        digits = np.stack([(index // per_axis ** (dof - 1 - k)) % per_axis
+                           for k in range(dof)], axis=1)
+        unit = np.linspace(0.0, 1.0, per_axis)[digits]
+    return limits[:, 0] + (limits[:, 1] - limits[:, 0]) * unit
+
+
+def _checked(limits: np.ndarray, count: int, method: str) -> int:
+    """The count a method really draws (a grid: floor(count^(1/N))^N), once checked."""
+    if not 1 <= count <= MAX_SAMPLES:
+        raise InputError("workspace.samples", f"must be between 1 and {MAX_SAMPLES:,}, got {count}")
+    if method not in ("random", "sobol", "grid"):
         raise InputError("workspace.method",
                          f"unknown method {method!r}; use random, sobol or grid")
-    for start in range(0, count, size):
-        n = min(size, count - start)
-        yield start, lower + (upper - lower) * draw(n, start)
+    if method == "grid":
+        return _per_axis(count, limits.shape[0]) ** limits.shape[0]
+    return count
 
 
 @dataclass(frozen=True)
@@ -84,6 +110,10 @@ class Sampler:
 
     def chunks(self) -> Iterator[tuple[int, np.ndarray]]:
         return chunks(self.limits, self.count, self.method, self.seed, self.chunk)
+
+    def chunk_at(self, start: int) -> np.ndarray:
+        """The chunk beginning at `start`, made alone (streamed workspaces: counter-based)."""
+        return chunk_at(self.limits, self.count, self.method, self.seed, start, self.chunk)
 
     def sample(self) -> np.ndarray:
         return sample(self.limits, self.count, self.method, self.seed)
