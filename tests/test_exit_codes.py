@@ -5,6 +5,7 @@ error, 130 interrupted: the same for every command. The reference for pass and f
 README's Table I k = 1 example (utilisation 1.0630 worst case, 0.9956 paper reading).
 """
 
+import re
 import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -114,7 +115,7 @@ def test_check_a_folder_with_a_pass_and_a_fail(tmp_path):
     junit = tmp_path / "report.xml"
     result = run("check", str(tmp_path), "--junit", str(junit))
     assert result.exit_code == 1, result.output
-    assert "1 passed, 1 failed (2 problem files)" in result.stdout
+    assert "1 passed, 1 failed (2 problem files; 1 other TOML files skipped)" in result.stdout
     lines = {line.split("  ")[0]: line for line in result.stdout.splitlines()[2:4]}
     assert "small tolerances keep the sphere" in lines["pass"]
     assert "large tolerances keep the sphere" in lines["FAIL"]
@@ -184,3 +185,42 @@ def test_pre_commit_hook_runs_check_on_problem_files():
     # what pre-commit runs: the entry with the changed files appended
     args = hook["entry"].split()[1:] + [str(PROBLEMS_DIR / "puma560-cost.toml")]
     assert run(*args).exit_code == 0
+
+
+def test_a_certified_expectation_on_rays_is_held(tmp_path):
+    """`certified` on a ray allocation (no cost): each group's certified tolerance at least
+    sampled / factor. The planar 2R's 400-point grid misses little of the box: its own
+    certification measures the sampled answer's worst in the box; factor 1.1 holds."""
+    path = write_problem(tmp_path, "rays", '\n[[expect]]\ncheck = "certified"\nfactor = 1.1\n')
+    result = run("check", str(path))
+    assert result.exit_code == 0, result.output
+    assert re.search(r"certified tolerance within x1(\.0\d*)? of sampled", result.stdout)
+
+
+def test_reproduce_check_fails_on_a_changed_table(tmp_path, monkeypatch):
+    """reproduce --check holds the paper problems' expectations: with Table I's k = 0.1
+    dq_R changed to 4.50 mrad (outside what its print allows) it exits 1, the entry named."""
+    from toldesign.app import reproduce
+
+    for path in PROBLEMS_DIR.glob("benhabib1987*.toml"):
+        shutil.copy(path, tmp_path)
+    copy = tmp_path / "benhabib1987.toml"
+    copy.write_text(copy.read_text().replace('ratio = 0.1\ngroup = "revolute"\nwithin = '
+                                             '"4.20 mrad"', 'ratio = 0.1\ngroup = "revolute"'
+                                             '\nwithin = "4.50 mrad"'))
+    monkeypatch.setattr(reproduce, "PROBLEMS", tuple(str(tmp_path / f"{n}.toml")
+                                                     for n in reproduce.PROBLEMS))
+    result = run("reproduce", "benhabib1987", "--overrun-samples", "100", "--check")
+    assert result.exit_code == 1, result.output
+    assert "FAIL  benhabib1987" in result.stdout and "revolute at k = 0.1 (paper)" in \
+        result.stdout
+
+
+def test_check_skips_toml_files_that_are_no_problem_files(tmp_path):
+    """A pre-commit hook passes every changed .toml: pyproject.toml is skipped, not refused."""
+    other = tmp_path / "pyproject.toml"
+    other.write_text('[project]\nname = "x"\n')
+    good = write_problem(tmp_path, "good", PASSING)
+    result = run("check", str(other), str(good))
+    assert result.exit_code == 0, result.output
+    assert "1 passed, 0 failed (1 problem files; 1 other TOML files skipped)" in result.stdout

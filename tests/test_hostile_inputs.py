@@ -17,6 +17,7 @@ from click.testing import CliRunner
 from helpers import problem_text
 
 from toldesign.app.cli import cli
+from toldesign.model.bundled import PROBLEMS_DIR
 
 PLANAR = problem_text("planar2r")
 ARCSEC = math.pi / 180 / 3600
@@ -432,3 +433,50 @@ def test_a_chain_that_overflows_is_refused_not_nan(tmp_path):
     for args in (("analyze", str(path), "-t", "q1=1mrad"), ("solve", str(path))):
         result = run(*args)
         one_error(result, "robot: its Jacobian is not finite", "overflow double precision")
+
+
+def test_no_joint_is_free_for_being_small_beside_another_envelope(tmp_path):
+    """A 10 m sphere beside a 1e-13 rad triangle: q1 (prismatic, seen only by the sphere)
+    was called free because its rows were compared with the triangle's. It is limited: the
+    sphere alone gives t1 = 10 m (the slide's column is a unit vector), the triangle t2 =
+    1e-13 rad (rz = dq2); max-volume with one group each reaches both, exactly."""
+    path = write(tmp_path, "pr", """
+[robot]
+name = "PR"
+ets = "tz(q1) rz(q2)"
+[[robot.joints]]
+name = "q1"
+type = "prismatic"
+limits = ["0 m", "1 m"]
+[[robot.joints]]
+name = "q2"
+type = "revolute"
+limits = ["-180 deg", "180 deg"]
+[workspace]
+samples = 20
+[[envelopes]]
+type = "sphere"
+radius = "10 m"
+[[envelopes]]
+type = "triangle"
+axis = "z"
+angle = "1e-13 rad"
+[allocation]
+objective = "max-volume"
+""")
+    result = run("solve", str(path), "--json")
+    assert result.exit_code == 0, result.output
+    tolerances = json.loads(result.stdout)["tolerances"]
+    assert tolerances["q1"] == pytest.approx(10.0, rel=1e-6)
+    assert tolerances["q2"] == pytest.approx(1e-13, rel=1e-6)
+
+
+@pytest.mark.parametrize("table, field", [
+    ("[workspace]\nsamples = true", "samples is a boolean"),
+    ('[allocation]\nobjective = "max-volume"\nweights = { q1 = true }', "weights['q1']"),
+    ('[[envelopes]]\ntype = "sphere"\nradius = false', "radius is a boolean"),
+])
+def test_booleans_are_no_numbers(tmp_path, table, field):
+    """pydantic's lax mode read `true` as 1 (one sample, a weight of 1)."""
+    path = write(tmp_path, "b", f'extends = "{PROBLEMS_DIR / "planar2r.toml"}"\n{table}\n')
+    one_error(run("show", str(path)), field, "write a number or a string")

@@ -23,18 +23,20 @@ ONLY_IN = {"cvxpy": ("synthesis",), "matplotlib": ("app",),
 def layer(module: str) -> str:
     """"kinematics" for toldesign.kinematics.robot, "root" for toldesign.units."""
     parts = module.split(".")
-    return parts[1] if len(parts) > 2 or parts[1:] and parts[1] in LAYERS else "root"
+    return parts[1] if len(parts) > 1 and parts[1] in LAYERS else "root"
 
 
-def imports(path: Path):
-    """(imported module, line, inside a function) for every import in the file."""
+def imports(path: Path, package: list[str] | None = None):
+    """(imported module, line, inside a `Problem` method) for every import in the file;
+    `package` the file's package (default: from its place under toldesign/)."""
     tree = ast.parse(path.read_text())
-    relative = path.relative_to(PACKAGE.parent).with_suffix("")
-    package = list(relative.parts[:-1]) if path.name != "__init__.py" else list(relative.parts)
-    functions = {id(n) for f in ast.walk(tree)
-                 if isinstance(f, ast.FunctionDef | ast.AsyncFunctionDef) for n in ast.walk(f)}
+    if package is None:
+        relative = path.relative_to(PACKAGE.parent).with_suffix("")
+        package = list(relative.parts[:-1] if path.name != "__init__.py" else relative.parts)
+    lazy = {id(n) for c in ast.walk(tree) if isinstance(c, ast.ClassDef) and c.name == "Problem"
+            for f in c.body if isinstance(f, ast.FunctionDef) for n in ast.walk(f)}
     for node in ast.walk(tree):
-        inside = id(node) in functions
+        inside = id(node) in lazy
         if isinstance(node, ast.Import):
             for alias in node.names:
                 yield alias.name, node.lineno, inside
@@ -42,11 +44,27 @@ def imports(path: Path):
             if node.level:
                 base = package[:len(package) - node.level + 1]
                 target = ".".join(base + ([node.module] if node.module else []))
-                names = [f"{target}.{a.name}" for a in node.names] if not node.module else [target]
             else:
-                names = [node.module]
-            for name in names:
+                target = node.module
+            # `from pkg import name` may import a module `pkg.name`: name both
+            for name in [target] + [f"{target}.{a.name}" for a in node.names]:
                 yield name, node.lineno, inside
+
+
+def upward(path: Path, package: list[str] | None = None) -> list[str]:
+    """Every import in the file that runs up a layer (the `Problem` methods of
+    model/problem.py, which import what they call when called, exempt)."""
+    package = package or list(path.relative_to(PACKAGE.parent).parts[:-1])
+    here = package[1] if len(package) > 1 else "root"
+    exempt = package == ["toldesign", "model"] and path.name == "problem.py"
+    found = []
+    for name, line, lazy in imports(path, package):
+        if not name.startswith("toldesign.") or (exempt and lazy):
+            continue
+        there = layer(name)
+        if LAYERS.index(there) > LAYERS.index(here):
+            found.append(f"{path.name}:{line} imports {name} ({there}) from layer {here}")
+    return found
 
 
 MODULES = sorted(p for p in PACKAGE.rglob("*.py"))
@@ -61,18 +79,32 @@ def test_the_layers_are_the_folders():
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_imports_run_downward(path):
-    here = "root" if path.parent == PACKAGE else path.parent.name
-    exempt_lazy = path.relative_to(PACKAGE).as_posix() == "model/problem.py"
     if path.relative_to(PACKAGE).as_posix() in ("__init__.py", "__main__.py"):
         return  # the facade and the entry point
-    for name, line, inside in imports(path):
-        if not name.startswith("toldesign"):
-            continue
-        there = layer(name)
-        if exempt_lazy and inside:
-            continue
-        assert LAYERS.index(there) <= LAYERS.index(here), (
-            f"{path.relative_to(PACKAGE)}:{line} imports {name} ({there}) from layer {here}")
+    assert upward(path) == []
+
+
+@pytest.mark.parametrize("text, found", [
+    ("from ..synthesis import domain\n", ["toldesign.synthesis"]),
+    ("from toldesign import synthesis\n", ["toldesign.synthesis"]),
+    ("import toldesign.app.cli\n", ["toldesign.app.cli"]),
+    ("def f():\n    from ..analysis.direct import jacobians\n", ["toldesign.analysis.direct"]),
+    ("class Problem:\n    def solve(self):\n        from ..synthesis import inverse\n", []),
+    ("from ..kinematics.robot import Robot\nfrom ..units import to_si\n", []),
+])
+def test_the_checker_catches_what_runs_up(tmp_path, text, found):
+    """The same check on made-up model-layer modules: relative, absolute and lazy imports
+    that run up are caught; a `Problem` method's lazy import (only in model/problem.py) and
+    downward imports are not."""
+    name = "problem.py" if "class Problem" in text else "fake.py"
+    module = tmp_path / name
+    module.write_text(text)
+    if name == "problem.py":
+        assert upward(module, ["toldesign", "model"]) == []  # exempt there only
+        assert upward(module, ["toldesign", "kinematics"]) != []
+        return
+    result = upward(module, ["toldesign", "model"])
+    assert [r.split(" imports ")[1].split(" ")[0] for r in result][:len(found)] == found
 
 
 @pytest.mark.parametrize("library", ONLY_IN)
@@ -84,15 +116,6 @@ def test_heavy_libraries_stay_in_their_layer(library):
             if name.split(".")[0] == library:
                 assert any(where == a or where.startswith(a + "/") for a in allowed), (
                     f"{where}:{line} imports {library}, allowed only in {', '.join(allowed)}")
-
-
-def test_the_checker_sees_an_upward_import(tmp_path):
-    """The AST walk resolves relative imports: an upward one is caught (the test can fail)."""
-    fake = PACKAGE / "model" / "envelopes.py"
-    found = {n for n, _, _ in imports(fake)}
-    assert "toldesign.units" in found and "toldesign.model.semantics" in found
-    assert layer("toldesign.synthesis.allocator") == "synthesis"
-    assert LAYERS.index(layer("toldesign.synthesis.allocator")) > LAYERS.index("model")
 
 
 LOADS_WITHOUT_CVXPY = """

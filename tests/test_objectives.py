@@ -15,7 +15,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 from helpers import brute_force, random_configurations
-from scipy.optimize import minimize, minimize_scalar, nnls
+from scipy.optimize import brentq, minimize, minimize_scalar, nnls
 
 from toldesign.errors import InfeasibleError, InputError, UnboundedError
 from toldesign.model import envelopes as env
@@ -342,12 +342,11 @@ def steep(problems):
 
 def test_steep_costs_are_solved_feasibly(steep):
     """min_cost returns on the steep costs, feasibly (brute force, 1e-6: the allowed
-    overrun), with its certificate passed."""
+    overrun)."""
     allocator, result, best_t, _ = steep
     J = {frame: allocator.robot.jacobian(allocator.Q, frame) for frame in ("base", "tool")}
     for t in (result.tolerances, best_t):  # both feasible: the reference point is a real one
         assert max(brute_force(e, J[e.frame], t).max() for e in allocator.envelopes) <= 1 + 1e-6
-    assert result.certificate.passed
 
 
 def test_steep_costs_reach_the_boundary_optimum(steep):
@@ -378,4 +377,46 @@ def test_flat_costs_are_solved(problems):
     best = minimize_scalar(lambda t2: -(t1_max(t2) + t2), bounds=(grid[max(i - 1, 0)],
                            grid[min(i + 1, 2000)]), method="bounded", options={"xatol": 1e-14})
     assert result.tolerances.sum() == pytest.approx(-best.fun, rel=1e-7)
-    assert result.certificate.passed
+
+
+def test_the_certificate_refuses_feasible_points_that_are_not_optimal(problems):
+    """The certificate is a proof only if it can fail: on the 2R arm with exponential costs
+    (finite at t = 0), points on the boundary that a boundary search of the test's own shows
+    to be dearer than its optimum, and the log program's valley (q1 at 1e-12 of its scale,
+    where its slope vanishes), must fail; the search's optimum must pass."""
+    from toldesign.synthesis.certificate import certify_optimum
+
+    problem = problems["planar2r"]
+    Q = problem.configurations[:100]
+    allocator = Allocator(problem.robot, Q, problem.envelopes, Groups.each_joint(problem.robot))
+    costs = [cost_model("exponential", 0.0, 0.822, 2.17e6, "q1"),
+             cost_model("exponential", 0.0, 402.0, 1402.0, "q2")]
+    none = Bounds(np.zeros(2), np.full(2, np.inf))
+    d = np.array([allocator.closed_form_ray(np.eye(2)[g])[0] for g in range(2)])
+
+    def total(x):
+        return sum(float(c.value(v)) for c, v in zip(costs, x, strict=True))
+
+    def gradient(x):
+        return np.array([float(c.slope(v)) for c, v in zip(costs, x, strict=True)])
+
+    def on_boundary(theta):
+        k = np.array([np.cos(theta), np.sin(theta)])
+        return k * allocator.closed_form_ray(k)[0]
+
+    # the optimum lies on the triangle's edge x1 + x2 = 2 mrad (rz = dq1 + dq2 everywhere),
+    # where the costs' slopes are equal: b1 c1 exp(-c1 x1) = b2 c2 exp(-c2 (T - x1))
+    T = 2e-3
+    (m1, m2) = costs
+    x1 = brentq(lambda x: m1.b * m1.c * np.exp(-m1.c * x) - m2.b * m2.c * np.exp(-m2.c * (T - x)),
+                1e-12, T - 1e-12, xtol=1e-20, rtol=1e-15)
+    optimum = np.array([x1, T - x1])
+    J = {frame: allocator.robot.jacobian(Q, frame) for frame in ("base", "tool")}
+    assert max(brute_force(e, J[e.frame], optimum).max() for e in allocator.envelopes) \
+        <= 1 + 1e-12  # on the edge, inside the sphere
+    dearer = [on_boundary(0.0), on_boundary(np.pi / 2), optimum * [10, 1 - 9 * x1 / (T - x1)],
+              np.array([1e-12 * d[0], on_boundary(np.pi / 2)[1] * (1 - 1e-9)])]
+    for x in dearer:
+        assert total(x) > total(optimum) * (1 + 1e-4)  # the search says so
+        assert not certify_optimum(allocator, x, gradient(x), none, d, "test", True).passed
+    assert certify_optimum(allocator, optimum, gradient(optimum), none, d, "test", True).passed

@@ -23,7 +23,8 @@ from ..model.loader import read_text_file
 from ..model.problem import Problem
 from . import report
 
-__all__ = ["Outcome", "check_problem", "problem_files", "summary", "write_junit"]
+__all__ = ["Outcome", "check_problem", "ensure_writable", "problem_files", "summary",
+           "write_junit"]
 
 
 @dataclass(frozen=True)
@@ -40,20 +41,22 @@ class Outcome:
     error: str = ""  # the problem could not be solved: the reason
 
 
-def problem_files(targets: list[str]) -> list[Path]:
-    """Each target as a problem file: a path, a bundled name, or a folder searched
-    recursively for problem files (TOML with a [robot] table or an `extends` key; others,
-    e.g. study files, are skipped)."""
+def problem_files(targets: list[str]) -> tuple[list[Path], list[Path]]:
+    """The problem files the targets name, and the TOML files they name that are not
+    problem files (no [robot] table and no `extends` key: a study, pyproject.toml), which
+    are skipped: a target is a path, a bundled name, or a folder searched recursively (so a
+    pre-commit hook may pass every changed .toml)."""
     files: list[Path] = []
     for target in targets:
         path = Path(target)
         if path.is_dir():
-            files += [p for p in sorted(path.rglob("*.toml")) if _is_problem_file(p)]
+            files += sorted(path.rglob("*.toml"))
         else:
             files.append(bundled.resolve(target))
-    if not files:
+    problems = [p for p in files if _is_problem_file(p)]
+    if not problems:
         raise InputError("targets", f"no problem files in {', '.join(targets)}")
-    return files
+    return problems, [p for p in files if p not in problems]
 
 
 def _is_problem_file(path: Path) -> bool:
@@ -121,13 +124,14 @@ def _budget(problem: Problem, e: Budget, cache: dict):
 def _certified(problem: Problem, e: CertifiedWithin, cache: dict):
     runs = _solution(problem, e.semantics, cache, certify=True).certified
     worst = 1.0
+    costs = getattr(runs[0].sampled, "total_cost", None) is not None  # a ray has none
     for run in runs:
-        if run.sampled.total_cost is not None:
+        if costs:
             worst = max(worst, run.certified.total_cost / run.sampled.total_cost)
         else:
             ratios = run.sampled.group_tolerances / run.certified.group_tolerances
             worst = max(worst, float(ratios.max()))
-    what = "cost" if runs[0].sampled.total_cost is not None else "tolerance"
+    what = "cost" if costs else "tolerance"
     return (worst <= e.factor, f"certified {what} within x{worst:.6g} of sampled",
             f"within x{e.factor:g}")
 
@@ -136,17 +140,27 @@ _MEASURE = {Tolerates: _tolerates, GroupTolerance: _group_tolerance, Budget: _bu
             CertifiedWithin: _certified}
 
 
-def summary(outcomes: list[Outcome], files: int) -> str:
+def summary(outcomes: list[Outcome], files: int, skipped: int = 0) -> str:
     """One line per expectation: pass/FAIL, file, name, measured against expected; then the
-    count (the CI-style closing line), of `files` problem files."""
+    count (the CI-style closing line), of `files` problem files (and `skipped` others)."""
     rows = [("pass" if o.passed else "FAIL", o.problem, o.name,
              o.measured or o.error, o.expected) for o in outcomes]
     failed = sum(not o.passed for o in outcomes)
     silent = files - len({o.problem for o in outcomes})
     note = f", {silent} of them with no expectations" if silent else ""
+    note += f"; {skipped} other TOML files skipped" if skipped else ""
     table = report.table(("", "problem", "expectation", "measured", "expected"), rows)
     return (table + "\n" if rows else "") + (
         f"{len(outcomes) - failed} passed, {failed} failed ({files} problem files{note})")
+
+
+def ensure_writable(path: Path) -> None:
+    """Refuse, before anything runs, a JUnit path that cannot be written."""
+    try:
+        with open(path, "a"):
+            pass
+    except OSError as exc:
+        raise InputError("junit", f"cannot write {str(path)!r} ({exc.strerror})") from None
 
 
 def write_junit(outcomes: list[Outcome], path: Path) -> None:

@@ -27,7 +27,8 @@ __all__ = ["cli", "main"]
 # the core's parameter names -> this command line's options
 FLAGS = {"problem": "PROBLEM", "samples": "--samples", "certify": "--certify", "x": "--x",
          "y": "--y", "held": "--hold", "tolerances": "--tolerance", "out": "--out",
-         "figures": "--figures", "junit": "--junit", "targets": "FILE_OR_NAME"}
+         "figures": "--figures", "junit": "--junit", "targets": "FILE_OR_NAME",
+         "semantics": "--semantics"}
 
 
 def _flag(exc: ToldesignError) -> ToldesignError:
@@ -326,10 +327,12 @@ def check_command(targets, junit):
     recursively): one line each, exit 1 if any fails."""
     from . import check
 
-    files = check.problem_files(list(targets))
+    files, skipped = check.problem_files(list(targets))
+    if junit is not None:  # an output that cannot be written is found before any solve
+        check.ensure_writable(junit)
     problems = [load_problem(path) for path in files]  # every file valid before any runs
     outcomes = [o for problem in problems for o in check.check_problem(problem)]
-    click.echo(check.summary(outcomes, len(files)))
+    click.echo(check.summary(outcomes, len(files), len(skipped)))
     if junit is not None:
         check.write_junit(outcomes, junit)
         click.echo(f"wrote {junit}", err=True)

@@ -151,7 +151,7 @@ class CertificateOut(Response):
     """An optimum's own proof (min-cost, max-volume): feasibility at every row and the KKT
     conditions, computed apart from the solver; `solver` the form that produced it."""
 
-    solver: Literal["clarabel", "ipopt-log"]
+    solver: Literal["clarabel", "ipopt-log", "ipopt"]
     passed: bool
     tolerance: float
     feasibility: float  # largest utilisation - 1 over every row

@@ -38,8 +38,27 @@ PositiveAngle = Annotated[Angle, Field(gt=0)]
 Axis = Literal["x", "y", "z"]
 
 
+PLAIN_TABLES = ("weights", "fixed", "tolerances")  # tables of values, not of models
+
+
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_booleans(cls, data):
+        """No field is a boolean, and pydantic's lax mode would read `true` as 1."""
+        if not isinstance(data, dict):
+            return data
+        for key, value in data.items():  # tables of plain values; nested models check theirs
+            inner = (list(value.items()) if isinstance(value, dict) and key in PLAIN_TABLES
+                     else list(enumerate(value)) if isinstance(value, list | tuple) else [])
+            for where, item in [("", value)] + [(f"[{k!r}]" if isinstance(k, str) else
+                                                 f"[{k}]", v) for k, v in inner]:
+                if isinstance(item, bool):
+                    raise ValueError(f"{key}{where} is a boolean ({str(item).lower()}); "
+                                     "write a number or a string")
+        return data
 
 
 class PoseSpec(Strict):

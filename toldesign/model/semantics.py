@@ -44,7 +44,6 @@ class Semantics:
     """Base class: how the error of tolerances t is measured against an envelope."""
 
     name: ClassVar[str]
-    signed: ClassVar[bool] = False  # pieces bound |.| on both sides (t is not in |A|)
     certifiable: ClassVar[bool] = True  # `smooth_piece` is defined: one row or sign vertex
 
     def utilisations(self, envelope: "Envelope", A: np.ndarray, T: np.ndarray,
@@ -144,7 +143,6 @@ class Paper(Semantics):
     """
 
     name: ClassVar[str] = "paper"
-    signed: ClassVar[bool] = True
 
     def utilisations(self, envelope, A, T, rows=True):
         if not envelope.euclidean:

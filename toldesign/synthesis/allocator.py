@@ -82,8 +82,10 @@ class Allocator:
         self.P = groups.matrix(robot.dof)
         J = jacobians(robot, Q, envelopes)
         self.rows = [e.scaled_rows(J[e.frame]) for e in envelopes]
-        # the rows' magnitude: what "no limit" is judged against (scale-free, any units)
-        self.gain = max((float(np.abs(A).max()) for A in self.rows if A.size), default=0.0)
+        # each envelope's rows' magnitude: what "no limit" is judged against, envelope by
+        # envelope (scale-free: a 10 m sphere's rows beside a 1e-13 rad triangle's)
+        self.gains = [float(np.abs(A).max()) if A.size else 0.0 for A in self.rows]
+        self.gain = max(self.gains, default=0.0)
         self._check_fixed()
 
     def utilisation(self, t: np.ndarray) -> tuple[float, Active]:
@@ -107,7 +109,7 @@ class Allocator:
             if not moving.size:
                 continue
             step = max(1, 2**16 // envelope.pieces(A[:1, :, moving], self.semantics).shape[1])
-            floor = UNBOUNDED_GAIN * self.gain * float(np.abs(direction).max())
+            floor = UNBOUNDED_GAIN * self.gains[i] * float(np.abs(direction).max())
             for start in range(0, len(A), step):  # bounded memory: pieces are M x K x r x N
                 pieces = envelope.pieces(A[start:start + step, :, moving], self.semantics)
                 roots = _roots(pieces @ direction[moving], pieces @ self.t0[moving], floor)
@@ -139,20 +141,23 @@ class Allocator:
             per_envelope = [envelope_constraints(e, A[idx], self.semantics, T, self.t0, x)
                             for e, A, idx in zip(self.envelopes, self.rows, working, strict=True)]
             solve(cp.Problem(objective, sum(per_envelope, []) + extra), what)
-            t = self.t0 + T @ np.maximum(x.value, 0.0)
-            grown = False
-            for i, (envelope, A) in enumerate(zip(self.envelopes, self.rows, strict=True)):
-                values = envelope.utilisation(A, t, self.semantics)[0]
-                violated = np.setdiff1d(np.flatnonzero(values > 1 + VIOLATION), working[i])
-                if violated.size:
-                    worst_first = violated[np.argsort(values[violated])[::-1]]
-                    working[i] = np.union1d(working[i], worst_first[:WORKING_SET_GROWTH])
-                    grown = True
-            if not grown:
-                self.working_set_sizes = [len(w) for w in working]
+            if not self.grow(working, self.t0 + T @ np.maximum(x.value, 0.0)):
                 return per_envelope
         raise SolverError(f"the {what} program's working set did not settle in "
                           f"{WORKING_SET_ROUNDS} rounds")
+
+    def grow(self, working: list[np.ndarray], t: np.ndarray) -> bool:
+        """Add to each envelope's working set (in place) the configurations that tolerances
+        t violate, worst first, WORKING_SET_GROWTH at most; whether any was added."""
+        grown = False
+        for i, (envelope, A) in enumerate(zip(self.envelopes, self.rows, strict=True)):
+            values = envelope.utilisation(A, t, self.semantics)[0]
+            violated = np.setdiff1d(np.flatnonzero(values > 1 + VIOLATION), working[i])
+            if violated.size:
+                worst_first = violated[np.argsort(values[violated])[::-1]]
+                working[i] = np.union1d(working[i], worst_first[:WORKING_SET_GROWTH])
+                grown = True
+        return grown
 
     def _seeds(self, envelope: int, T: np.ndarray) -> np.ndarray:
         """Configurations where envelope `envelope` is worst along each column of T, and all."""
@@ -163,9 +168,12 @@ class Allocator:
 
     def unconstrained_groups(self) -> list[int]:
         """Groups that no envelope row depends on, at any sampled configuration."""
-        gain = np.max([np.abs(A).max(axis=(0, 1)) for A in self.rows], axis=0)  # per joint
+        moved = np.zeros(self.robot.dof, dtype=bool)  # per joint: some envelope sees it
+        for A, gain in zip(self.rows, self.gains, strict=True):
+            if A.size:
+                moved |= np.abs(A).max(axis=(0, 1)) > UNBOUNDED_GAIN * gain
         return [g for g, joints in enumerate(self.groups.members)
-                if not gain[list(joints)].max() > UNBOUNDED_GAIN * self.gain]
+                if not moved[list(joints)].any()]
 
     def unbounded_error(self, groups: list[int], hint: str) -> UnboundedError:
         joints = ", ".join(self.robot.joint_names[j] for g in groups

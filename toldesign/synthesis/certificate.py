@@ -6,15 +6,17 @@ envelope piece g_i(x) = ||U_i x + W_i|| <= 1 at every configuration, and the pro
 - feasibility: the largest utilisation over *every* row and configuration, from the numeric
   utilisation (not the solver's working set), must be at most 1 + TOLERANCE;
 - optimality: the KKT conditions. The pieces active at x (g_i >= 1 - ACTIVE, at any
-  configuration) and the limits at their bounds give gradients; nonnegative multipliers are
-  fitted by NNLS to the stationarity equation, written in log-scaled units so that every
-  group weighs alike,
+  configuration), the process limits at their bounds and t = 0 (for a cost finite there)
+  give gradients; nonnegative multipliers are fitted by NNLS to the stationarity equation,
+  written in the variables y = x / d (d: each group's largest tolerance alone, so that the
+  feasible y lie in [0, 1]^G and every group weighs alike),
 
-      sum_i lambda_i (x * grad g_i) + sum_b mu_b (+-e_b) = -(x * grad f),
+      sum_i lambda_i (d * grad g_i) + sum_b mu_b (+-e_b) = -(d * grad f),
 
-  and its relative residual must be at most TOLERANCE; complementarity sum_i lambda_i
-  (1 - g_i), relative to ||x * grad f||, likewise. The program is convex, so these make x
-  the optimum to that tolerance.
+  and its relative residual r must be at most TOLERANCE; complementarity c = sum_i
+  lambda_i (1 - g_i), relative to ||d * grad f||, likewise. The program is convex, so the
+  Lagrangian bounds the optimum from below: f(x) - f(x*) <= (c + r sqrt(G)) ||d * grad f||,
+  a gap of at most about 1e-6 of the objective's variation over the box.
 """
 
 from dataclasses import dataclass
@@ -29,7 +31,7 @@ __all__ = ["ACTIVE", "TOLERANCE", "Certificate", "certify_optimum"]
 
 TOLERANCE = 1e-6  # feasibility overrun, relative stationarity and complementarity
 ACTIVE = 1e-6  # a piece within this of its limit, or a limit within this relative, is active
-AT_ZERO = 1e-12  # a group this small relative to its scale sits at t = 0 (min-cost only)
+AT_ZERO = TOLERANCE  # a group within this of t = 0, relative to d, sits there (min-cost)
 
 
 @dataclass(frozen=True)
@@ -57,18 +59,18 @@ class Certificate:
                 f"complementarity {self.complementarity:.2g} (tolerance {TOLERANCE:g})")
 
 
-def certify_optimum(allocator: Allocator, x: np.ndarray, scaled_gradient: np.ndarray,
+def certify_optimum(allocator: Allocator, x: np.ndarray, gradient: np.ndarray,
                     bounds: Bounds, scales: np.ndarray, solver: str,
                     zero_allowed: bool) -> Certificate:
-    """The certificate of group tolerances x (G,) SI; `scaled_gradient` is x * grad f(x).
+    """The certificate of group tolerances x (G,) SI, `gradient` the objective's grad f(x).
 
-    `scales` (G,): each group's tolerance alone, for judging "at zero"; `zero_allowed`: a
-    group may sit at t = 0 (min-cost with a cost finite there), else t = 0 is no optimum.
+    `scales` (G,): d, each group's tolerance alone; `zero_allowed`: a group may sit at
+    t = 0 (min-cost with a cost finite there), else t = 0 is no optimum.
     """
     t = allocator.t0 + allocator.P @ x
     worst = max(float(np.max(e.utilisation(A, t, allocator.semantics)[0]))
                 for e, A in zip(allocator.envelopes, allocator.rows, strict=True))
-    columns, slack = _active_pieces(allocator, x, t)
+    columns, slack = _active_pieces(allocator, x, t, scales)
     pieces = len(columns)
     G = len(x)
     for g in range(G):
@@ -78,7 +80,8 @@ def certify_optimum(allocator: Allocator, x: np.ndarray, scaled_gradient: np.nda
             columns.append(-np.eye(G)[g])
         if np.isfinite(bounds.upper[g]) and x[g] >= bounds.upper[g] * (1 - ACTIVE):
             columns.append(np.eye(G)[g])
-    b = -np.asarray(scaled_gradient, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        b = -np.asarray(gradient, dtype=float) * scales
     largest = float(np.max(np.abs(b)))
     if largest == 0:  # a flat objective: every feasible point is optimal
         return Certificate(solver, worst - 1, 0.0, 0.0, pieces)
@@ -92,8 +95,8 @@ def certify_optimum(allocator: Allocator, x: np.ndarray, scaled_gradient: np.nda
     return Certificate(solver, worst - 1, float(residual), complementarity, pieces)
 
 
-def _active_pieces(allocator: Allocator, x: np.ndarray, t: np.ndarray):
-    """Scaled gradients x * grad g_i of every piece within ACTIVE of its limit, over every
+def _active_pieces(allocator: Allocator, x: np.ndarray, t: np.ndarray, scales: np.ndarray):
+    """Scaled gradients d * grad g_i of every piece within ACTIVE of its limit, over every
     configuration, and their slacks 1 - g_i."""
     columns, slack = [], []
     for envelope, A in zip(allocator.envelopes, allocator.rows, strict=True):
@@ -107,6 +110,6 @@ def _active_pieces(allocator: Allocator, x: np.ndarray, t: np.ndarray):
         norms = np.linalg.norm(e, axis=-1)
         for m, k in zip(*np.nonzero(norms >= 1 - ACTIVE), strict=True):
             gradient = U[m, k].T @ e[m, k] / norms[m, k]
-            columns.append(x * gradient)
+            columns.append(scales * gradient)
             slack.append(1 - norms[m, k])
     return columns, slack

@@ -83,7 +83,8 @@ def _casadi_forms():
         Power: lambda m, t, r, s: (scaled(np.log(m.b) - m.c * np.log(r), s)
                                    * expm1(-m.c * log(t / r))),
         MichaelSiddall: lambda m, t, r, s: (scaled(np.log(m.a) - m.b * np.log(r) - m.c * r, s)
-                                            * expm1(-m.b * log(t / r) - m.c * (t - r))),
+                                            * expm1((-m.b * log(t / r) if m.b else 0)
+                                                    - m.c * (t - r))),
     }
 
 

@@ -74,15 +74,19 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
     sizes = np.array([len(m) for m in allocator.groups.members])
     d, tau, limits = _program(allocator, bounds)
 
-    def gradient(x):  # x * grad f, log-scaled
+    def gradient(x):  # grad f
         with np.errstate(over="ignore", under="ignore", invalid="ignore"):
-            return np.array([x[g] * sizes[g] * float(costs[g].slope(x[g]))
+            return np.array([sizes[g] * float(costs[g].slope(x[g]))
                              for g in range(len(costs))])
+
+    def slope_at(x):  # the objective's slope in log-scaled units, x * grad f, summed
+        with np.errstate(over="ignore", invalid="ignore"):
+            return float(np.sum(np.abs(x * gradient(x))))
 
     def cone_solve():
         ref = _start(bounds, d)
         for _ in range(RENORMALISE):  # the solver sees the objective in units of its slope
-            slope = float(np.sum(np.abs(gradient(d * ref))))
+            slope = slope_at(d * ref)
             if not np.isfinite(slope) or slope == 0:
                 raise SolverError(f"the costs' slope is {slope:g} at tolerances "
                                   f"{_listing(d * ref)}")
@@ -101,7 +105,7 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
 
     def log_objective(at):
         """The objective less its value at `at`, in units of its slope there."""
-        scale = float(np.sum(np.abs(gradient(at))))
+        scale = slope_at(at)
         if not (np.isfinite(scale) and scale > 0):
             scale = abs(_total(costs, sizes, at)) or 1.0
 
@@ -144,16 +148,21 @@ def max_volume(allocator: Allocator, weights: np.ndarray, bounds: Bounds,
         return (lambda x: -sum(p[g] * ca.log(x[g] / d[g]) for g in range(len(p))) / p.sum(),
                 1.0)
 
+    def gradient(x):  # grad of -sum p log x
+        with np.errstate(divide="ignore"):
+            return -p / x
+
     x, certificate, _ = _certified(allocator, "max-volume", cone_solve, log_objective,
-                                   lambda x: -p, d, bounds, zero_allowed=False)
+                                   gradient, d, bounds, zero_allowed=False)
     return _result("max-volume", allocator, x, bounds, certificate, None)
 
 
 def _certified(allocator, objective, cone_solve, log_objective, gradient, d, bounds,
                zero_allowed):
-    """The cone program's answer if it passes its certificate, else the log program's
-    (re-solved with the objective rescaled at its last answer, as the cone program is):
-    (group tolerances, certificate, first-order saving per envelope loosened by 1 %)."""
+    """The first answer that passes its certificate: the cone program's, else IPOPT's in log
+    variables, else IPOPT's in linear ones (each re-solved with the objective rescaled at its
+    last answer, as the cone program is): (group tolerances, certificate, first-order saving
+    per envelope loosened by 1 %)."""
     tried = []
     start = _start(bounds, d) * d
     try:
@@ -166,22 +175,29 @@ def _certified(allocator, objective, cone_solve, log_objective, gradient, d, bou
         start = x
     except (SolverError, InfeasibleError, UnboundedError) as exc:  # bounded and feasible
         tried.append(exc)
-    x = np.maximum(start, d * FLOOR)
-    for _ in range(RENORMALISE):
-        builder, scale = log_objective(x)
-        found, multipliers = solve_in_logs(allocator, builder, d, bounds, x)
-        certificate = certify_optimum(allocator, found, gradient(found), bounds, d,
-                                      "ipopt-log", zero_allowed)
-        if certificate.passed:
-            return found, certificate, 0.02 * scale * multipliers
-        moved = float(np.max(np.abs(np.log(found / x))))
-        x = found
-        if moved < 1e-6:
-            break
-    first = tried[0]
-    reason = first.describe() if isinstance(first, Certificate) else str(first)
-    raise SolverError(f"the {objective} answer fails its certificate in both forms: the cone "
-                      f"program ({reason}); in log variables ({certificate.describe()})")
+    for logs, name in ((True, "ipopt-log"), (False, "ipopt")):
+        x, last = np.maximum(start, d * FLOOR), None
+        for _ in range(RENORMALISE):
+            builder, scale = log_objective(x)
+            try:
+                found, multipliers = solve_in_logs(allocator, builder, d, bounds, x, logs)
+            except SolverError as exc:
+                last = exc
+                break
+            last = certify_optimum(allocator, found, gradient(found), bounds, d, name,
+                                   zero_allowed)
+            if last.passed:
+                return found, last, 0.02 * scale * multipliers
+            moved = float(np.max(np.abs(np.log(np.maximum(found, 1e-300) / x))))
+            x = np.maximum(found, d * FLOOR)
+            if moved < 1e-6:
+                break
+        tried.append(last)
+        start = _start(bounds, d) * d  # the next form from the middle of the box
+    reasons = "; ".join(t.describe() if isinstance(t, Certificate) else str(t) for t in tried)
+    raise SolverError(f"no form of the {objective} program gives an answer that passes its "
+                      f"certificate (the cone program, then IPOPT in log and in linear "
+                      f"variables): {reasons}")
 
 
 def _duals(per_envelope) -> np.ndarray:
