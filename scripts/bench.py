@@ -266,6 +266,31 @@ def bench_pipeline(args):
     return "End to end, streamed", headers, rows, notes
 
 
+def bench_wall(args):
+    """What a user waits for: `toldesign solve` of every ratio of a problem, a fresh process
+    from start to the printed answer, with its peak memory (GNU time's maximum resident)."""
+    import resource
+    import subprocess
+
+    sizes = (1_000_000,) if args.quick else (1_000_000, 10_000_000)
+    rows = []
+    for M in sizes:
+        walls, peaks = [], []
+        for _ in range(max(1, args.repeats // 2)):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+            start = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "toldesign", "solve", "benhabib1987-fig10",
+                            "--samples", str(M)], capture_output=True, check=True)
+            walls.append(time.perf_counter() - start)
+            peaks.append(max(before, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss))
+        rows.append([f"{M:.0e}", f"{np.median(walls):.2f}", f"{max(peaks) / 1024:.0f}"])
+    headers = ["M", "wall seconds (median)", "peak memory (MB)"]
+    notes = ["toldesign solve benhabib1987-fig10 --samples M: its 6 ratios, exact on every "
+             "configuration; process start, imports and printing included. Peak memory: the "
+             "largest child so far (ru_maxrss)."]
+    return "Wall time of a six-ratio streamed solve", headers, rows, notes
+
+
 def bench_certify(args):
     """Certified tolerances of the paper's robot against fresh random configurations."""
     from toldesign.kinematics.workspace import sample
@@ -298,6 +323,7 @@ def bench_certify(args):
 
 
 SECTIONS = {"jacobians": bench_jacobians, "compile": bench_compile, "solve": bench_solve,
+            "wall": bench_wall,
             "pipeline": bench_pipeline, "certify": bench_certify}
 
 

@@ -480,3 +480,65 @@ def test_booleans_are_no_numbers(tmp_path, table, field):
     """pydantic's lax mode read `true` as 1 (one sample, a weight of 1)."""
     path = write(tmp_path, "b", f'extends = "{PROBLEMS_DIR / "planar2r.toml"}"\n{table}\n')
     one_error(run("show", str(path)), field, "write a number or a string")
+
+
+FOUND_BY_FUZZ = {  # cases scripts/fuzz.py found (exit 3 before): (file, arguments, outcome)
+    "unmoved-envelope-domain": ("""
+envelopes = [{ type = "triangle", axis = "y", angle = "1 mrad" },
+             { type = "cone", axis = "y", angle = 0.001 }]
+[robot]
+name = "fuzzed"
+ets = "ry(q1) ty(0.3 m) ry(q2) tx(0.3 m)"
+[[robot.joints]]
+name = "q1"
+type = "revolute"
+limits = ["-90 deg", "90 deg"]
+[[robot.joints]]
+name = "q2"
+type = "revolute"
+limits = ["-90 deg", "90 deg"]
+[workspace]
+samples = 50
+[allocation]
+semantics = "statistical"
+""", ["--x", "q1", "--y", "q2"], 0),
+    "unrepresentable-domain": ("""
+envelopes = [{ type = "cone", axis = "y", angle = "1e200 rad" },
+             { type = "sphere", radius = 0.1 }]
+[robot]
+name = "fuzzed"
+ets = "rx(q1) ty(0.3 m) tz(q2) rx(q3) tx(2)"
+[[robot.joints]]
+name = "q1"
+type = "revolute"
+limits = ["-90 deg", "90 deg"]
+[[robot.joints]]
+name = "q2"
+type = "prismatic"
+limits = ["0 m", "0.5 m"]
+[[robot.joints]]
+name = "q3"
+type = "revolute"
+limits = ["-90 deg", "90 deg"]
+[workspace]
+samples = 50
+""", ["--x", "q1", "--y", "q3"], 2),
+}
+
+
+@pytest.mark.parametrize("name", FOUND_BY_FUZZ)
+def test_domains_the_fuzz_found(tmp_path, name):
+    """A cone no joint of the domain moves (a planar arm's tilt, statistical semantics) has
+    no piece: the triangle alone bounds it, (z_e / z_t) sqrt(t1^2 + t2^2) <= 1 mrad (ry = dq1 +
+    dq2; z_e / z_t = 1), so the
+    intercepts are 1 mrad. A 1e200 rad cone's rows are not representable: refused."""
+    text, args, code = FOUND_BY_FUZZ[name]
+    path = write(tmp_path, name, text)
+    result = run("domain", str(path), *args, "--json")
+    assert result.exit_code == code, result.output
+    if code == 2:
+        one_error(result, "envelopes:", "not representable in double precision")
+        return
+    vertices = json.loads(result.stdout)["vertices"]
+    assert vertices[0] == pytest.approx([1e-3, 0.0], abs=1e-12)
+    assert vertices[-1] == pytest.approx([0.0, 1e-3], abs=1e-12)

@@ -67,8 +67,8 @@ class Envelope:
         # utilisation is homogeneous of degree 1 in A and in T: rows or tolerances far from 1
         # (a 1e-200 m sphere, a 1e9 m one) are scaled to 1 first, so that no square
         # overflows or underflows, and the scales multiplied back
-        a = float(np.abs(A).max()) if A.size else 0.0
-        t = float(np.abs(T).max()) if T.size else 0.0
+        a = float(max(A.max(), -A.min())) if A.size else 0.0  # no |A| temporary
+        t = float(max(T.max(), -T.min())) if T.size else 0.0
         ordinary = (1e-100 < a < 1e100 and 1e-100 < t < 1e100) or a == 0 or t == 0
         if ordinary or not (np.isfinite(a) and np.isfinite(t)):
             return as_semantics(semantics).utilisations(self, A, T, rows)

@@ -120,8 +120,9 @@ def feasible_domain(allocator: Allocator, gap: float = 1e-6) -> Domain:
     linear = all(allocator.semantics.linear_pieces(e) for e in allocator.envelopes)
     if np.any(allocator.t0) and not linear:  # affine pieces: no closed-form crossings
         return bracketed_domain(allocator, gap)
-    if not 1e-150 < allocator.gain < 1e150:
-        raise InputError("envelopes", f"the envelopes' rows reach {allocator.gain:.3g} per SI "
+    extreme = [g for g in allocator.gains if g and not 1e-150 < g < 1e150]
+    if extreme:
+        raise InputError("envelopes", f"the envelopes' rows reach {extreme[0]:.3g} per SI "
                          "unit of tolerance: the domain's pieces v' G v <= 1 (G in SI) are not "
                          "representable in double precision; state the envelopes' sizes "
                          "between about 1e-140 and 1e140 of the robot's lengths")
@@ -164,6 +165,8 @@ def _quadratics(allocator: Allocator):
     for i, (envelope, A) in enumerate(zip(allocator.envelopes, allocator.rows, strict=True)):
         moving = np.flatnonzero(((Px != 0) | (Py != 0) | (t0 != 0))
                                 & np.any(A != 0, axis=(0, 1)))  # other joints add nothing
+        if not moving.size:  # no joint of the domain moves this envelope: no piece
+            continue
         pieces = envelope.pieces(A[:, :, moving], allocator.semantics)  # (M, K, r, n)
         M, K, r, _ = pieces.shape
         U, V, W = pieces @ Px[moving], pieces @ Py[moving], pieces @ t0[moving]  # (M, K, r)
