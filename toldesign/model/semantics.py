@@ -160,7 +160,7 @@ class Paper(Semantics):
 
 
 @dataclass(frozen=True)
-class AbsBound(Semantics):
+class AbsBound(WorstCase):
     """Eq. (26)'s conservative bound || |A| t || (``"abs-bound"``).
 
     For Euclidean envelopes ``|| |A| t ||`` >= the worst case (up to sqrt(r) times it); for
@@ -176,20 +176,16 @@ class AbsBound(Semantics):
     name: ClassVar[str] = "abs-bound"
 
     def utilisations(self, envelope, A, T, rows=True):
-        if not envelope.euclidean:
-            return _per_row(np.abs(A) @ T.T, rows)
+        if not envelope.euclidean:  # per component it is the worst case
+            return super().utilisations(envelope, A, T, rows)
         return _whole(np.linalg.norm(np.abs(A) @ T.T, axis=1))
 
     def pieces(self, envelope, A):
-        return np.abs(A)[:, :, None, :] if not envelope.euclidean else np.abs(A)[:, None]
-
-    def linear_pieces(self, envelope):
-        return not envelope.euclidean
+        return super().pieces(envelope, A) if not envelope.euclidean else np.abs(A)[:, None]
 
     def smooth_piece(self, envelope, A, t):
         if not envelope.euclidean:
-            k = int(np.argmax(np.abs(A) @ t))
-            return [k], np.where(A[[k]] >= 0, 1.0, -1.0)
+            return super().smooth_piece(envelope, A, t)
         return list(range(A.shape[0])), np.where(A >= 0, 1.0, -1.0)
 
 
