@@ -224,3 +224,14 @@ def test_check_skips_toml_files_that_are_no_problem_files(tmp_path):
     result = run("check", str(other), str(good))
     assert result.exit_code == 0, result.output
     assert "1 passed, 0 failed (1 problem files; 1 other TOML files skipped)" in result.stdout
+
+
+@pytest.mark.parametrize("args, field", [
+    (["check", ""], "FILE_OR_NAME: is empty"),  # Path("") is "." : it searched the folder
+    (["check", "/no/such/file.toml"], "FILE_OR_NAME: '/no/such/file.toml' is neither"),
+    (["show", ""], "PROBLEM: is empty"),
+])
+def test_empty_or_missing_targets_are_named(args, field):
+    result = run(*args)
+    assert result.exit_code == 2 and result.stderr.count("\n") == 1, result.output
+    assert result.stderr.startswith(f"toldesign: error: {field}"), result.stderr

@@ -49,10 +49,13 @@ def problem_files(targets: list[str]) -> tuple[list[Path], list[Path]]:
     files: list[Path] = []
     for target in targets:
         path = Path(target)
-        if path.is_dir():
-            files += sorted(path.rglob("*.toml"))
-        else:
-            files.append(bundled.resolve(target))
+        try:
+            if target.strip() and path.is_dir():
+                files += sorted(path.rglob("*.toml"))
+            else:
+                files.append(bundled.resolve(target))
+        except InputError as exc:  # the target, as the command names it
+            raise InputError("targets", exc.message) from None
     problems = [p for p in files if _is_problem_file(p)]
     if not problems:
         raise InputError("targets", f"no problem files in {', '.join(targets)}")

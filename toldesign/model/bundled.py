@@ -24,6 +24,9 @@ def resolve(name_or_path: str) -> Path:
     A path that exists but is no regular file (a folder, a FIFO, a device) is refused with
     what it is, unless it is also a bundled problem's name.
     """
+    if not str(name_or_path).strip():  # Path("") is the current folder: never meant
+        raise InputError("problem", "is empty: give a problem file (TOML) or a bundled "
+                                    "problem's name")
     path = Path(name_or_path)
     if path.is_file():
         return path

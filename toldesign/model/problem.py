@@ -280,29 +280,9 @@ class Problem:
         return validate_problem(self, self.tolerances(tolerances), uniform, seed)
 
     def domain(self, x: str, y: str, held=None, semantics: Semantics | str | None = None):
-        """The exact 2-D feasible domain of groups `x` and `y` (see `problem_domain`).
-
-        {(t_x, t_y) >= 0 : every envelope holds everywhere}: straight edges (rows) and
-        elliptic arcs (Euclidean sign vertices), with closed-form breakpoints.
-
-        Parameters
-        ----------
-        x, y : str
-            Two different group names of the allocation.
-        held : dict, optional
-            {joint: quantity} outside the groups; default the allocation's fixed ones (or 0).
-        semantics : Semantics or str, optional
-            Default: the allocation's.
-
-        Returns
-        -------
-        DomainResult
-            ``.domain.vertices`` (P + 1, 2) SI, x intercept to y intercept; ``.domain.pieces``.
-
-        Raises
-        ------
-        InputError
-            An unknown group, x == y, or a held joint inside one of the groups.
+        """The exact 2-D feasible domain of groups `x` and `y`:
+        {(t_x, t_y) >= 0 : every envelope holds everywhere}, as `DomainResult`. Parameters,
+        result and errors: `synthesis.inverse.problem_domain`, which this calls.
 
         Examples
         --------
