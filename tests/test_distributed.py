@@ -130,3 +130,46 @@ def test_more_parts_than_chunks_leave_some_empty_and_change_nothing(name):
     for a, b in zip(problem.solve(spread=spread).results, problem.solve().results,
                     strict=True):
         np.testing.assert_allclose(a.tolerances, b.tolerances, rtol=1e-9, atol=0)
+
+
+def _parts_run(client) -> int:
+    """How many `run_part` tasks the scheduler has seen finish (its task prefixes' counts)."""
+    def probe(dask_scheduler):
+        prefix = dask_scheduler.task_prefixes.get("run_part")
+        return 0 if prefix is None else int(prefix.state_counts.get("memory", 0))
+
+    return client.run_on_scheduler(probe)
+
+
+def test_a_studys_streamed_points_spread_their_passes(address, tmp_path):
+    """A study of streamed workspaces (250,000 samples a point): each point is solved on the
+    client with its passes on every worker (a ray's one pass: a run_part task per worker),
+    and
+    gives the single-process answer to 1e-9."""
+    import json
+    import os
+
+    from toldesign.app.study import run_study
+    from toldesign.model.loader import problem_from_dict
+    from toldesign.model.study import load_study
+
+    path = tmp_path / "study.toml"
+    path.write_text(f'problem = "benhabib1987-fig10"\n[set]\n"workspace.samples" = {SAMPLES}\n'
+                    '[[axes]]\npath = "robot.tool.xyz[2]"\nvalues = ["0.1 m", "0.2 m"]\n')
+    study = load_study(path)
+    with distributed.Client(address, timeout="10s") as client:
+        before = _parts_run(client)
+        run = run_study(study, tmp_path / "out", scheduler=address, figures=False)
+        spread = _parts_run(client) - before
+    assert run.computed == 2 and run.failed == 0
+    assert spread >= 2 * 2 and spread % 2 == 0  # two points, each pass on both workers
+    assert all(r["worker"].endswith(f":{os.getpid()}") for r in run.records)  # the client
+    rows = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
+    for point in study.points:
+        alone = problem_from_dict(point.problem).solve().to_dict()["results"]
+        mine = [r for r in rows if r["point"] == point.index]
+        assert len(mine) == len(alone)
+        for row, result in zip(mine, alone, strict=True):
+            expected = result["tolerances"]
+            got = {j: row[f"t.{j}"] for j in expected}
+            assert got == pytest.approx(expected, rel=1e-9, abs=0)

@@ -23,7 +23,8 @@ from toldesign.app.cli import cli  # noqa: E402
 from toldesign.model.bundled import bundled_problems  # noqa: E402
 
 LIMITS = {"--max-body-bytes": 300_000, "--max-samples": 20_000_000, "--max-joints": 8,
-          "--max-envelopes": 4, "--solve-seconds": 3, "--max-jobs": 50}
+          "--max-envelopes": 4, "--max-study-points": 6, "--solve-seconds": 3,
+          "--max-jobs": 50}
 SLOW = 20_000_000  # samples of benhabib1987's solve: far over --solve-seconds 3
 
 
@@ -99,8 +100,8 @@ def test_healthz_reports_the_limits_and_the_jobs(server):
     health = client.get("/healthz").json()
     assert health["status"] == "ok" and health["workers"] == 2
     assert health["limits"] == {"max_body_bytes": 300_000, "max_samples": 20_000_000,
-                                "max_joints": 8, "max_envelopes": 4, "solve_seconds": 3.0,
-                                "job_seconds": 3600.0}
+                                "max_joints": 8, "max_envelopes": 4, "max_study_points": 6,
+                                "solve_seconds": 3.0, "job_seconds": 3600.0}
     assert health["jobs"]["max_jobs"] == 50 and health["jobs"]["max_age_seconds"] == 600.0
     docs = client.get("/docs")
     assert docs.status_code == 200 and "swagger" in docs.text.lower()
@@ -260,6 +261,78 @@ def test_a_job_runs_to_completion_and_another_is_cancelled(server):
     assert client.get("/v1/jobs/nonesuch").status_code == 404
     # a new worker takes the stopped one's place
     assert client.post("/v1/analyze", json=bundled(client)).status_code == 200
+
+
+STUDY = {"title": "tool length", "problem": "benhabib1987",
+         "set": {"allocation.ratios": [1], "workspace.samples": 120},
+         "axes": [{"path": "robot.tool.xyz[2]", "values": ["0.05 m", "0.2 m"]},
+                  {"path": "allocation.semantics", "values": ["worst-case", "paper"]}]}
+
+
+def test_a_study_runs_as_a_job_and_its_rows_are_each_points_solve(server):
+    """A study job (JSON, then TOML): polled to done, its progress counting points, every
+    row's tolerances and cost those of the point's problem solved through the Python API."""
+    from toldesign.model.loader import problem_from_dict
+    from toldesign.model.study import build_study
+
+    client, _, _ = server
+    inline = dict(STUDY, problem=edited(client, lambda d: None))
+    for body, kwargs in ((STUDY, {"json": STUDY}), (inline, {"json": inline}),
+                         (STUDY, {"content": _toml(STUDY).encode(),
+                                  "headers": {"content-type": "application/toml"}})):
+        response = client.post("/v1/jobs", params={"command": "study"}, **kwargs)
+        assert response.status_code == 202, response.text
+        job = response.json()
+        assert job["command"] == "study" and job["options"]["points"] == 4
+        done = wait_for(client, job["id"], ("done", "failed"), seconds=120)
+        assert done["status"] == "done", done["error"]
+        assert done["progress"] == {"stage": "points", "done": 4, "total": 4}
+        result = done["result"]
+        assert result["points"] == 4 and result["failed"] == 0
+        assert result["swept"] == ["robot.tool.xyz[2]", "allocation.semantics"]
+        points = build_study(body).points
+        assert len(result["rows"]) == 4
+        for point, row in zip(points, result["rows"], strict=True):
+            expected = problem_from_dict(point.problem).solve().to_dict()["results"][0]
+            assert row["status"] == "ok" and row["hash"] == point.hash
+            assert row["robot.tool.xyz[2]"] == point.si["robot.tool.xyz[2]"]
+            assert {k[2:]: v for k, v in row.items() if k.startswith("t.")} == \
+                pytest.approx(expected["tolerances"], rel=1e-9)
+            assert row["utilisation"] == pytest.approx(expected["utilisation"], rel=1e-9)
+        # the tool point further out: a tighter revolute tolerance (the lever arm)
+        assert result["rows"][2]["t.q4"] < result["rows"][0]["t.q4"]
+
+
+def _toml(study: dict) -> str:
+    axes = "".join(f'[[axes]]\npath = "{a["path"]}"\nvalues = {json.dumps(a["values"])}\n'
+                   for a in study["axes"])
+    return (f'title = "{study["title"]}"\nproblem = "{study["problem"]}"\n[set]\n'
+            + "".join(f'"{k}" = {json.dumps(v)}\n' for k, v in study["set"].items()) + axes)
+
+
+@pytest.mark.parametrize("change, query, status, field, message", [
+    (lambda s: s.update(problem="../problems/planar2r.toml"), {}, 422, "problem",
+     "names no file"),
+    (lambda s: s["set"].update({"robot.urdf": "/etc/hostname"}), {}, 422, "robot.urdf",
+     "can name no file"),
+    (lambda s: s["set"].update({"extends": "/etc/hostname"}), {}, 422, "extends",
+     "can name no file"),
+    (lambda s: s["axes"][0].update(values=[f"{k} m" for k in range(1, 5)]), {}, 422, "axes",
+     "make 8 points, more than 6, this service's cap (--max-study-points"),
+    (lambda s: s["set"].update({"workspace.samples": 30_000_000}), {}, 422,
+     "workspace.samples", "point 0: workspace.samples: 30,000,000 samples is more than"),
+    (lambda s: s["axes"][1].update(path="allocation.nonesuch"), {}, 422, "allocation",
+     "nonesuch"),
+    (lambda s: None, {"certify": "true"}, 422, "certify", "a study says its own options"),
+])
+def test_bad_study_jobs_name_the_field(server, change, query, status, field, message):
+    client, _, _ = server
+    study = copy.deepcopy(STUDY)
+    change(study)
+    response = client.post("/v1/jobs", json=study, params={"command": "study", **query})
+    assert response.status_code == status, response.text
+    body = response.json()
+    assert message in body["message"] and field in body["message"], body
 
 
 def test_every_request_is_one_json_log_line(server):

@@ -35,8 +35,11 @@ def test_no_500_and_no_answer_outside_the_schema(tmp_path):
         start = time.monotonic()
         valid = client.get("/v1/problems/planar2r").json()
 
-        def fuzzer(op, **fixed):
-            label = f"{op.method.upper()} {op.path}" + (" (a valid body)" if fixed else "")
+        study = {"problem": valid, "axes": [{"path": "envelopes[0].radius",
+                                             "values": ["0.5 mm", "1 mm"]}]}
+
+        def fuzzer(op, what="a valid body", **fixed):
+            label = f"{op.method.upper()} {op.path}" + (f" ({what})" if fixed else "")
 
             @settings(max_examples=EXAMPLES, deadline=None, database=None, derandomize=True,
                       suppress_health_check=list(HealthCheck))
@@ -54,8 +57,10 @@ def test_no_500_and_no_answer_outside_the_schema(tmp_path):
             fuzzer(op)()
             if op.method.upper() == "POST":  # the options fuzzed on a problem that is valid
                 fuzzer(op, body=valid, media_type="application/json")()
+            if op.path == "/v1/jobs":  # and on a valid study
+                fuzzer(op, "a valid study", body=study, media_type="application/json")()
         elapsed = time.monotonic() - start
         print(f"\nfuzzed {sum(counts.values())} cases over {len(counts)} operations in "
               f"{elapsed:.1f} s: {counts}")
-        assert len(counts) >= 15 and sum(counts.values()) >= 10 * min(EXAMPLES, 5)
+        assert len(counts) >= 16 and sum(counts.values()) >= 10 * min(EXAMPLES, 5)
         assert client.get("/healthz").status_code == 200

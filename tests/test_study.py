@@ -289,3 +289,41 @@ def test_a_study_killed_midway_resumes_with_every_point_once(tmp_path):
     assert [int(r["point"]) for r in table] == list(range(len(study.points)))
     assert len({r["hash"] for r in table}) == len(study.points)
     assert all(r["status"] == "ok" for r in table)
+
+
+def test_a_progress_bar_on_a_terminal_and_none_off_one(tmp_path):
+    """`toldesign study` with stderr on a terminal (a 120-column pseudo-terminal) draws tqdm's bar
+    up to every point; with stderr a pipe it writes no bar, only its two summary lines."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    path = write(tmp_path, 'problem = "planar2r"\n[[axes]]\npath = "envelopes[0].radius"\n'
+                           'values = ["0.5 mm", "1 mm", "2 mm"]\n')
+    command = [sys.executable, "-m", "toldesign", "study", str(path), "--workers", "1",
+               "--no-figures"]
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 120, 0, 0))  # 120 wide
+    process = subprocess.Popen(command + ["--out", str(tmp_path / "tty")], stderr=slave,
+                               stdout=subprocess.PIPE, stdin=subprocess.DEVNULL)
+    os.close(slave)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # the terminal's other side has closed: the process has ended
+            break
+        if not chunk:
+            break
+        shown += chunk
+    os.close(master)
+    assert process.wait(timeout=120) == 0
+    text = shown.decode(errors="replace")
+    assert re.search(r"100%\|[^\n]*\| 3/3 ", text), text  # the bar, full
+    assert "point/s" in text or "s/point" in text
+    piped = subprocess.run(command + ["--out", str(tmp_path / "pipe")], capture_output=True,
+                           text=True, timeout=120)
+    assert piped.returncode == 0, piped.stderr
+    assert "3/3" not in piped.stderr and "%|" not in piped.stderr
+    assert "3 points: 3 solved on 1 workers" in piped.stdout

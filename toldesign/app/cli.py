@@ -449,6 +449,9 @@ def study_command(study_file, out, scheduler, workers, retry_failed, no_figures)
               envvar="TOLDESIGN_MAX_JOINTS", help="Cap on a robot's joints (default 32).")
 @click.option("--max-envelopes", type=click.IntRange(1), default=None,
               envvar="TOLDESIGN_MAX_ENVELOPES", help="Cap on envelopes (default 64).")
+@click.option("--max-study-points", type=click.IntRange(1), default=None,
+              envvar="TOLDESIGN_MAX_STUDY_POINTS",
+              help="Cap on a study job's points (default 1000).")
 @click.option("--solve-seconds", type=click.FloatRange(0, min_open=True), default=None,
               envvar="TOLDESIGN_SOLVE_SECONDS",
               help="Time limit of a synchronous request's solve (default 60).")

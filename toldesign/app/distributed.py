@@ -17,7 +17,7 @@ from ..model import bundled, loader
 from ..synthesis import scale
 from .workers import kept_problem
 
-__all__ = ["on_cluster", "run_part"]
+__all__ = ["on_cluster", "run_part", "spreading"]
 
 
 @contextlib.contextmanager
@@ -36,13 +36,20 @@ def on_cluster(address: str, problem: str, samples: int | None):
         raise InputError("scheduler", f"cannot reach the Dask scheduler at {address!r}: "
                                       f"{exc}") from None
     with client:
-        def spread(name: str, arguments: tuple) -> list:
-            count = max(1, len(client.nthreads()))  # every worker (scheduler_info caps it)
-            futures = [client.submit(run_part, data, samples, k, count, name, arguments,
-                                     pure=False) for k in range(count)]
-            return client.gather(futures)
+        yield spreading(client, data, samples)
 
-        yield spread
+
+def spreading(client, data: dict, samples: int | None):
+    """A `spread` over the workers of the Dask `client`, for the problem of the tables `data`
+    (self-contained: they name no file) with `samples`: pass `name` runs as one part per
+    worker, gathered in part order."""
+    def spread(name: str, arguments: tuple) -> list:
+        count = max(1, len(client.nthreads()))  # every worker (scheduler_info caps it)
+        futures = [client.submit(run_part, data, samples, k, count, name, arguments,
+                                 pure=False) for k in range(count)]
+        return client.gather(futures)
+
+    return spread
 
 
 def run_part(data: dict, samples: int | None, part: int, count: int, name: str,

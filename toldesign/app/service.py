@@ -43,6 +43,7 @@ from ..model.responses import (
 )
 from ..model.schema import ProblemFile
 from ..model.semantics import SEMANTICS
+from ..model.study import StudyFile
 from . import workers
 from .jobs import ACTIVE, Job, JobStore, StoreFull
 
@@ -61,6 +62,7 @@ class Settings:
     max_samples: int = 1_000_000
     max_joints: int = 32
     max_envelopes: int = 64
+    max_study_points: int = 1000  # a study job's points
     solve_seconds: float = 60.0  # a synchronous request's solve (not its wait in the queue)
     job_seconds: float = 3600.0  # a job's run
     max_jobs: int = 1000
@@ -116,9 +118,24 @@ class Progress(BaseModel):
     total: int
 
 
+class StudyResponse(BaseModel):
+    """A study job's result: what `toldesign study` writes to results.json (one row per
+    point and result: inputs in SI, group tolerances, cost, utilisations, active envelope,
+    status, error, time)."""
+
+    study: str | None
+    title: str
+    problem: str
+    options: dict[str, Any]
+    swept: list[str]
+    points: int
+    failed: int
+    rows: list[dict[str, Any]]
+
+
 class JobResponse(BaseModel):
     id: str
-    command: Literal["solve"]
+    command: Literal["solve", "study"]
     options: dict[str, Any]
     status: Literal["queued", "running", "done", "failed", "cancelled"]
     created: float
@@ -126,7 +143,7 @@ class JobResponse(BaseModel):
     finished: float | None
     worker_pid: int | None
     progress: Progress | None
-    result: SolutionResponse | None
+    result: SolutionResponse | StudyResponse | None
     error: ErrorResponse | None
 
 
@@ -146,6 +163,7 @@ class Limits(BaseModel):
     max_samples: int
     max_joints: int
     max_envelopes: int
+    max_study_points: int
     solve_seconds: float
     job_seconds: float
 
@@ -338,6 +356,29 @@ async def _problem(request: Request, settings: Settings, samples: int | None) ->
     return data
 
 
+def _study(data: dict, settings: Settings):
+    """The study of a job's body, every point validated and held to the limits (a point
+    that names a file is refused by `build_study`, which reads none without a path)."""
+    from ..errors import InputError
+    from ..model.study import build_study
+
+    def limited(k: int, spec: ProblemFile) -> None:
+        try:
+            _held_to_limits(spec, settings, None)
+        except ServiceError as exc:
+            exc.message = f"point {k}: {exc.message}"
+            raise
+
+    try:
+        return build_study(data, max_points=settings.max_study_points,
+                           cap=", this service's cap (--max-study-points, "
+                               "TOLDESIGN_MAX_STUDY_POINTS)", check=limited)
+    except InputError as exc:
+        raise _refused(exc.field, exc.message) from None
+    except RecursionError:
+        raise _refused("", "the study is nested too deeply to read") from None
+
+
 STATUS = {"input": 422, "infeasible": 422, "unbounded": 422, "solver": 422}
 
 
@@ -433,6 +474,12 @@ BODY = {"requestBody": {"required": True, "content": {
     "application/json": {"schema": {"$ref": "#/components/schemas/ProblemFile"}},
     "application/toml": {"schema": {"type": "string",
                                     "description": "a problem file's TOML text"}}}}}
+JOB_BODY = {"requestBody": {"required": True, "content": {
+    "application/json": {"schema": {"anyOf": [{"$ref": "#/components/schemas/ProblemFile"},
+                                              {"$ref": "#/components/schemas/StudyFile"}]}},
+    "application/toml": {"schema": {"type": "string",
+                                    "description": "a problem file's TOML text (a solve), "
+                                                   "or a study file's (a study)"}}}}}
 ERRORS = {status: {"model": ErrorResponse, "description": text} for status, text in (
     (413, "the body is over its size cap"), (415, "neither JSON nor TOML"),
     (422, "bad input, a cap passed, an infeasible or unbounded problem"),
@@ -563,13 +610,31 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.post("/v1/jobs", response_model=JobResponse, status_code=202,
               responses={**ERRORS, 429: {"model": ErrorResponse,
                                          "description": "the job store is full"}},
-              openapi_extra=BODY, summary="Start a solve (or a certified solve) as a job")
-    async def create_job(request: Request, command: Literal["solve"] = "solve",
+              openapi_extra=JOB_BODY,
+              summary="Start a solve, a certified solve or a design study as a job")
+    async def create_job(request: Request,
+                         command: Annotated[Literal["solve", "study"], Query(
+                             description="solve: the body is a problem; study: the body is "
+                                         "a study (toldesign study's file: `problem` the "
+                                         "problem's tables or a bundled name), its points "
+                                         "solved one after the other")] = "solve",
                          semantics: Semantics | None = None, certify: bool = False,
                          samples: Samples = None, name: Name = "problem"):
-        data = await _problem(request, settings, samples)
-        options = {"semantics": semantics, "certify": certify, "samples": samples,
-                   "name": name}
+        if command == "study":
+            given = [k for k, v in (("semantics", semantics), ("certify", certify),
+                                    ("samples", samples)) if v]
+            if given:
+                raise _refused(given[0], "a study says its own options (semantics, certify "
+                                         "and any field of its points) in its body")
+            data = _parse(await _body(request, settings.max_body_bytes),
+                          request.headers.get("content-type", "application/json"))
+            # every point validated off the event loop (1000 points: about 2 s)
+            study = await asyncio.to_thread(_study, data, settings)
+            options = {"name": name, "points": len(study.points)}
+        else:
+            data = await _problem(request, settings, samples)
+            options = {"semantics": semantics, "certify": certify, "samples": samples,
+                       "name": name}
         job = Job(command, options)
         try:
             state.jobs.add(job)
@@ -609,6 +674,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             components = schema.setdefault("components", {}).setdefault("schemas", {})
             components.update(problem.pop("$defs", {}))
             components["ProblemFile"] = problem
+            study = StudyFile.model_json_schema(ref_template="#/components/schemas/{model}")
+            components.update(study.pop("$defs", {}))
+            components["StudyFile"] = study
             app.openapi_schema = schema
         return app.openapi_schema
 
@@ -648,6 +716,8 @@ def _finished(job: Job, future, settings: Settings) -> None:
         out = {"internal": f"{type(exc).__name__}: {exc}"}
     if "ok" in out:
         job.result, job.status = json.loads(out["ok"]), "done"
+        if job.progress is not None:  # its last report may still be on the way
+            job.progress = {**job.progress, "done": job.progress["total"]}
         return
     job.status = "failed"
     try:

@@ -24,9 +24,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import InputError, ToldesignError
+from ..kinematics.workspace import IN_MEMORY
 from ..model.study import Point, Study
+from .distributed import spreading
+from .workers import kept_problem
 
-__all__ = ["StudyRun", "default_workers", "run_study", "solve_point", "write_results"]
+__all__ = ["StudyRun", "default_workers", "run_here", "run_study", "solve_point", "summary",
+           "write_results"]
 
 RECORD_VERSION = 1
 
@@ -41,17 +45,18 @@ def default_workers() -> int:
 
 # --- on a worker -------------------------------------------------------------------------
 
-def solve_point(problem_json: str, name: str, certify: bool, semantics: str | None) -> dict:
-    """Build the point's problem from its JSON and solve it (on a worker): the solution's
-    `to_dict()`, each result's group tolerances and envelope utilisations, and the time; or
-    the error, never raised (a failed point is a result too)."""
-    from ..model.loader import problem_from_dict
-
+def solve_point(problem_json: str, name: str, certify: bool, semantics: str | None,
+                spread=None) -> dict:
+    """Build the point's problem from its JSON and solve it (on a worker, or here with a
+    streamed workspace's passes spread over the cluster): the solution's `to_dict()`, each
+    result's group tolerances and envelope utilisations, and the time; or the error, never
+    raised (a failed point is a result too). Problems and robots are kept per process
+    (`workers.kept_problem`), so points on one robot build it once."""
     start = time.perf_counter()
     where = {"worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
-        problem = problem_from_dict(json.loads(problem_json), name=name)
-        solution = problem.solve(semantics, certify=certify)
+        problem = kept_problem(json.loads(problem_json), name)
+        solution = problem.solve(semantics, certify=certify, spread=spread)
         groups = problem.allocation.groups
         units = {g: ("m" if problem.robot.joints[members[0]].type == "prismatic" else "rad")
                  for g, members in zip(groups.names, groups.members, strict=True)}
@@ -82,11 +87,15 @@ def _record_path(out: Path, point: Point) -> Path:
     return out / "points" / f"{point.hash}.json"
 
 
+def _record(point: Point, study: Study, outcome: dict) -> dict:
+    return {"version": RECORD_VERSION, "hash": point.hash, "inputs": point.inputs,
+            "si_inputs": point.si, "options": study.options, "finished": time.time(),
+            **outcome}
+
+
 def _store(out: Path, point: Point, study: Study, outcome: dict) -> dict:
     """Write the point's record at once, atomically (a kill never leaves half a file)."""
-    record = {"version": RECORD_VERSION, "hash": point.hash, "inputs": point.inputs,
-              "si_inputs": point.si, "options": study.options, "finished": time.time(),
-              **outcome}
+    record = _record(point, study, outcome)
     target = _record_path(out, point)
     partial = target.with_suffix(f".{os.getpid()}.partial")
     partial.write_text(json.dumps(record, indent=1))
@@ -162,11 +171,13 @@ def _compute(study: Study, out: Path, todo: list[Point], records: dict, schedule
         raise InputError("scheduler", "studies run on Dask: pip install "
                                       "'toldesign[studies]'") from None
     bar = _bar(len(todo), progress)
+    streamed = [p for p in todo if _streamed(p)]
+    whole = [p for p in todo if not _streamed(p)]
     with _terminate_as_interrupt(), _client(Client, LocalCluster, scheduler, workers,
-                                            len(todo)) as client:
-        used = len(client.scheduler_info(n_workers=-1)["workers"])
+                                            len(whole) or None) as client:
+        used = len(client.nthreads())
         futures = {}
-        for point in todo:  # the problem as JSON: built on the worker
+        for point in whole:  # the problem as JSON: built on the worker
             future = client.submit(solve_point, point.to_json(), study.name,
                                    study.spec.certify, study.spec.semantics,
                                    key=f"toldesign-point-{point.hash}", pure=False)
@@ -182,12 +193,40 @@ def _compute(study: Study, out: Path, todo: list[Point], records: dict, schedule
                 records[point.index] = _store(out, point, study, outcome)
                 if bar is not None:
                     bar.update(1)
+            for point in streamed:  # one at a time, each pass over every worker
+                spread = spreading(client, point.problem, None)
+                outcome = solve_point(point.to_json(), study.name, study.spec.certify,
+                                      study.spec.semantics, spread)
+                records[point.index] = _store(out, point, study, outcome)
+                if bar is not None:
+                    bar.update(1)
         finally:
             if bar is not None:
                 bar.close()
             if futures:
                 client.cancel(list(futures))
     return used
+
+
+def _streamed(point: Point) -> bool:
+    """Whether the point's workspace is streamed (`Problem.streamed`), read off its tables."""
+    workspace = point.problem.get("workspace") or {}
+    return (workspace.get("configurations") is None
+            and (workspace.get("samples") or 0) > IN_MEMORY)
+
+
+def run_here(study: Study, progress=None) -> list[dict]:
+    """Every point's record, solved one after the other in this process and stored nowhere
+    (a study job of the HTTP service, which writes no file); `progress(done, total)` after
+    each point."""
+    records = []
+    for point in study.points:
+        outcome = solve_point(point.to_json(), study.name, study.spec.certify,
+                              study.spec.semantics)
+        records.append(_record(point, study, outcome))
+        if progress is not None:
+            progress(len(records), len(study.points))
+    return records
 
 
 @contextmanager
@@ -201,7 +240,7 @@ def _client(Client, LocalCluster, scheduler, workers, count):
         with client:
             yield client
         return
-    n = min(workers or default_workers(), count)
+    n = min(workers or default_workers(), count or default_workers())
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         yield client
@@ -236,13 +275,13 @@ def _bar(total: int, progress: bool):
 
 # --- tables and figures --------------------------------------------------------------------
 
-def rows(run: StudyRun) -> list[dict]:
+def rows(study: Study, records: list[dict]) -> list[dict]:
     """One row per point (and per result, where a point's solve gives several: a ratio
     sweep): its inputs (SI), tolerances, cost, utilisations, active envelope, row and
     configuration, status, time."""
     table = []
-    swept = run.study.swept
-    for point, record in zip(run.study.points, run.records, strict=True):
+    swept = study.swept
+    for point, record in zip(study.points, records, strict=True):
         head = {"point": point.index, "hash": point.hash}
         head.update({path: point.si.get(path) for path in swept})
         solution = record.get("solution") or {}
@@ -271,17 +310,23 @@ def rows(run: StudyRun) -> list[dict]:
     return table
 
 
+def summary(study: Study, records: list[dict]) -> dict:
+    """results.json (and a study job's result): the study, its options and every row."""
+    return {"study": None if study.path is None else str(study.path),
+            "title": study.spec.title, "problem": study.name, "options": study.options,
+            "swept": study.swept, "points": len(study.points),
+            "failed": sum(r["status"] != "ok" for r in records),
+            "rows": rows(study, records)}
+
+
 def write_results(run: StudyRun, figures: bool = True) -> list[Path]:
     """results.json, results.csv and (with matplotlib) figures/*.png in the output folder."""
-    table = rows(run)
+    content = summary(run.study, run.records)
+    table = content["rows"]
     out = run.out
     columns = list(dict.fromkeys(key for row in table for key in row))
-    summary = {"study": str(run.study.path), "title": run.study.spec.title,
-               "problem": run.study.name, "options": run.study.options,
-               "swept": run.study.swept, "points": len(run.study.points),
-               "failed": run.failed, "rows": table}
     written = [out / "results.json", out / "results.csv"]
-    written[0].write_text(json.dumps(summary, indent=1))
+    written[0].write_text(json.dumps(content, indent=1))
     with written[1].open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns)
         writer.writeheader()

@@ -24,7 +24,7 @@ from ..model import loader
 
 __all__ = ["COMMANDS", "ROBOT_CACHE_SIZE", "initialize", "kept_problem", "run"]
 
-COMMANDS = ("analyze", "solve", "validate", "domain")
+COMMANDS = ("analyze", "solve", "validate", "domain", "study")
 ROBOT_CACHE_SIZE = 16  # built robots kept per worker, least recently used out
 PROBLEM_CACHE_SIZE = 8  # whole problems (with their sampled workspaces) kept per worker
 
@@ -104,6 +104,8 @@ def _named(exc: InputError) -> InputError:
 def _run(command: str, data: dict, options: dict, limits: dict, job: str | None) -> dict:
     from ..model.tolerances import parse_assignments
 
+    if command == "study":
+        return _study(data, job)
     try:
         problem = _problem(data, options.get("name") or "problem", options.get("samples"),
                            limits)
@@ -130,6 +132,20 @@ def _run(command: str, data: dict, options: dict, limits: dict, job: str | None)
     except InputError as exc:
         raise _named(exc) from None
     return result.to_dict()
+
+
+def _study(data: dict, job: str | None) -> dict:
+    """A study's points solved here one after the other (a job's: its progress counts
+    points); the answer is what `toldesign study` writes to results.json."""
+    from ..model.study import build_study
+    from .study import run_here, summary
+
+    study = build_study(data)
+
+    def progress(done, total):
+        _report(job, stage="points", done=done, total=total)
+
+    return summary(study, run_here(study, progress))
 
 
 def kept_problem(data: dict, name: str = "problem", samples: int | None = None):

@@ -35,6 +35,7 @@ import json
 import math
 import re
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -43,11 +44,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from ..errors import InputError
 from . import bundled
-from .loader import _first_error, read_problem_file, read_text_file
+from .loader import _first_error, read_text_file, self_contained
 from .schema import ProblemFile
 from .semantics import SEMANTICS
 
-__all__ = ["MAX_POINTS", "Point", "Study", "StudyFile", "get_path", "load_study",
+__all__ = ["MAX_POINTS", "Point", "Study", "StudyFile", "build_study", "get_path", "load_study",
            "parse_path", "point_hash", "set_path"]
 
 MAX_POINTS = 100_000  # the most points one study may have
@@ -104,7 +105,7 @@ class StudyFile(_Strict):
     """STUDY.toml, as read (see the module's docstring)."""
 
     title: str = ""
-    problem: str = Field(min_length=1)
+    problem: str | dict[str, Any] = Field(min_length=1)  # a file, a bundled name, or tables
     mode: Literal["product", "list"] = "product"
     certify: bool = False
     semantics: Literal[SEMANTICS] | None = None  # default: each point's allocation's
@@ -139,6 +140,13 @@ class StudyFile(_Strict):
         for path in self.set:
             parse_path(path)
         return self
+
+    def count(self) -> int:
+        """How many points the study makes (before any is built)."""
+        if self.mode == "product":
+            return math.prod(len(a.points()) if a.values is not None else a.num
+                             for a in self.axes)
+        return len(self.points)
 
 
 # --- paths ---------------------------------------------------------------------------------
@@ -250,7 +258,7 @@ class Point:
 
 @dataclass(frozen=True)
 class Study:
-    path: Path
+    path: Path | None  # the study file's (None: sent over HTTP)
     spec: StudyFile
     name: str  # the base problem's name
     points: list[Point]
@@ -283,24 +291,46 @@ def load_study(path: Path | str) -> Study:
         data = tomllib.loads(read_text_file(path, what="study file"))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(str(path), f"invalid TOML: {exc}") from None
+    return build_study(data, path)
+
+
+def build_study(data: dict, path: Path | None = None, max_points: int = MAX_POINTS,
+                cap: str = "", check: Callable[[int, ProblemFile], None] | None = None
+                ) -> Study:
+    """A study from its tables: `path` is the study file's (its folder is where a `problem`
+    file is looked for); without one (a study sent over HTTP) no file is read, and `problem`
+    must be the problem's tables or a bundled problem's name, and no point may name a file
+    (`extends`, `robot.urdf`). Every point's problem is validated; more than `max_points` are
+    refused before any is built (`cap` says whose cap it is); `check(k, spec)`, if given,
+    sees each point's validated problem (the service holds it to its limits)."""
+    where = f"{path}: " if path is not None else ""
     try:
         spec = StudyFile.model_validate(data)
     except ValidationError as exc:
-        raise _first_error(exc, f"{path}: ") from None
-    base_path = _base_path(spec.problem, path)
-    base = read_problem_file(base_path)
+        raise _first_error(exc, where) from None
+    if isinstance(spec.problem, dict):
+        base, name = copy.deepcopy(spec.problem), "problem"
+    elif path is None:
+        if spec.problem not in bundled.bundled_problems():
+            raise InputError("problem", f"a study sent to the service names no file: give the "
+                             f"problem's tables, or a bundled problem "
+                             f"({', '.join(bundled.bundled_problems())})")
+        base, name = self_contained(bundled.bundled_problems()[spec.problem]), spec.problem
+    else:
+        base_path = _base_path(spec.problem, path)
+        base, name = self_contained(base_path), base_path.stem
     base.pop("expect", None)  # a study solves; it holds no expectations
     try:
         for key, value in spec.set.items():
             set_path(base, key, value)
     except InputError as exc:
-        raise InputError(f"{path}: set.{exc.field}", exc.message) from None
+        raise InputError(f"{where}set.{exc.field}", exc.message) from None
+    count = spec.count()
+    if count > max_points:
+        raise InputError(f"{where}{'axes' if spec.mode == 'product' else 'points'}",
+                         f"make {count:,} points, more than {max_points:,}{cap}")
     if spec.mode == "product":
         axes = [a.points() for a in spec.axes]
-        count = math.prod(len(v) for v in axes)
-        if count > MAX_POINTS:
-            raise InputError(f"{path}: axes", f"make {count:,} points, more than "
-                                              f"{MAX_POINTS:,}")
         combos = [dict(zip([a.path for a in spec.axes], values, strict=True))
                   for values in itertools.product(*axes)]
     else:
@@ -309,23 +339,37 @@ def load_study(path: Path | str) -> Study:
     points, seen = [], {}
     for k, inputs in enumerate(combos):
         problem = copy.deepcopy(base)
-        label = f"{path}: point {k} ({_label(inputs)})"
+        label = f"{where}point {k} ({_label(inputs)})"
         try:
             for key, value in inputs.items():
                 set_path(problem, key, value)
+            if path is None:
+                _names_no_file(problem)
         except InputError as exc:
             raise InputError(f"{label}: {exc.field}", exc.message) from None
         try:
-            resolved = ProblemFile.model_validate(problem).model_dump()
+            validated = ProblemFile.model_validate(problem)
         except ValidationError as exc:
             raise _first_error(exc, f"{label}: ") from None
+        if check is not None:
+            check(k, validated)
+        resolved = validated.model_dump()
         digest = point_hash(problem, options)
         if digest in seen:
             raise InputError(label, f"is the same problem as point {seen[digest]}")
         seen[digest] = k
         si = {key: _plain(get_path(resolved, key)) for key in inputs}
         points.append(Point(k, inputs, problem, digest, si))
-    return Study(path, spec, base_path.stem, points)
+    return Study(path, spec, name, points)
+
+
+def _names_no_file(problem: dict) -> None:
+    if "extends" in problem:
+        raise InputError("extends", "a study sent to the service can name no file")
+    robot = problem.get("robot")
+    if isinstance(robot, dict) and "urdf" in robot:
+        raise InputError("robot.urdf", "a study sent to the service can name no file: give "
+                                       "the URDF's XML as robot.urdf_text")
 
 
 def _plain(value):
