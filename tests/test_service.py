@@ -20,6 +20,7 @@ from click.testing import CliRunner  # noqa: E402
 from helpers import alive, running_server  # noqa: E402
 
 from toldesign.app.cli import cli  # noqa: E402
+from toldesign.app.jobs import ACTIVE  # noqa: E402
 from toldesign.model.bundled import bundled_problems  # noqa: E402
 
 LIMITS = {"--max-body-bytes": 300_000, "--max-samples": 20_000_000, "--max-joints": 8,
@@ -284,9 +285,16 @@ def test_a_study_runs_as_a_job_and_its_rows_are_each_points_solve(server):
         assert response.status_code == 202, response.text
         job = response.json()
         assert job["command"] == "study" and job["options"]["points"] == 4
-        done = wait_for(client, job["id"], ("done", "failed"), seconds=120)
+        seen, deadline = [], time.monotonic() + 120
+        while (done := client.get(f"/v1/jobs/{job['id']}").json())["status"] in ACTIVE:
+            seen.append(done["progress"])
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
         assert done["status"] == "done", done["error"]
-        assert done["progress"] == {"stage": "points", "done": 4, "total": 4}
+        counts = [p["done"] for p in seen if p is not None]
+        assert counts == sorted(counts) and set(counts) <= {0, 1, 2, 3}  # points, in order
+        assert all(p["total"] == 4 and p["stage"] == "points" for p in seen if p)
+        assert done["progress"] == {"stage": "points", "done": 4, "total": 4}  # the worker's
         result = done["result"]
         assert result["points"] == 4 and result["failed"] == 0
         assert result["swept"] == ["robot.tool.xyz[2]", "allocation.semantics"]
@@ -301,6 +309,65 @@ def test_a_study_runs_as_a_job_and_its_rows_are_each_points_solve(server):
             assert row["utilisation"] == pytest.approx(expected["utilisation"], rel=1e-9)
         # the tool point further out: a tighter revolute tolerance (the lever arm)
         assert result["rows"][2]["t.q4"] < result["rows"][0]["t.q4"]
+
+
+def test_a_study_renaming_a_joint_is_answered_at_once(server):
+    """An axis that renames the joint it names (the validated problem has no `q2` left):
+    answered, not left hanging, its inputs as given."""
+    client, _, _ = server
+    study = {"problem": "planar2r", "axes": [{"path": "robot.joints[q2].name",
+                                              "values": ["zz", "yy"]}]}
+    response = client.post("/v1/jobs", json=study, params={"command": "study"}, timeout=30)
+    assert response.status_code in (202, 422), response.text
+    if response.status_code == 202:
+        done = wait_for(client, response.json()["id"], ("done", "failed"), seconds=60)
+        rows = done["result"]["rows"]  # its ETS still names q2: each point fails, recorded
+        assert [r["robot.joints[q2].name"] for r in rows] == ["zz", "yy"]
+        assert all(r["status"] == "error" and "'q2'" in r["error"] for r in rows)
+
+
+def _urdf_chain(joints: int) -> str:
+    """A URDF of `joints` revolute joints in a chain, 0.1 m apart."""
+    links = "".join(f'<link name="l{k}"/>' for k in range(joints + 1))
+    chain = "".join(f'<joint name="q{k + 1}" type="revolute"><parent link="l{k}"/>'
+                    f'<child link="l{k + 1}"/><origin xyz="0.1 0 0"/><axis xyz="0 0 1"/>'
+                    f'<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+                    for k in range(joints))
+    return f'<robot name="chain">{links}{chain}</robot>'
+
+
+def test_a_study_of_a_urdf_robot_over_the_joint_cap_fails(server):
+    """A URDF's joints are known once it is read (on the worker): a study of a 9-joint URDF
+    chain, over --max-joints 8, fails with the cap named, as a solve of it is refused."""
+    client, _, _ = server
+    problem = {"robot": {"urdf_text": _urdf_chain(9), "base_link": "l0", "tip_link": "l9"},
+               "workspace": {"samples": 20},
+               "envelopes": [{"type": "sphere", "radius": "1 mm"}]}
+    solve = client.post("/v1/solve", json=problem)
+    assert solve.status_code == 422 and "more than 8" in solve.json()["message"], solve.text
+    study = {"problem": problem, "axes": [{"path": "envelopes[0].radius",
+                                           "values": ["1 mm", "2 mm"]}]}
+    response = client.post("/v1/jobs", json=study, params={"command": "study"})
+    assert response.status_code == 202, response.text
+    failed = wait_for(client, response.json()["id"], ("done", "failed"), seconds=60)
+    assert failed["status"] == "failed" and failed["result"] is None
+    assert "point 0: robot.joints" in failed["error"]["message"]
+    assert "more than 8, this service's cap" in failed["error"]["message"]
+
+
+def test_a_study_holding_too_many_bytes_of_problems_is_refused_before_it_is_built():
+    """points x body size over 64 bodies' worth: refused naming the axes, before any point
+    is copied (in process: the check needs no worker)."""
+    from toldesign.app.service import ServiceError, Settings, _study
+
+    settings = Settings(max_body_bytes=10_000, max_study_points=1000)
+    study = {"problem": "planar2r", "axes": [{"path": "envelopes[0].radius", "start": 1,
+                                              "stop": 2, "num": 100, "unit": "mm"}]}
+    with pytest.raises(ServiceError) as refused:
+        _study(study, 8_000, settings)  # 100 x 8 kB > 64 x 10 kB
+    assert refused.value.status == 422 and "axes" in refused.value.message
+    assert "64 bodies' worth" in refused.value.message
+    assert len(_study(study, 6_000, settings).points) == 100  # 600 kB <= 640 kB
 
 
 def _toml(study: dict) -> str:
@@ -324,6 +391,7 @@ def _toml(study: dict) -> str:
     (lambda s: s["axes"][1].update(path="allocation.nonesuch"), {}, 422, "allocation",
      "nonesuch"),
     (lambda s: None, {"certify": "true"}, 422, "certify", "a study says its own options"),
+    (lambda s: None, {"name": "mine"}, 422, "name", "a study says its own options"),
 ])
 def test_bad_study_jobs_name_the_field(server, change, query, status, field, message):
     client, _, _ = server

@@ -291,6 +291,24 @@ def test_a_study_killed_midway_resumes_with_every_point_once(tmp_path):
     assert all(r["status"] == "ok" for r in table)
 
 
+@pytest.mark.parametrize("workspace, streamed", [
+    ({"samples": 250_000}, True),
+    ({"samples": "250000"}, True),  # the schema reads a number given as text
+    ({"samples": 150_000}, False),
+    ({"samples": 250_000, "method": "grid"}, False),  # 7^6 = 117,649 points: held
+])
+def test_which_points_are_streamed_is_the_problems_own_answer(workspace, streamed):
+    """The runner spreads a point's passes when `Problem.streamed` says so."""
+    from toldesign.app.study import _streamed
+    from toldesign.model.study import build_study
+
+    study = build_study({"problem": "benhabib1987", "set": {"workspace": workspace},
+                         "axes": [{"path": "robot.tool.xyz[2]", "values": ["0.1 m"]}]})
+    point = study.points[0]
+    assert _streamed(point, study.name) is streamed
+    assert problem_from_dict(point.problem).streamed is streamed
+
+
 def test_a_progress_bar_on_a_terminal_and_none_off_one(tmp_path):
     """`toldesign study` with stderr on a terminal (a 120-column pseudo-terminal) draws tqdm's bar
     up to every point; with stderr a pipe it writes no bar, only its two summary lines."""

@@ -356,11 +356,35 @@ async def _problem(request: Request, settings: Settings, samples: int | None) ->
     return data
 
 
-def _study(data: dict, settings: Settings):
-    """The study of a job's body, every point validated and held to the limits (a point
-    that names a file is refused by `build_study`, which reads none without a path)."""
+STUDY_BYTES = 64  # a study job's points may hold at most this many bodies' worth of problems
+
+
+def _study(data: dict, size: int, settings: Settings):
+    """The study of a job's body (`size` bytes), every point validated and held to the
+    limits (a point that names a file is refused by `build_study`, which reads none without
+    a path). Before any point is built: at most `max_study_points` points, and at most
+    STUDY_BYTES x `max_body_bytes` of problems in all (each point holds a copy of its
+    problem: 1000 points of a 1 MB problem would be 1 GB and minutes of validation)."""
     from ..errors import InputError
     from ..model.study import build_study
+
+    try:
+        spec = StudyFile.model_validate(data)
+    except ValidationError as exc:
+        first = loader._first_error(exc, "")
+        raise _refused(first.field, first.message) from None
+    except RecursionError:
+        raise _refused("", "the study is nested too deeply to read") from None
+    count = spec.count()
+    if count > settings.max_study_points:
+        raise _refused(spec.counted, f"make {count:,} points, more than "
+                                     f"{settings.max_study_points:,}, this service's cap "
+                                     "(--max-study-points, TOLDESIGN_MAX_STUDY_POINTS)")
+    if count * size > STUDY_BYTES * settings.max_body_bytes:
+        raise _refused(spec.counted, f"{count:,} points of a {size:,}-byte study would hold "
+                                     f"{count * size / 2**20:,.0f} MiB of problems, more than "
+                                     f"{STUDY_BYTES} bodies' worth (--max-body-bytes): "
+                                     "send fewer points, or run it with toldesign study")
 
     def limited(k: int, spec: ProblemFile) -> None:
         try:
@@ -370,9 +394,7 @@ def _study(data: dict, settings: Settings):
             raise
 
     try:
-        return build_study(data, max_points=settings.max_study_points,
-                           cap=", this service's cap (--max-study-points, "
-                               "TOLDESIGN_MAX_STUDY_POINTS)", check=limited)
+        return build_study(data, check=limited)
     except InputError as exc:
         raise _refused(exc.field, exc.message) from None
     except RecursionError:
@@ -622,15 +644,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                          samples: Samples = None, name: Name = "problem"):
         if command == "study":
             given = [k for k, v in (("semantics", semantics), ("certify", certify),
-                                    ("samples", samples)) if v]
+                                    ("samples", samples), ("name", name != "problem")) if v]
             if given:
                 raise _refused(given[0], "a study says its own options (semantics, certify "
                                          "and any field of its points) in its body")
-            data = _parse(await _body(request, settings.max_body_bytes),
-                          request.headers.get("content-type", "application/json"))
-            # every point validated off the event loop (1000 points: about 2 s)
-            study = await asyncio.to_thread(_study, data, settings)
-            options = {"name": name, "points": len(study.points)}
+            body = await _body(request, settings.max_body_bytes)
+            data = _parse(body, request.headers.get("content-type", "application/json"))
+            # every point validated off the event loop (1000 small points: about 2 s)
+            study = await asyncio.to_thread(_study, data, len(body), settings)
+            options = {"points": len(study.points)}
         else:
             data = await _problem(request, settings, samples)
             options = {"semantics": semantics, "certify": certify, "samples": samples,
@@ -716,8 +738,8 @@ def _finished(job: Job, future, settings: Settings) -> None:
         out = {"internal": f"{type(exc).__name__}: {exc}"}
     if "ok" in out:
         job.result, job.status = json.loads(out["ok"]), "done"
-        if job.progress is not None:  # its last report may still be on the way
-            job.progress = {**job.progress, "done": job.progress["total"]}
+        if out.get("progress") is not None:  # the worker's last report (the queue's may lag)
+            job.progress = {k: out["progress"][k] for k in ("stage", "done", "total")}
         return
     job.status = "failed"
     try:

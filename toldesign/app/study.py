@@ -25,6 +25,7 @@ from pathlib import Path
 
 from ..errors import InputError, ToldesignError
 from ..kinematics.workspace import IN_MEMORY
+from ..model.schema import ProblemFile
 from ..model.study import Point, Study
 from .distributed import spreading
 from .workers import kept_problem
@@ -171,10 +172,12 @@ def _compute(study: Study, out: Path, todo: list[Point], records: dict, schedule
         raise InputError("scheduler", "studies run on Dask: pip install "
                                       "'toldesign[studies]'") from None
     bar = _bar(len(todo), progress)
-    streamed = [p for p in todo if _streamed(p)]
-    whole = [p for p in todo if not _streamed(p)]
+    marks = [_streamed(p, study.name) for p in todo]
+    streamed = [p for p, m in zip(todo, marks, strict=True) if m]
+    whole = [p for p, m in zip(todo, marks, strict=True) if not m]
+    # a cluster no larger than the points it runs, unless a streamed point uses every worker
     with _terminate_as_interrupt(), _client(Client, LocalCluster, scheduler, workers,
-                                            len(whole) or None) as client:
+                                            None if streamed else len(whole)) as client:
         used = len(client.nthreads())
         futures = {}
         for point in whole:  # the problem as JSON: built on the worker
@@ -208,19 +211,27 @@ def _compute(study: Study, out: Path, todo: list[Point], records: dict, schedule
     return used
 
 
-def _streamed(point: Point) -> bool:
-    """Whether the point's workspace is streamed (`Problem.streamed`), read off its tables."""
-    workspace = point.problem.get("workspace") or {}
-    return (workspace.get("configurations") is None
-            and (workspace.get("samples") or 0) > IN_MEMORY)
+def _streamed(point: Point, name: str) -> bool:
+    """Whether the point's workspace is streamed (`Problem.streamed`): asked of the built
+    problem only where its validated tables ask for more than IN_MEMORY samples (a grid's
+    may still be held: it rounds the count down)."""
+    workspace = ProblemFile.model_validate(point.problem).workspace
+    if workspace.configurations is not None or (workspace.samples or 0) <= IN_MEMORY:
+        return False
+    try:
+        return kept_problem(point.problem, name).streamed
+    except ToldesignError:
+        return False  # its worker records the error
 
 
-def run_here(study: Study, progress=None) -> list[dict]:
+def run_here(study: Study, progress=None, check=None) -> list[dict]:
     """Every point's record, solved one after the other in this process and stored nowhere
-    (a study job of the HTTP service, which writes no file); `progress(done, total)` after
-    each point."""
+    (a study job of the HTTP service, which writes no file); `check(point)` before each
+    point is solved (it may raise, ending the run), `progress(done, total)` after it."""
     records = []
     for point in study.points:
+        if check is not None:
+            check(point)
         outcome = solve_point(point.to_json(), study.name, study.spec.certify,
                               study.spec.semantics)
         records.append(_record(point, study, outcome))

@@ -61,9 +61,14 @@ class _KeptRobots(OrderedDict):
 _robots = _KeptRobots()
 
 
+_last_progress: dict[str, dict] = {}  # per job, its last progress report
+
+
 def _report(job: str | None, **fields) -> None:
     if job is not None and _progress_queue is not None:
         _progress_queue.put({"job": job, **fields})
+        if "stage" in fields:
+            _last_progress[job] = fields
 
 
 def run(command: str, data: dict, options: dict, limits: dict, job: str | None = None) -> dict:
@@ -75,7 +80,9 @@ def run(command: str, data: dict, options: dict, limits: dict, job: str | None =
     exception, whose pickling could fail."""
     _report(job, state="running", pid=os.getpid(), started=time.time())
     try:
-        return {"ok": json.dumps(_run(command, data, options, limits, job))}
+        answer = json.dumps(_run(command, data, options, limits, job))
+        # the last progress report travels with the answer: the queue may deliver it later
+        return {"ok": answer, "progress": _last_progress.pop(job, None)}
     except ToldesignError as exc:
         kind = "input"
         for cls, name in ((InputError, "input"), (InfeasibleError, "infeasible"),
@@ -105,7 +112,7 @@ def _run(command: str, data: dict, options: dict, limits: dict, job: str | None)
     from ..model.tolerances import parse_assignments
 
     if command == "study":
-        return _study(data, job)
+        return _study(data, job, limits)
     try:
         problem = _problem(data, options.get("name") or "problem", options.get("samples"),
                            limits)
@@ -134,9 +141,11 @@ def _run(command: str, data: dict, options: dict, limits: dict, job: str | None)
     return result.to_dict()
 
 
-def _study(data: dict, job: str | None) -> dict:
+def _study(data: dict, job: str | None, limits: dict) -> dict:
     """A study's points solved here one after the other (a job's: its progress counts
-    points); the answer is what `toldesign study` writes to results.json."""
+    points); the answer is what `toldesign study` writes to results.json. A point whose
+    built robot has more joints than the cap (a URDF's are only known once it is read)
+    fails the job, as a solve of it would be refused."""
     from ..model.study import build_study
     from .study import run_here, summary
 
@@ -145,7 +154,18 @@ def _study(data: dict, job: str | None) -> dict:
     def progress(done, total):
         _report(job, stage="points", done=done, total=total)
 
-    return summary(study, run_here(study, progress))
+    def within(point):
+        try:
+            problem = kept_problem(point.problem, study.name)
+        except ToldesignError:
+            return  # a point that cannot be built is a failed point: solve_point records it
+        try:
+            _within_cap(problem, limits)
+        except InputError as exc:
+            raise InputError(f"point {point.index}: {exc.field}", exc.message) from None
+
+    progress(0, len(study.points))
+    return summary(study, run_here(study, progress, within))
 
 
 def kept_problem(data: dict, name: str = "problem", samples: int | None = None):
@@ -168,11 +188,15 @@ def kept_problem(data: dict, name: str = "problem", samples: int | None = None):
 def _problem(data: dict, name: str, samples: int | None, limits: dict):
     """`kept_problem`, within this service's cap on joints."""
     problem = kept_problem(data, name, samples)
+    _within_cap(problem, limits)
+    return problem
+
+
+def _within_cap(problem, limits: dict) -> None:
     joints = len(problem.robot.moving)
     if joints > limits["max_joints"]:
         raise InputError("robot.joints", f"the robot has {joints} joints, more than "
                                          f"{limits['max_joints']}, this service's cap")
-    return problem
 
 
 def list_problems() -> dict:

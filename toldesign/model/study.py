@@ -141,6 +141,11 @@ class StudyFile(_Strict):
             parse_path(path)
         return self
 
+    @property
+    def counted(self) -> str:
+        """The field that makes the points: `axes` (product) or `points` (list)."""
+        return "axes" if self.mode == "product" else "points"
+
     def count(self) -> int:
         """How many points the study makes (before any is built)."""
         if self.mode == "product":
@@ -225,11 +230,18 @@ def set_path(data: dict, path: str, value) -> None:
 
 
 def get_path(data, path: str):
-    """The value at `path` in tables (e.g. a validated problem's `model_dump()`: SI)."""
+    """The value at `path` in tables (e.g. a validated problem's `model_dump()`: SI).
+
+    Raises `LookupError` where the tables have no such field (e.g. a list item by a name
+    that the point itself changed)."""
     node = data
     for token in parse_path(path):
         if isinstance(token, str) and token.startswith("["):
-            node = next(item for item in node if item.get("name") == token[1:-1])
+            found = [item for item in node if isinstance(item, dict)
+                     and item.get("name") == token[1:-1]]
+            if not found:
+                raise LookupError(path)
+            node = found[0]
         else:
             node = node[token]
     return node
@@ -294,15 +306,13 @@ def load_study(path: Path | str) -> Study:
     return build_study(data, path)
 
 
-def build_study(data: dict, path: Path | None = None, max_points: int = MAX_POINTS,
-                cap: str = "", check: Callable[[int, ProblemFile], None] | None = None
-                ) -> Study:
+def build_study(data: dict, path: Path | None = None,
+                check: Callable[[int, ProblemFile], None] | None = None) -> Study:
     """A study from its tables: `path` is the study file's (its folder is where a `problem`
     file is looked for); without one (a study sent over HTTP) no file is read, and `problem`
     must be the problem's tables or a bundled problem's name, and no point may name a file
-    (`extends`, `robot.urdf`). Every point's problem is validated; more than `max_points` are
-    refused before any is built (`cap` says whose cap it is); `check(k, spec)`, if given,
-    sees each point's validated problem (the service holds it to its limits)."""
+    (`extends`, `robot.urdf`). Every point's problem is validated; `check(k, spec)`, if
+    given, sees each point's validated problem (the service holds it to its limits)."""
     where = f"{path}: " if path is not None else ""
     try:
         spec = StudyFile.model_validate(data)
@@ -326,9 +336,9 @@ def build_study(data: dict, path: Path | None = None, max_points: int = MAX_POIN
     except InputError as exc:
         raise InputError(f"{where}set.{exc.field}", exc.message) from None
     count = spec.count()
-    if count > max_points:
-        raise InputError(f"{where}{'axes' if spec.mode == 'product' else 'points'}",
-                         f"make {count:,} points, more than {max_points:,}{cap}")
+    if count > MAX_POINTS:
+        raise InputError(f"{where}{spec.counted}", f"make {count:,} points, more than "
+                                                   f"{MAX_POINTS:,}")
     if spec.mode == "product":
         axes = [a.points() for a in spec.axes]
         combos = [dict(zip([a.path for a in spec.axes], values, strict=True))
@@ -358,7 +368,7 @@ def build_study(data: dict, path: Path | None = None, max_points: int = MAX_POIN
         if digest in seen:
             raise InputError(label, f"is the same problem as point {seen[digest]}")
         seen[digest] = k
-        si = {key: _plain(get_path(resolved, key)) for key in inputs}
+        si = {key: _si(resolved, key, value) for key, value in inputs.items()}
         points.append(Point(k, inputs, problem, digest, si))
     return Study(path, spec, name, points)
 
@@ -370,6 +380,15 @@ def _names_no_file(problem: dict) -> None:
     if isinstance(robot, dict) and "urdf" in robot:
         raise InputError("robot.urdf", "a study sent to the service can name no file: give "
                                        "the URDF's XML as robot.urdf_text")
+
+
+def _si(resolved: dict, path: str, given):
+    """The swept value as the schema reads it (SI), or as given where the validated
+    problem has no such path any more (an axis that renames the item it names)."""
+    try:
+        return _plain(get_path(resolved, path))
+    except (LookupError, TypeError):
+        return _plain(given)
 
 
 def _plain(value):
