@@ -2,7 +2,8 @@
 
 For each envelope: its largest utilisation (error / allowed; 1.0 is the boundary) over the
 sampled configurations, where it peaks, which component limits it, and how much of that
-worst error each contributor (joint or geometric) gives (`contributions`).
+worst error each contributor (joint or geometric) gives (`contributions`); when asked, also
+each contributor's median and largest share over the workspace (`workspace_contributions`).
 """
 
 from dataclasses import dataclass, replace
@@ -12,9 +13,11 @@ import numpy as np
 
 from ..errors import InputError
 from ..kinematics.robot import Robot
+from ..kinematics.workspace import IN_MEMORY
 from ..model.envelopes import ROW_NAMES, Envelope
-from ..model.semantics import Semantics
+from ..model.semantics import Semantics, as_semantics
 from .contributions import Contributions, contributions
+from .workspace_contributions import WorkspaceShares, workspace_shares
 
 if TYPE_CHECKING:
     from ..model.problem import Problem
@@ -38,6 +41,9 @@ class EnvelopeResult:
     # each contributor's share of `error`: set by `attributed`, which every analysis
     # applies (None only for a bare `peak`)
     contributions: Contributions | None = None
+    # the shares' median and largest over the workspace: only when asked for
+    # (`direct_analysis(..., contributions=True)`), None otherwise
+    workspace: WorkspaceShares | None = None
 
     @property
     def passed(self) -> bool:
@@ -45,6 +51,8 @@ class EnvelopeResult:
 
     def to_dict(self) -> dict:
         shares = self.contributions.to_dict() if self.contributions is not None else {}
+        if self.workspace is not None:
+            shares.update(self.workspace.to_dict())
         return {"index": self.index, "type": self.envelope.kind, "label": self.envelope.label,
                 "utilisation": self.utilisation, "passed": self.passed,
                 "worst_configuration": self.configuration.tolist(),
@@ -97,9 +105,15 @@ def jacobians(robot: Robot, Q: np.ndarray, envelopes: list[Envelope]) -> dict[st
 
 
 def analyze_problem(problem: "Problem", t: np.ndarray, semantics: Semantics,
-                    progress=None) -> Analysis:
+                    progress=None, contributions: bool = False) -> Analysis:
     """The direct analysis of tolerances t (N,) over the problem's workspace, streamed in
-    bounded memory (with `progress(stage, done, total)`) when it is too large to hold."""
+    bounded memory (with `progress(stage, done, total)`) when it is too large to hold;
+    with `contributions`, also the shares' median and largest over the workspace (which
+    need every configuration's shares at once: a workspace held in memory)."""
+    if problem.streamed and contributions:
+        raise InputError("samples", f"the contributions over the workspace need its "
+                         f"{problem.size:,} configurations held at once (at most "
+                         f"{IN_MEMORY:,}); ask for fewer samples")
     if problem.streamed:
         from .streaming import direct_streaming
 
@@ -108,12 +122,13 @@ def analyze_problem(problem: "Problem", t: np.ndarray, semantics: Semantics,
         results = attributed(problem.robot, peaks, t, semantics)
     else:
         results = direct_analysis(problem.robot, problem.configurations, problem.envelopes, t,
-                                  semantics)
+                                  semantics, contributions)
     return Analysis(problem, semantics, t, results)
 
 
 def direct_analysis(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], t,
-                    semantics: Semantics | str = "worst-case") -> list[EnvelopeResult]:
+                    semantics: Semantics | str = "worst-case",
+                    contributions: bool = False) -> list[EnvelopeResult]:
     """Worst utilisation of every envelope over the configurations Q (M, N) for tolerances t.
 
     For envelope rows A (the Jacobian's, divided by their limits) the utilisation at one
@@ -128,6 +143,10 @@ def direct_analysis(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], t,
     t : array_like
         (N,) joint tolerances >= 0, m / rad (not checked here; `Problem.analyze` checks).
     semantics : Semantics or str, default "worst-case"
+    contributions : bool, default False
+        Also each contributor's share at every configuration, summarised per envelope as
+        its median and largest (``.workspace``, see `workspace_contributions`); the
+        Jacobians are the analysis's own, the shares one vectorised pass per envelope.
 
     Returns
     -------
@@ -175,7 +194,13 @@ def direct_analysis(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], t,
         values, rows = envelope.utilisation(envelope.scaled_rows(J[envelope.frame]), t, semantics)
         m = int(np.argmax(values))
         results.append(peak(i, envelope, float(values[m]), int(rows[m]), m, Q[m].copy()))
-    return attributed(robot, results, t, semantics)
+    results = attributed(robot, results, t, semantics)
+    if not contributions:
+        return results
+    semantics = as_semantics(semantics)
+    names = tuple(robot.joint_names)
+    return [replace(r, workspace=workspace_shares(r.envelope, r.envelope.scaled_rows(
+        J[r.envelope.frame]), t, semantics, names, r.contributions.shares)) for r in results]
 
 
 def attributed(robot: Robot, results: list[EnvelopeResult], t: np.ndarray,

@@ -20,7 +20,7 @@ from ..model.envelopes import Envelope
 from ..model.semantics import Statistical
 from .direct import jacobians
 
-__all__ = ["Yield", "YieldReport", "joint_errors", "yield_report"]
+__all__ = ["Yield", "YieldReport", "joint_errors", "wilson", "yield_report"]
 
 
 @dataclass(frozen=True)
@@ -84,10 +84,11 @@ def _count(J, picks, envelopes, t, statistical, rng, chunk: int = 50_000) -> Yie
             ok &= (np.linalg.norm(e, axis=1) if envelope.euclidean
                    else np.abs(e).max(axis=1)) <= 1
         inside += int(ok.sum())
-    return _wilson(inside, len(picks))
+    return wilson(inside, len(picks))
 
 
-def _wilson(successes: int, n: int, z: float = 1.959964) -> Yield:
+def wilson(successes: int, n: int, z: float = 1.959964) -> Yield:
+    """The Wilson score interval of a binomial proportion (95 % for z = 1.959964)."""
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)

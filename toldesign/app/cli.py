@@ -29,7 +29,11 @@ __all__ = ["cli", "main"]
 FLAGS = {"problem": "PROBLEM", "samples": "--samples", "certify": "--certify", "x": "--x",
          "y": "--y", "held": "--hold", "tolerances": "--tolerance", "out": "--out",
          "figures": "--figures", "junit": "--junit", "targets": "FILE_OR_NAME",
-         "semantics": "--semantics", "scheduler": "--scheduler"}
+         "semantics": "--semantics", "scheduler": "--scheduler", "precision": "--precision",
+         "relative_precision": "--relative-precision", "max_draws": "--max-draws",
+         "envelope": "--envelope", "from": "--from", "to": "--to", "steps": "--steps",
+         "grid": "--grid", "samples_per_cell": "--samples-per-cell", "x_range": "--x-range",
+         "y_range": "--y-range"}
 
 
 def _flag(exc: ToldesignError) -> ToldesignError:
@@ -223,15 +227,31 @@ def show(problem, as_json):
 @tolerance_option
 @semantics_option
 @samples_option
+@click.option("--contributions", "with_contributions", is_flag=True,
+              help="Also each contributor's share of each envelope's worst error: at the "
+                   "worst configuration, median and largest over the workspace.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="With --contributions: also draw them as a bar chart (.png or .svg).")
 @json_option
-def analyze(problem, tolerances, semantics, samples, as_json):
+def analyze(problem, tolerances, semantics, samples, with_contributions, out, as_json):
     """Direct analysis: the worst task-space error of given joint tolerances."""
+    from . import contributions_view, plot
+
+    if out is not None:
+        if not with_contributions:
+            raise InputError("--out", "draws the contributions: add --contributions")
+        plot.check_target(out)  # refused now, not after the analysis
     p = _load(problem, samples)
-    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics, _progress())
+    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics, _progress(),
+                       contributions=with_contributions)
+    if out is not None:
+        contributions_view.draw(result, out)
     if as_json:
         _print_json(result.to_dict())
     else:
         click.echo(report.analysis(result))
+        if with_contributions:
+            click.echo("\n" + contributions_view.text(result))
     _failed_if(not result.passed)
 
 
@@ -289,6 +309,37 @@ def validate_command(problem, tolerances, uniform_samples, seed, samples, as_jso
     for note in result.notes:  # the ratios not given ("-", JSON null), and why
         click.echo(f"toldesign: note: {note}", err=True)
     _failed_if(not result.passed)
+
+
+@cli.command("yield")
+@problem_argument
+@tolerance_option
+@click.option("--precision", type=click.FloatRange(0, 0.5, min_open=True), default=1e-3,
+              show_default=True,
+              help="Draw until every yield's 95 % interval has at most this half-width.")
+@click.option("--relative-precision", type=click.FloatRange(0, 1, min_open=True),
+              default=None, help="And at most this fraction of its defects per million.")
+@click.option("--max-draws", type=click.IntRange(10_000, 100_000_000), default=1_000_000,
+              show_default=True, help="Stop drawing here, precision reached or not (said).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the configurations and joint errors drawn.")
+@samples_option
+@json_option
+def yield_command(problem, tolerances, precision, relative_precision, max_draws, seed,
+                  samples, as_json):
+    """Yield and Cp/Cpk of given tolerances: worst case, RSS and Monte Carlo through
+    J dq and fk(q + dq), under [allocation.statistical]'s joint errors."""
+    from . import capability_report
+
+    p = _load(problem, samples)
+    result = p.capability(parse_assignments(tolerances, "--tolerance"), precision,
+                          relative_precision, max_draws, seed)
+    if as_json:
+        _print_json(result.to_dict())
+    else:
+        click.echo(capability_report.capability(result))
+    for note in result.notes:  # the cap stopped the draws before the precision
+        click.echo(f"toldesign: note: {note}", err=True)
 
 
 @cli.command("reproduce")
@@ -393,6 +444,130 @@ def domain(problem, x, y, held, semantics, out, as_json):
     click.echo(report.domain(result))
     if out is not None:
         click.echo(f"wrote {out}", err=True)
+
+
+@cli.command("report")
+@problem_argument
+@tolerance_option
+@click.option("--certify", is_flag=True, help="Certify the solve (without --tolerance).")
+@click.option("--result", type=click.IntRange(0), default=0, show_default=True,
+              help="Which result of a ratio sweep the report is about.")
+@click.option("--domain-x", default=None, metavar="GROUP",
+              help="The domain's x group (default: the allocation's first).")
+@click.option("--domain-y", default=None, metavar="GROUP",
+              help="The domain's y group (default: its second).")
+@click.option("--map-x", default=None, metavar="JOINT",
+              help="The map's x joint (default: of the two with the largest contributions, "
+                   "the first in the robot).")
+@click.option("--map-y", default=None, metavar="JOINT", help="The map's y joint.")
+@click.option("--grid", type=int, default=41, show_default=True,
+              help="Map grid points per axis (2 to 401).")
+@click.option("--max-draws", type=click.IntRange(10_000, 100_000_000), default=1_000_000,
+              show_default=True, help="Cap on the yield's Monte Carlo draws.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the yield's and the map's draws.")
+@samples_option
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="The .html file to write.")
+def report_command(problem, tolerances, certify, result, domain_x, domain_y, map_x, map_y,
+                   grid, max_draws, seed, samples, out):
+    """One self-contained HTML report: the problem and robot, the allocation (or the
+    tolerances given), analysis, contributions, yield, feasible domain and utilisation map."""
+    from . import html_report
+
+    html_report.check_target(out)  # refused now, not after the solve
+    p = _load(problem, samples)
+    built = html_report.build(p, parse_assignments(tolerances, "--tolerance"), certify,
+                              result, (domain_x, domain_y), (map_x, map_y), grid, max_draws,
+                              seed, html_report.command_line(click.get_current_context()))
+    html_report.write(built, out)
+    click.echo(f"wrote {out}", err=True)
+
+
+@cli.command("pareto")
+@problem_argument
+@click.option("--envelope", type=int, required=True, metavar="N",
+              help="The envelope to sweep, by its index in the problem (toldesign show).")
+@click.option("--from", "start", required=True, metavar="SIZE",
+              help="The smallest size (its largest limit), in the envelope's unit: 0.5mm, 0.1deg.")
+@click.option("--to", "stop", required=True, metavar="SIZE", help="The largest size.")
+@click.option("--steps", type=int, default=11, show_default=True,
+              help="Sizes from --from to --to, both included (2 to 200).")
+@click.option("--log", "log_spacing", is_flag=True, help="Space the sizes geometrically.")
+@semantics_option_override
+@samples_option
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also draw the cost against the size into this .png or .svg file.")
+@json_option
+def pareto_command(problem, envelope, start, stop, steps, log_spacing, semantics, samples,
+                   out, as_json):
+    """The cost trade-off: the minimum cost of the [allocation] (min-cost) as one envelope's
+    size sweeps, one program re-solved per size; which envelope binds along the way."""
+    from ..synthesis.pareto import sweep_sizes
+    from . import pareto_view, plot
+
+    p = _load(problem, samples)
+    if out is not None:
+        plot.check_target(out)  # refused now, not after the sweep
+    if not 0 <= envelope < len(p.envelopes):
+        raise InputError("envelope", f"no envelope {envelope}; the problem's are 0 to "
+                                     f"{len(p.envelopes) - 1}")
+    sizes = sweep_sizes(p.envelopes[envelope], start, stop, steps, log_spacing)
+    curve = p.pareto(envelope, sizes, semantics)
+    if out is not None:
+        pareto_view.draw(curve, out)
+    if as_json:
+        _print_json(curve.to_dict())
+    else:
+        click.echo(pareto_view.text(curve))
+    if out is not None:
+        click.echo(f"wrote {out}", err=True)
+
+
+@cli.command("map")
+@problem_argument
+@tolerance_option
+@click.option("--x", "x", required=True, metavar="JOINT", help="The joint on the x axis.")
+@click.option("--y", "y", required=True, metavar="JOINT", help="The joint on the y axis.")
+@click.option("--grid", type=int, default=41, show_default=True,
+              help="Grid points per axis, limits included (2 to 401).")
+@click.option("--x-range", "x_range", nargs=2, default=None, metavar="LOW HIGH",
+              help="Span of the x axis inside the joint's limits (default: the limits).")
+@click.option("--y-range", "y_range", nargs=2, default=None, metavar="LOW HIGH",
+              help="Span of the y axis inside the joint's limits.")
+@click.option("--hold", "held", multiple=True, metavar="JOINT=VALUE",
+              help="Hold another joint at this coordinate (e.g. q1=30deg); joints not held "
+                   "are drawn per cell.")
+@click.option("--samples-per-cell", "samples_per_cell", type=int, default=None,
+              help="Draws of the joints not held, per cell (default 16); the cell is the "
+                   "worst of them.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Seed of the draws.")
+@semantics_option
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also draw the heat map into this .png or .svg file.")
+@json_option
+def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples_per_cell,
+                seed, semantics, out, as_json):
+    """Where the envelopes bind: the worst utilisation of given tolerances over a grid of
+    two joints, the others held or drawn; exit 1 if a cell overruns."""
+    from . import map_view, plot
+
+    p = _load(problem)
+    if out is not None:
+        plot.check_target(out)  # refused now, not after the map
+    result = p.utilisation_map(parse_assignments(tolerances, "--tolerance"), x, y, grid,
+                               parse_assignments(held, "--hold"), samples_per_cell, seed,
+                               semantics, x_range, y_range)
+    if out is not None:
+        map_view.draw(result, out)
+    if as_json:
+        _print_json(result.to_dict())
+    else:
+        click.echo(map_view.text(result))
+    if out is not None:
+        click.echo(f"wrote {out}", err=True)
+    _failed_if(not result.passed)
 
 
 @cli.command("study")

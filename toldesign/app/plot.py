@@ -15,7 +15,7 @@ from ..errors import InputError
 if TYPE_CHECKING:
     from ..synthesis.domain import Domain
 
-__all__ = ["Curve", "check_target", "draw"]
+__all__ = ["Curve", "check_target", "draw", "legend", "save"]
 
 
 @dataclass
@@ -76,12 +76,31 @@ def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
         ax.axhline(value * factor[1], color=f"C{5 + k}", lw=1.2, ls="-.", label=label)
     ax.set_xlim(0, extent[0])
     ax.set_ylim(0, extent[1])
-    ax.set_xlabel(f"{curves[0].domain.groups[0]} tolerance ({shown[units[0]]})")
-    ax.set_ylabel(f"{curves[0].domain.groups[1]} tolerance ({shown[units[1]]})")
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8, loc="upper right")
+    # user text (titles, group names, labels) is drawn as typed: a "$" is no mathtext
+    ax.set_xlabel(f"{curves[0].domain.groups[0]} tolerance ({shown[units[0]]})",
+                  parse_math=False)
+    ax.set_ylabel(f"{curves[0].domain.groups[1]} tolerance ({shown[units[1]]})",
+                  parse_math=False)
+    ax.set_title(title, fontsize=10, parse_math=False)
+    legend(ax, fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
+    save(fig, path, field)
+
+
+def legend(ax, **kwargs):
+    """`ax.legend(**kwargs)` with its labels drawn as typed: they hold user text (titles,
+    joint names), in which matplotlib would read a "$" as the start of mathtext."""
+    made = ax.legend(**kwargs)
+    for text in made.get_texts():
+        text.set_parse_math(False)
+    return made
+
+
+def save(fig, path: Path, field: str = "out") -> None:
+    """Write a finished figure to `path` and close it; InputError naming `field` if the
+    file cannot be written."""
+    plt = _pyplot(field)
     try:
         fig.savefig(path, dpi=130)
     except OSError as exc:

@@ -185,6 +185,10 @@ def solution(solution) -> str:
                             f"{problem.size:,} configurations"]
     if setup.objective == "ray":
         lines.append(rays(problem, solution))
+    elif setup.catalogues is not None:  # a choice of discrete options
+        from .catalogue_report import catalogue
+
+        lines.append(catalogue(problem, solution))
     else:
         lines.append(optimal(problem, solution.results[0],
                              solution.certified[0].sampled if solution.certified else None))

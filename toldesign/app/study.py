@@ -377,6 +377,8 @@ def draw_figures(run: StudyRun, table: list[dict]) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from . import plot
+
     folder = run.out / "figures"
     folder.mkdir(exist_ok=True)
     units = next((r["group_units"] for r in run.records if r.get("group_units")), {})
@@ -410,12 +412,14 @@ def draw_figures(run: StudyRun, table: list[dict]) -> list[Path]:
                 ax.plot(xs, [p[1] for p in points], "o-", ms=3, lw=1.4, label=label or None)
             if not numeric:
                 ax.set_xticks(range(len(labels)), [_show(v) for v in labels])
-            ax.set_xlabel(f"{x} (SI)" if numeric else x)
-            ax.set_ylabel(f"{output} ({unit})" if unit else output)
-            ax.set_title(f"{run.study.spec.title or run.study.name}", fontsize=9)
+            # user text (a title, a path, a value): a $ in it is no maths
+            ax.set_xlabel(f"{x} (SI)" if numeric else x, parse_math=False)
+            ax.set_ylabel(f"{output} ({unit})" if unit else output, parse_math=False)
+            ax.set_title(f"{run.study.spec.title or run.study.name}", fontsize=9,
+                         parse_math=False)
             ax.grid(alpha=0.3)
             if len(lines) > 1 or any(k for k in lines):
-                ax.legend(fontsize=7, ncol=2 if len(lines) > 8 else 1)
+                plot.legend(ax, fontsize=7, ncol=2 if len(lines) > 8 else 1)
             fig.tight_layout()
             path = folder / f"{_slug(output)}--{_slug(x)}.png"
             fig.savefig(path, dpi=120)

@@ -14,8 +14,10 @@ import numpy as np
 from ..errors import InputError
 from ..kinematics.robot import Robot
 from ..units import to_si
+from .catalogues import Catalogue, build_catalogue
 from .costs import CostModel, cost_model
 from .groups import Bounds, Groups
+from .joint_errors import JointErrors, build_joint_errors
 from .semantics import Semantics, Statistical, as_semantics
 from .tolerances import tolerance_vector
 
@@ -36,8 +38,11 @@ class Allocation:
     fixed: np.ndarray  # (N,) SI tolerances of the joints outside the groups
     ratios: tuple[float, ...] | None
     weights: np.ndarray  # ray direction or max-volume weights, per group
-    costs: tuple[CostModel, ...] | None  # per group, min-cost only
+    costs: tuple[CostModel | None, ...] | None  # per group, min-cost only (None: a catalogue)
     bounds: Bounds
+    # a process's joint errors for `Problem.capability` (sigma, mean shift); default: t / z_t
+    joint_errors: JointErrors | None = None
+    catalogues: tuple[Catalogue | None, ...] | None = None  # per group, min-cost only
 
     def with_ratios(self, ratios) -> "Allocation":
         """The same allocation swept along `ratios` k1/k2 (two groups, objective ray)."""
@@ -55,11 +60,14 @@ class Allocation:
             "ratios": None if self.ratios is None else list(self.ratios),
             "weights": dict(zip(group_names, self.weights.tolist(), strict=True)),
             "costs": None if self.costs is None else {
-                g: c.to_dict() for g, c in zip(group_names, self.costs, strict=True)},
+                g: c.to_dict() for g, c in zip(group_names, self.costs, strict=True)
+                if c is not None},
             "bounds": {g: {"min": float(lo), "max": None if np.isinf(hi) else float(hi)}
                        for g, lo, hi in zip(group_names, self.bounds.lower, self.bounds.upper,
                                             strict=True) if lo > 0 or np.isfinite(hi)},
-        }
+        } | ({} if self.catalogues is None else {"catalogues": {
+            g: c.to_dict() for g, c in zip(group_names, self.catalogues, strict=True)
+            if c is not None}})
 
 
 def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
@@ -69,6 +77,8 @@ def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
                      fixed: Mapping[str, object] | None = None,
                      costs: Mapping[str, object] | None = None,
                      bounds: Mapping[str, object] | None = None,
+                     catalogues: Mapping[str, object] | None = None,
+                     sigma: Mapping[str, object] | None = None, mean_shift: object = 0.0,
                      field: str = "allocation") -> Allocation:
     """Resolve an allocation against `robot`; `InputError` naming `field`'s key otherwise.
 
@@ -92,6 +102,15 @@ def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
         Per group the ray direction or max-volume weight (default 1); per joint outside the
         groups its tolerance (default 0); per group (min-cost, all groups) a `CostModel` or
         {"model", "a", "b", "c"}; per group {"min", "max"} process limits (not for "ray").
+    catalogues : mapping, optional
+        Per group (min-cost only, instead of its cost model) a `Catalogue` or
+        {"options": [{"name", "bits" | "tolerance", "price"}, ...]} (`build_catalogue`):
+        the group takes one option's tolerance and pays its price per joint. Not under the
+        "paper" semantics, which is not monotone (`synthesis.catalogue`).
+    sigma, mean_shift : optional
+        The joint errors' standard deviations {joint: quantity} and mean shifts (fractions
+        of the tolerance, one number or {joint: number}) of a yield analysis
+        (`model.joint_errors`); solves do not read them.
     field : str, default "allocation"
         The prefix of the field an `InputError` names.
 
@@ -127,22 +146,33 @@ def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
     if ratios is not None and (weights or objective != "ray"):
         raise InputError(f"{field}.ratios", "ratios sweep rays: use them with "
                                             "objective = 'ray' and without weights")
-    for table, key in ((weights, "weights"), (costs, "costs"), (bounds, "bounds")):
+    catalogues = catalogues or {}
+    for table, key in ((weights, "weights"), (costs, "costs"), (bounds, "bounds"),
+                       (catalogues, "catalogues")):
         _known_groups(table, group_set, f"{field}.{key}")
     weight = np.array([_weight(weights.get(g, 1.0), f"{field}.weights.{g}")
                        for g in group_set.names])
-    models = None
+    models, options = None, None
+    if catalogues:
+        options = _catalogues(robot, catalogues, costs, bounds, group_set, objective,
+                              as_semantics(semantics, statistical), field)
     if objective == "min-cost":
-        missing = [g for g in group_set.names if g not in costs]
+        missing = [g for g in group_set.names if g not in costs and g not in catalogues]
         if missing:
             raise InputError(f"{field}.costs", f"objective 'min-cost' needs a cost model for "
-                                               f"every group; missing: {', '.join(missing)}")
-        models = tuple(_cost(costs[g], f"{field}.costs.{g}") for g in group_set.names)
+                                               f"every group; missing: {', '.join(missing)}"
+                             + (" (or a catalogue in allocation.catalogues)" if catalogues
+                                else ""))
+        models = tuple(_cost(costs[g], f"{field}.costs.{g}") if g in costs else None
+                       for g in group_set.names)
     elif costs:
         raise InputError(f"{field}.costs", f"costs apply to objective 'min-cost', "
                                            f"not {objective!r}")
+    errors = build_joint_errors(robot, statistical, sigma, mean_shift, f"{field}.statistical")
     setup = Allocation(as_semantics(semantics, statistical), statistical, objective, group_set,
-                       fixed_t, None, weight, models, _bounds(bounds, group_set, robot, field))
+                       fixed_t, None, weight, models, _bounds(bounds, group_set, robot, field),
+                       errors)
+    setup = setup if options is None else replace(setup, catalogues=options)
     return setup if ratios is None else replace(setup, ratios=_ratios(ratios, setup,
                                                                        f"{field}.ratios"))
 
@@ -186,6 +216,30 @@ def _ratios(ratios, setup: Allocation, field: str) -> tuple[float, ...]:
         if not 1e-12 < r < 1e12:
             raise InputError(field, f"a ratio must be between 1e-12 and 1e12, got {r:g}")
     return values
+
+
+def _catalogues(robot: Robot, catalogues: Mapping, costs: Mapping, bounds: Mapping,
+                groups: Groups, objective: str, semantics: Semantics,
+                field: str) -> tuple[Catalogue | None, ...]:
+    """Per group its validated catalogue, None for a group with a cost model."""
+    where = f"{field}.catalogues"
+    if objective != "min-cost":
+        raise InputError(where, f"catalogues apply to objective 'min-cost', not {objective!r}")
+    if semantics.name == "paper":
+        raise InputError(where, "the paper's reading is not monotone (tightening a joint can "
+                                "break an envelope, as signed errors cancel), so no catalogue "
+                                "choice is exact under it; use worst-case, abs-bound or "
+                                "statistical")
+    for name in catalogues:
+        if name in costs:
+            raise InputError(f"{where}.{name}", f"group {name!r} also has a cost model "
+                                                f"(allocation.costs.{name}); give one or the other")
+        if name in bounds:
+            raise InputError(f"{field}.bounds.{name}", "a catalogue group takes one of its "
+                                                      "options' tolerances: drop its bounds")
+    return tuple(build_catalogue(catalogues[g], robot.joints[joints[0]].quantity,
+                                 f"{where}.{g}") if g in catalogues else None
+                 for g, joints in zip(groups.names, groups.members, strict=True))
 
 
 def _weight(value, field: str) -> float:

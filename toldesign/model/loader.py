@@ -165,7 +165,9 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
             robot, semantics=a.semantics, statistical=a.statistical.build(),
             objective=a.objective, groups=a.groups, ratios=a.ratios, weights=a.weights,
             fixed=a.fixed, costs={g: c.model_dump() for g, c in a.costs.items()},
-            bounds={g: b.model_dump() for g, b in a.bounds.items()})
+            catalogues={g: c.model_dump(exclude_none=True) for g, c in a.catalogues.items()},
+            bounds={g: b.model_dump() for g, b in a.bounds.items()},
+            sigma=a.statistical.sigma, mean_shift=a.statistical.mean_shift)
         expectations = build_expectations(spec.expect, robot, allocation)
         return Problem(robot, workspace, [e.build() for e in spec.envelopes], allocation,
                        name=name, title=spec.title, source=spec.source, path=path,

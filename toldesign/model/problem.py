@@ -154,7 +154,7 @@ class Problem:
         return t
 
     def analyze(self, tolerances, semantics: Semantics | str | None = "worst-case",
-                progress=None):
+                progress=None, contributions: bool = False):
         """Direct analysis: each envelope's worst utilisation of `tolerances` over the workspace.
 
         Utilisation is error / allowed of e = J(q) dq (1.0 is the boundary); worst case:
@@ -170,6 +170,12 @@ class Problem:
             Not the allocation's (``None`` takes that).
         progress : callable, optional
             ``progress(stage, done, total)`` while streaming.
+        contributions : bool, default False
+            Also each contributor's median and largest share of each envelope's error over
+            the workspace (``.envelopes[i].workspace``; `analysis.workspace_contributions`).
+            A flag here rather than a method of its own: the shares need the analysis's
+            Jacobians and describe its tolerances, semantics and workspace, and one result
+            keeps one JSON; off by default, since it costs a pass per envelope.
 
         Returns
         -------
@@ -179,7 +185,8 @@ class Problem:
         Raises
         ------
         InputError
-            An unknown joint or unit, a negative or non-finite tolerance, a wrong length.
+            An unknown joint or unit, a negative or non-finite tolerance, a wrong length;
+            `contributions` over a streamed workspace (more than 200 000 samples).
 
         Examples
         --------
@@ -194,7 +201,7 @@ class Problem:
         from ..analysis.direct import analyze_problem
 
         return analyze_problem(self, self.tolerances(tolerances), self.semantics(semantics),
-                               progress)
+                               progress, contributions)
 
     def solve(self, semantics: Semantics | str | None = None, certify: bool = False,
               ratios=None, progress=None, spread=None):
@@ -280,6 +287,39 @@ class Problem:
 
         return validate_problem(self, self.tolerances(tolerances), uniform, seed)
 
+    def capability(self, tolerances, precision: float = 1e-3,
+                   relative_precision: float | None = None, max_draws: int = 1_000_000,
+                   seed: int = 0):
+        """Yield of `tolerances` under random joint errors, four ways, and Cp/Cpk.
+
+        dq_j = mu_j + sigma_j X_j (`[allocation.statistical]`: distribution, sigma, default
+        t_j / z_t, and mean_shift, mu_j = shift_j t_j); per envelope and all at once: the
+        worst case (over mu +- sqrt(3) sigma for uniform errors, the box they are drawn
+        from; over |dq| <= t for normal ones), the RSS (normal-theory) yield, Monte Carlo yields
+        through J(q) dq and through fk(q + dq) with Wilson 95 % intervals and defects per
+        million, drawn until each half-width is <= `precision` (and <= `relative_precision`
+        of DPM) or `max_draws`; per component row Cp = c / (3 s), Cpk = (c - |m|) / (3 s).
+        See `analysis.capability`.
+
+        Returns
+        -------
+        Capability
+            ``.overall`` and ``.envelopes[i].estimate``: ``.nonlinear``, ``.linear`` (Yield:
+            ``.fraction``, ``.low``, ``.high``), ``.rss``, ``.worst_case``; ``.rows``: Cp, Cpk.
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> c = load_problem("planar2r").capability({"q1": "1 mrad", "q2": "1 mrad"})
+        >>> tri = c.envelopes[1]  # rz = dq1 + dq2: sigma_e = sqrt 2 / 3 mrad against 2 mrad
+        >>> round(tri.rows[0].cp.worst, 4)  # 2 / (3 sqrt(2) / 3) = sqrt 2
+        1.4142
+        """
+        from ..analysis.capability import capability_problem
+
+        return capability_problem(self, self.tolerances(tolerances), precision,
+                                  relative_precision, max_draws, seed)
+
     def domain(self, x: str, y: str, held=None, semantics: Semantics | str | None = None):
         """The exact 2-D feasible domain of groups `x` and `y`:
         {(t_x, t_y) >= 0 : every envelope holds everywhere}, as `DomainResult`. Parameters,
@@ -297,6 +337,53 @@ class Problem:
         from ..synthesis.inverse import problem_domain
 
         return problem_domain(self, x, y, held, semantics)
+
+    def pareto(self, envelope: int, sizes, semantics: Semantics | str | None = None):
+        """The cost trade-off: the min-cost allocation's total cost with envelope
+        `envelope` at each of `sizes` (its largest limit, SI or quantities; its other limits
+        keep their ratios), one DPP program re-solved per size: `ParetoCurve`. See
+        `synthesis.pareto.pareto_curve`.
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> problem = load_problem("puma560-cost").with_samples(200)
+        >>> curve = problem.pareto(0, ["0.5 mm", "1 mm"])  # the 0.5 mm cube, then 1 mm
+        >>> [p.status for p in curve.points], [p.binding for p in curve.points]
+        (['optimal', 'optimal'], [(0,), (0,)])
+        >>> curve.points[0].total_cost > curve.points[1].total_cost  # a larger cube costs less
+        True
+        """
+        from ..synthesis.pareto import pareto_curve
+
+        return pareto_curve(self, envelope, sizes, semantics)
+
+    def utilisation_map(self, tolerances, x: str, y: str, grid=41, held=None,
+                        samples_per_cell: int | None = None, seed: int = 0,
+                        semantics: Semantics | str = "worst-case", x_range=None, y_range=None):
+        """The worst utilisation of `tolerances` over a grid of joints `x` and `y` (the others
+        held, or drawn per cell): `UtilisationMap`, ``.values[j, i]`` at (ys[j], xs[i]). See
+        `analysis.utilisation_map.utilisation_map`.
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> m = load_problem("planar2r").utilisation_map({"q1": "1 mrad", "q2": "1 mrad"},
+        ...                                              "q1", "q2", grid=5)
+        >>> round(float(m.ys[0]), 6), round(float(m.per_envelope[0, 0, 0]), 9)  # the sphere
+        (-2.617994, 0.4)
+
+        At q2 = -150 deg the worst signs dq1 = -dq2 leave only link 1's lever, 0.4 m x 1 mrad
+        against 1 mm; the triangle's |dq1 + dq2| is 2 mrad of 2 in every cell:
+
+        >>> float(m.per_envelope[1].min()), float(m.values.max())
+        (1.0, 1.0)
+        """
+        from ..analysis.utilisation_map import utilisation_map
+
+        return utilisation_map(self, self.tolerances(tolerances), x, y, grid, held,
+                               samples_per_cell, seed, self.semantics(semantics), x_range,
+                               y_range)
 
     def to_dict(self) -> dict:
         """The problem resolved, SI: robot chain and joints, workspace, envelopes, allocation.

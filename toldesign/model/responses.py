@@ -10,8 +10,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict
 
-__all__ = ["RESPONSES", "AnalysisResponse", "DomainResponse", "ProblemListResponse",
-           "ProblemResponse", "ReproductionResponse", "SolutionResponse", "ValidationResponse"]
+__all__ = ["RESPONSES", "AnalysisResponse", "CapabilityResponse", "DomainResponse",
+           "ParetoResponse", "ProblemListResponse", "ProblemResponse", "ReproductionResponse",
+           "SolutionResponse", "UtilisationMapResponse", "ValidationResponse"]
 
 
 class Response(BaseModel):
@@ -69,6 +70,17 @@ class BoundOut(Response):
     max: float | None
 
 
+class OptionOut(Response):
+    name: str
+    tolerance: float  # SI
+    price: float  # per joint
+    bits: int | None  # an encoder's resolution, when the option was given by it
+
+
+class CatalogueSpecOut(Response):
+    options: list[OptionOut]
+
+
 class AllocationOut(Response):
     semantics: SemanticsOut
     objective: Literal["ray", "min-cost", "max-volume"]
@@ -78,6 +90,7 @@ class AllocationOut(Response):
     weights: dict[str, float]
     costs: dict[str, CostOut] | None
     bounds: dict[str, BoundOut]
+    catalogues: dict[str, CatalogueSpecOut] | None = None  # only when there are any
 
 
 class ProblemResponse(Response):
@@ -125,6 +138,13 @@ class EnvelopePeak(Response):
     contributions: dict[str, float]
     joints_share: float
     geometry_share: float
+    # only with `analyze --contributions`: each contributor's median and largest share over
+    # the configurations where this envelope's error is not zero (how many: configurations),
+    # and the contributor with the largest share at the worst configuration (None: no error)
+    contributions_median: dict[str, float] | None = None
+    contributions_largest: dict[str, float] | None = None
+    contributions_configurations: int | None = None
+    tighten_first: str | None = None
 
 
 class AnalysisResponse(Response):
@@ -189,6 +209,34 @@ class YieldReportOut(Response):
     worst_configuration: int
 
 
+class ChoiceOut(Response):
+    option: int  # its index in the group's catalogue
+    name: str
+    tolerance: float
+    price: float  # per joint
+
+
+class EnvelopeCheckOut(Response):
+    index: int
+    utilisation: float
+    active: ActiveOut
+
+
+class CatalogueOut(Response):
+    """A catalogue choice: the option per group, the relaxation's bound, how it was proven
+    exact, and the chosen tolerances analysed directly."""
+
+    choices: dict[str, ChoiceOut]
+    relaxation_cost: float | None  # a lower bound on total_cost (None: its program failed)
+    method: Literal["milp", "search"]
+    combinations: int
+    checks: int  # feasibility checks of the search
+    subproblems: int  # continuous programs the search solved
+    working_set: int  # configurations the MILP's final round held (0: the search)
+    passed: bool
+    envelopes: list[EnvelopeCheckOut]
+
+
 class ResultOut(Response):
     """One ray (ratio .. active) or one optimum (objective .. envelopes)."""
 
@@ -206,6 +254,7 @@ class ResultOut(Response):
     utilisation: float
     certificate: CertificateOut | None = None
     certification: CertificationOut | None = None
+    catalogue: CatalogueOut | None = None
     # "yield" is a Python keyword: the field is named by its alias
     yield_: YieldReportOut | None = None
 
@@ -237,6 +286,7 @@ class SolutionResponse(Response):
     utilisation: float | None = None
     certificate: CertificateOut | None = None
     certification: CertificationOut | None = None
+    catalogue: CatalogueOut | None = None
     yield_: YieldReportOut | None = None
 
     model_config = ResultOut.model_config
@@ -329,6 +379,139 @@ class ReproductionResponse(Response):
     table2: list[TableTwoOut]
 
 
+# --- yield -------------------------------------------------------------------------------
+
+class MonteCarloYieldOut(Response):
+    fraction: float
+    low: float  # Wilson 95 %
+    high: float
+    draws: int
+    dpm: float  # 1e6 (1 - fraction), with its interval
+    dpm_low: float
+    dpm_high: float
+
+
+class SpreadOut(Response):
+    worst: float | None  # None: infinite (a row with no spread)
+    p5: float | None
+    median: float | None
+
+
+class RowCapabilityOut(Response):
+    component: str
+    cp: SpreadOut
+    cpk: SpreadOut
+    worst_configuration_index: int
+    cp_at_worst: float | None
+    mean_error_at_worst: float  # signed, SI: which way a mean shift moves the row's error
+
+
+class YieldEstimateOut(Response):
+    nonlinear: MonteCarloYieldOut
+    linear: MonteCarloYieldOut
+    rss: float
+    rss_dpm: float
+    worst_case: float
+    worst_case_inside: bool
+
+
+class EnvelopeCapabilityOut(YieldEstimateOut):
+    index: int
+    type: str
+    label: str
+    rows: list[RowCapabilityOut]
+
+
+class ErrorBoxOut(Response):
+    """What the worst case is over: "drawn", the box uniform errors are drawn from
+    (mu +- sqrt(3) sigma), or "tolerance", |dq| <= t (normal errors, unbounded); SI."""
+
+    over: Literal["drawn", "tolerance"]
+    lower: dict[str, float]
+    upper: dict[str, float]
+
+
+class CapabilityResponse(Response):
+    """`toldesign yield --json`: worst case, RSS and Monte Carlo yields; Cp/Cpk per row."""
+
+    problem: str
+    configurations: int
+    distribution: Literal["normal", "uniform"]
+    tolerances: dict[str, float]
+    mean: dict[str, float]
+    sigma: dict[str, float]
+    confidence: float
+    precision: float
+    relative_precision: float | None
+    max_draws: int
+    seed: int
+    draws: int
+    reached: bool
+    worst_case_box: ErrorBoxOut
+    overall: YieldEstimateOut
+    envelopes: list[EnvelopeCapabilityOut]
+
+
+class ParetoPointOut(Response):
+    size: float
+    status: Literal["optimal", "infeasible", "failed"]
+    total_cost: float | None
+    group_tolerances: dict[str, float] | None
+    tolerances: dict[str, float] | None
+    utilisations: list[float] | None
+    active: ActiveOut | None
+    binding: list[int]
+    slope: float | None
+    solver: str | None
+    message: str
+
+
+class ParetoResponse(Response):
+    """`toldesign pareto --json`: the minimum cost at each size of one envelope."""
+
+    problem: str
+    envelope: int
+    label: str
+    unit: Literal["m", "rad"]
+    nominal_size: float
+    semantics: str
+    configurations: int
+    compilations: int
+    points: list[ParetoPointOut]
+
+
+class MapWorstOut(Response):
+    x: float
+    y: float
+    row: int
+    column: int
+    utilisation: float
+    envelope: int
+
+
+class UtilisationMapResponse(Response):
+    """`toldesign map --json`: values[j][i] is the worst utilisation at (ys[j], xs[i])."""
+
+    problem: str
+    semantics: str
+    tolerances: dict[str, float]
+    x: str
+    y: str
+    xs: list[float]
+    ys: list[float]
+    held: dict[str, float]
+    sampled: list[str]
+    samples_per_cell: int
+    seed: int
+    values: list[list[float]]
+    envelope: list[list[int]]
+    per_envelope: list[list[list[float]]]
+    worst: MapWorstOut
+    passed: bool
+
+
 RESPONSES = {"list": ProblemListResponse, "show": ProblemResponse, "analyze": AnalysisResponse,
              "solve": SolutionResponse, "validate": ValidationResponse,
-             "domain": DomainResponse, "reproduce": ReproductionResponse}
+             "domain": DomainResponse, "reproduce": ReproductionResponse,
+             "yield": CapabilityResponse, "pareto": ParetoResponse,
+             "map": UtilisationMapResponse}

@@ -211,6 +211,22 @@ class CostSpec(Strict):
     c: float = 0.0
 
 
+class OptionSpec(Strict):
+    """One catalogue option: `bits` (an encoder: one count, 2 pi / 2^bits rad) or
+    `tolerance` (a quantity; wins over bits), and its price per joint."""
+
+    name: str | None = Field(default=None, min_length=1)
+    bits: Annotated[int, Field(ge=1, le=64)] | None = None
+    tolerance: Any = None
+    price: Annotated[float, Field(gt=0, lt=1e12)]
+
+
+class CatalogueSpec(Strict):
+    """`[allocation.catalogues.GROUP]`: the discrete options a min-cost group chooses from."""
+
+    options: list[OptionSpec] = Field(min_length=1, max_length=64)
+
+
 class BoundSpec(Strict):
     min: Any = None
     max: Any = None
@@ -220,6 +236,8 @@ class StatisticalSpec(Strict):
     distribution: Literal["normal", "uniform"] = "normal"
     z_t: float = Field(default=3.0, gt=0)
     z_e: float = Field(default=3.0, gt=0)
+    sigma: dict[str, Any] = {}  # joint -> quantity; checked by model.joint_errors
+    mean_shift: Any = 0.0  # a fraction of the tolerance, or a table joint -> fraction
 
     def build(self) -> Statistical:
         return Statistical(self.distribution, self.z_t, self.z_e)
@@ -235,6 +253,7 @@ class AllocationSpec(Strict):
     weights: dict[str, Annotated[float, Field(gt=1e-12, lt=1e12)]] = {}
     fixed: dict[str, Any] = {}
     costs: dict[str, CostSpec] = {}
+    catalogues: dict[str, CatalogueSpec] = {}
     bounds: dict[str, BoundSpec] = {}
 
 

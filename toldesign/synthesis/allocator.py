@@ -10,6 +10,7 @@ program (solved by Clarabel) must agree with it; both are checked against the nu
 utilisation at every configuration.
 """
 
+import copy
 import warnings
 from dataclasses import dataclass
 
@@ -158,13 +159,15 @@ class Allocator:
         raise SolverError(f"the {what} program's working set did not settle in "
                           f"{WORKING_SET_ROUNDS} rounds")
 
-    def grow(self, working: list[np.ndarray], t: np.ndarray) -> bool:
+    def grow(self, working: list[np.ndarray], t: np.ndarray, slack: float = VIOLATION
+             ) -> bool:
         """Add to each envelope's working set (in place) the configurations that tolerances
-        t violate, worst first, WORKING_SET_GROWTH at most; whether any was added."""
+        t violate (utilisation above 1 + slack), worst first, WORKING_SET_GROWTH at most;
+        whether any was added."""
         grown = False
         for i, (envelope, A) in enumerate(zip(self.envelopes, self.rows, strict=True)):
             values = envelope.utilisation(A, t, self.semantics)[0]
-            violated = np.setdiff1d(np.flatnonzero(values > 1 + VIOLATION), working[i])
+            violated = np.setdiff1d(np.flatnonzero(values > 1 + slack), working[i])
             if violated.size:
                 worst_first = violated[np.argsort(values[violated])[::-1]]
                 working[i] = np.union1d(working[i], worst_first[:WORKING_SET_GROWTH])
@@ -220,6 +223,14 @@ class Allocator:
             raise SolverError(f"the solution overruns envelope {active.envelope} "
                               f"(utilisation {worst:.9g})")
         return RayResult(k, ratio, scale, closed, t, k * closed, worst, active)
+
+    def with_groups(self, groups: Groups, fixed: np.ndarray) -> "Allocator":
+        """The same rows (no Jacobian recomputed) allocating `groups`, the other joints held
+        at `fixed`; the caller has checked that `fixed` alone meets every envelope."""
+        other = copy.copy(self)
+        other.groups, other.P = groups, groups.matrix(self.robot.dof)
+        other.t0 = np.asarray(fixed, dtype=float)
+        return other
 
     def active(self, envelope: int, row: int, configuration: int) -> Active:
         """Name the limiting row of envelope `envelope` at `configuration`."""

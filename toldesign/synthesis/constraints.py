@@ -18,9 +18,12 @@ __all__ = ["envelope_constraints"]
 
 
 def envelope_constraints(envelope: Envelope, A: np.ndarray, semantics: Semantics,
-                         T: np.ndarray, t0: np.ndarray, x: cp.Variable) -> list[cp.Constraint]:
-    """cvxpy form of `utilisation <= 1` at every configuration of A (M, r, N) for
-    t = t0 + T x >= 0."""
+                         T: np.ndarray, t0: np.ndarray, x: cp.Variable,
+                         bound: float | cp.Parameter = 1.0) -> list[cp.Constraint]:
+    """cvxpy form of `utilisation <= bound` at every configuration of A (M, r, N) for
+    t = t0 + T x >= 0. Every piece is homogeneous of degree 1 in A, so `bound` = lambda
+    is the envelope with its limits scaled by lambda; a cvxpy Parameter there keeps the
+    program DPP (affine in the parameter), compiled once for every lambda."""
     try:
         form = _FORMS[type(semantics)]
     except KeyError:
@@ -28,7 +31,7 @@ def envelope_constraints(envelope: Envelope, A: np.ndarray, semantics: Semantics
     moving = np.any((np.any(T != 0, axis=1) | (t0 != 0)) & np.any(A != 0, axis=(0, 1)))
     if not moving:  # no joint moves this envelope here (a planar arm's tilt): no constraint
         return []
-    return form(envelope, A, semantics, T, t0, x)
+    return form(envelope, A, semantics, T, t0, x, bound)
 
 
 def _affine_pieces(envelope, A, semantics, T, t0):
@@ -40,22 +43,22 @@ def _affine_pieces(envelope, A, semantics, T, t0):
     return (P @ T[moving]).reshape(M * K, r, -1), (P @ t0[moving]).reshape(M * K, r)
 
 
-def _norm_or_rows(C, c, x, signed: bool) -> list[cp.Constraint]:
+def _norm_or_rows(C, c, x, signed: bool, bound) -> list[cp.Constraint]:
     if C.shape[1] == 1:
         expr = C[:, 0, :] @ x + c[:, 0]
-        return [expr <= 1, expr >= -1] if signed else [expr <= 1]
+        return [expr <= bound, expr >= -bound] if signed else [expr <= bound]
     rows = cp.vstack([C[:, k, :] @ x + c[:, k] for k in range(C.shape[1])])
-    return [cp.norm(rows, 2, axis=0) <= 1]
+    return [cp.norm(rows, 2, axis=0) <= bound]
 
 
-def _one_sided(envelope, A, semantics, T, t0, x):
+def _one_sided(envelope, A, semantics, T, t0, x, bound):
     """Worst case, abs-bound, statistical: pieces that are nonnegative for t >= 0."""
-    return _norm_or_rows(*_affine_pieces(envelope, A, semantics, T, t0), x, signed=False)
+    return _norm_or_rows(*_affine_pieces(envelope, A, semantics, T, t0), x, False, bound)
 
 
-def _two_sided(envelope, A, semantics, T, t0, x):
+def _two_sided(envelope, A, semantics, T, t0, x, bound):
     """The paper's reading: |A t| per row, so each row is bounded on both sides."""
-    return _norm_or_rows(*_affine_pieces(envelope, A, semantics, T, t0), x, signed=True)
+    return _norm_or_rows(*_affine_pieces(envelope, A, semantics, T, t0), x, True, bound)
 
 
 _FORMS = {WorstCase: _one_sided, AbsBound: _one_sided, Statistical: _one_sided,

@@ -14,6 +14,7 @@ from ..model.groups import Groups
 from ..model.semantics import Semantics, Statistical
 from ..model.tolerances import tolerance_vector
 from .allocator import Allocator, Ray, RayResult
+from .catalogue import catalogue_min_cost
 from .certify import Certified
 from .certify import certify as certify_box
 from .domain import Domain, feasible_domain
@@ -145,6 +146,9 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
                 for f in solvers]
         return Solution(problem, semantics, [c.certified for c in runs], certified=runs)
     if problem.streamed:
+        if setup.catalogues is not None:
+            raise InputError("workspace.samples", f"a catalogue choice is solved over at most "
+                                                  f"{workspace.IN_MEMORY:,} samples held at once")
         runs = solve_streaming(problem.robot, problem.sampler, problem.envelopes,
                                setup.groups, semantics, setup.fixed, solvers, progress,
                                spread=spread)
@@ -171,6 +175,9 @@ def solve_optimal(problem: "Problem", semantics: Semantics | str | None = None) 
 def _solvers(problem: "Problem") -> list[Callable[[Allocator], RayResult | OptimalResult]]:
     """One solve per result: each ratio's ray, the weighted ray, or the optimum."""
     setup = problem.allocation
+    if setup.catalogues is not None:
+        return [lambda a: catalogue_min_cost(a, list(setup.costs), list(setup.catalogues),
+                                             setup.bounds)]
     if setup.objective == "min-cost":
         return [lambda a: min_cost(a, list(setup.costs), setup.bounds)]
     if setup.objective == "max-volume":
