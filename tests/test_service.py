@@ -73,6 +73,49 @@ def test_answers_are_the_clis_json(server, command, query, args):
     assert response.json() == cli_json(command, "benhabib1987", *args)
 
 
+@pytest.mark.parametrize("name, command, query, args", [
+    ("benhabib1987", "analyze", {"t": ["q1=0.57mm", "q4=0.57mrad"], "contributions": "true"},
+     ["-t", "q1=0.57mm", "-t", "q4=0.57mrad", "--contributions"]),
+    ("planar2r", "yield", {"t": ["q1=1.5mrad", "q2=1.5mrad"], "precision": 0.01, "seed": 3},
+     ["-t", "q1=1.5mrad", "-t", "q2=1.5mrad", "--precision", "0.01", "--seed", "3"]),
+    ("puma560-cost", "pareto", {"envelope": 0, "from": "0.25mm", "to": "1mm", "steps": 3,
+                                "samples": 200},
+     ["--envelope", "0", "--from", "0.25mm", "--to", "1mm", "--steps", "3", "--samples",
+      "200"]),
+    ("puma560", "map", {"t": ["q2=0.3mrad", "q3=0.3mrad"], "x": "q2", "y": "q3", "grid": 5,
+                        "hold": ["q1=0"], "samples_per_cell": 2,
+                        "x_range": ["0deg", "90deg"]},
+     ["-t", "q2=0.3mrad", "-t", "q3=0.3mrad", "--x", "q2", "--y", "q3", "--grid", "5",
+      "--hold", "q1=0", "--samples-per-cell", "2", "--x-range", "0deg", "90deg"]),
+])
+def test_the_engineers_commands_are_the_clis_json(server, name, command, query, args):
+    """analyze --contributions, yield, pareto and map over HTTP: the CLI's --json."""
+    client, _, _ = server
+    response = client.post(f"/v1/{command}", json=bundled(client, name),
+                           params={**query, "name": name})
+    assert response.status_code == 200, response.text
+    assert response.json() == cli_json(command, name, *args)
+
+
+def test_the_engineers_commands_name_their_bad_options(server):
+    client, _, _ = server
+    cost = bundled(client, "puma560-cost")
+    response = client.post("/v1/pareto", json=cost,
+                           params={"envelope": 7, "from": "0.25mm", "to": "1mm"})
+    assert response.status_code == 422 and "no envelope 7" in response.json()["message"]
+    assert response.json()["detail"][0]["loc"][:2] == ["query", "envelope"]
+    response = client.post("/v1/pareto", json=bundled(client),  # a ray allocation
+                           params={"envelope": 0, "from": "0.25mm", "to": "1mm"})
+    assert response.status_code == 422 and "min-cost" in response.json()["message"]
+    response = client.post("/v1/map", json=bundled(client, "planar2r"),
+                           params={"x": "q1", "y": "nonesuch"})
+    assert response.status_code == 422 and "nonesuch" in response.json()["message"]
+    response = client.post("/v1/map", json=bundled(client, "planar2r"),
+                           params={"x": "q1", "y": "q2", "grid": 401,
+                                   "samples_per_cell": 10_000})
+    assert response.status_code == 422 and "--max-samples" in response.json()["message"]
+
+
 def test_a_certified_solve_and_a_toml_body(server):
     client, _, _ = server
     text = (Path(bundled_problems()["planar2r"])).read_text()
@@ -107,7 +150,8 @@ def test_healthz_reports_the_limits_and_the_jobs(server):
     docs = client.get("/docs")
     assert docs.status_code == 200 and "swagger" in docs.text.lower()
     paths = client.get("/openapi.json").json()["paths"]
-    assert {"/v1/analyze", "/v1/solve", "/v1/validate", "/v1/domain", "/v1/jobs",
+    assert {"/v1/analyze", "/v1/solve", "/v1/validate", "/v1/domain", "/v1/yield",
+            "/v1/pareto", "/v1/map", "/v1/jobs",
             "/v1/jobs/{job_id}", "/v1/problems", "/v1/problems/{name}", "/healthz"} <= set(paths)
     solved = paths["/v1/solve"]["post"]["responses"]["200"]["content"]["application/json"]
     assert solved["schema"]["$ref"].endswith("/SolutionResponse")

@@ -503,16 +503,13 @@ def pareto_command(problem, envelope, start, stop, steps, log_spacing, semantics
                    out, as_json):
     """The cost trade-off: the minimum cost of the [allocation] (min-cost) as one envelope's
     size sweeps, one program re-solved per size; which envelope binds along the way."""
-    from ..synthesis.pareto import sweep_sizes
+    from ..synthesis.pareto import envelope_sizes
     from . import pareto_view, plot
 
     p = _load(problem, samples)
     if out is not None:
         plot.check_target(out)  # refused now, not after the sweep
-    if not 0 <= envelope < len(p.envelopes):
-        raise InputError("envelope", f"no envelope {envelope}; the problem's are 0 to "
-                                     f"{len(p.envelopes) - 1}")
-    sizes = sweep_sizes(p.envelopes[envelope], start, stop, steps, log_spacing)
+    sizes = envelope_sizes(p, envelope, start, stop, steps, log_spacing)
     curve = p.pareto(envelope, sizes, semantics)
     if out is not None:
         pareto_view.draw(curve, out)

@@ -36,9 +36,12 @@ from pydantic import BaseModel, ValidationError
 from ..model import bundled, loader
 from ..model.responses import (
     AnalysisResponse,
+    CapabilityResponse,
     DomainResponse,
+    ParetoResponse,
     ProblemListResponse,
     SolutionResponse,
+    UtilisationMapResponse,
     ValidationResponse,
 )
 from ..model.schema import ProblemFile
@@ -534,8 +537,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(title="toldesign", version=_version(), lifespan=lifespan,
                   description="Joint-tolerance design for robot manipulators, over HTTP: the "
-                              "commands analyze, solve, validate and domain, and solves as "
-                              "jobs. Results are exactly the CLI's `--json` (SI units).")
+                              "commands analyze, solve, validate, domain, yield, pareto and "
+                              "map, and solves and design studies as jobs. Results are "
+                              "exactly the CLI's `--json` (SI units).")
     app.state.toldesign = state
     app.add_middleware(RequestLog)
 
@@ -565,10 +569,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
               openapi_extra=BODY, summary="Direct analysis (toldesign analyze --json)")
     async def analyze(request: Request, t: Tolerances = (),
                       semantics: Semantics = "worst-case", samples: Samples = None,
+                      contributions: Annotated[bool, Query(
+                          description="Each contributor's share, at the worst configuration "
+                                      "and over the workspace (median, largest)")] = False,
                       name: Name = "problem"):
         data = await _problem(request, settings, samples)
         return await _run(state, "analyze", data, {"t": list(t), "semantics": semantics,
-                                                   "samples": samples, "name": name})
+                                                   "samples": samples, "name": name,
+                                                   "contributions": contributions})
 
     @app.post("/v1/solve", response_model=SolutionResponse, responses=SYNC_ERRORS,
               openapi_extra=BODY, summary="Inverse analysis (toldesign solve --json)")
@@ -599,6 +607,59 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         data = await _problem(request, settings, None)
         return await _run(state, "domain", data, {"x": x, "y": y, "hold": list(hold),
                                                   "semantics": semantics, "name": name})
+
+    @app.post("/v1/yield", response_model=CapabilityResponse, responses=SYNC_ERRORS,
+              openapi_extra=BODY, summary="Yield and capability (toldesign yield --json)")
+    async def capability(request: Request, t: Tolerances = (),
+                         precision: Annotated[float, Query(gt=0, le=0.5)] = 1e-3,
+                         relative_precision: Annotated[float | None, Query(gt=0, le=1)] = None,
+                         max_draws: Annotated[int, Query(ge=10_000, le=100_000_000)] = 1_000_000,
+                         seed: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,
+                         samples: Samples = None, name: Name = "problem"):
+        data = await _problem(request, settings, samples)
+        return await _run(state, "yield", data, {
+            "t": list(t), "precision": precision, "relative_precision": relative_precision,
+            "max_draws": max_draws, "seed": seed, "samples": samples, "name": name})
+
+    @app.post("/v1/pareto", response_model=ParetoResponse, responses=SYNC_ERRORS,
+              openapi_extra=BODY, summary="The cost trade-off of one envelope's size "
+                                          "(toldesign pareto --json)")
+    async def pareto(request: Request, envelope: Annotated[int, Query(ge=0, le=10_000)],
+                     start: Annotated[str, Query(alias="from", max_length=100)],
+                     to: Annotated[str, Query(max_length=100)],
+                     steps: Annotated[int, Query(ge=2, le=200)] = 11, log: bool = False,
+                     semantics: Semantics | None = None, samples: Samples = None,
+                     name: Name = "problem"):
+        data = await _problem(request, settings, samples)
+        return await _run(state, "pareto", data, {
+            "envelope": envelope, "from": start, "to": to, "steps": steps, "log": log,
+            "semantics": semantics, "samples": samples, "name": name})
+
+    @app.post("/v1/map", response_model=UtilisationMapResponse, responses=SYNC_ERRORS,
+              openapi_extra=BODY, summary="Where the envelopes bind over two joints "
+                                          "(toldesign map --json)")
+    async def utilisation_map(
+            request: Request, x: Annotated[str, Query(max_length=200)],
+            y: Annotated[str, Query(max_length=200)], t: Tolerances = (),
+            grid: Annotated[int, Query(ge=2, le=401)] = 41,
+            hold: Annotated[list[str], Query(max_length=256)] = (),
+            samples_per_cell: Annotated[int | None, Query(ge=1, le=10_000)] = None,
+            seed: Annotated[int, Query(ge=0, le=2**63 - 1)] = 0,
+            semantics: Semantics = "worst-case",
+            x_range: Annotated[list[str], Query(min_length=2, max_length=2)] = None,
+            y_range: Annotated[list[str], Query(min_length=2, max_length=2)] = None,
+            name: Name = "problem"):
+        draws = grid * grid * (samples_per_cell or 16)
+        if draws > settings.max_samples:
+            raise _refused("grid", f"{grid} x {grid} cells of {samples_per_cell or 16} draws "
+                                   f"are {draws:,} configurations, more than "
+                                   f"{settings.max_samples:,}, this service's cap "
+                                   "(--max-samples, TOLDESIGN_MAX_SAMPLES)")
+        data = await _problem(request, settings, None)
+        return await _run(state, "map", data, {
+            "t": list(t), "x": x, "y": y, "grid": grid, "hold": list(hold),
+            "samples_per_cell": samples_per_cell, "seed": seed, "semantics": semantics,
+            "x_range": x_range, "y_range": y_range, "name": name})
 
     @app.get("/v1/problems", response_model=ProblemListResponse, responses={500: ERRORS[500]},
              summary="The bundled problems (toldesign list --json)")

@@ -24,7 +24,7 @@ from ..model import loader
 
 __all__ = ["COMMANDS", "ROBOT_CACHE_SIZE", "initialize", "kept_problem", "run"]
 
-COMMANDS = ("analyze", "solve", "validate", "domain", "study")
+COMMANDS = ("analyze", "solve", "validate", "domain", "yield", "pareto", "map", "study")
 ROBOT_CACHE_SIZE = 16  # built robots kept per worker, least recently used out
 PROBLEM_CACHE_SIZE = 8  # whole problems (with their sampled workspaces) kept per worker
 
@@ -98,7 +98,11 @@ def run(command: str, data: dict, options: dict, limits: dict, job: str | None =
 # the core's parameter names -> the service's query parameters
 PARAMETERS = {"tolerances": "t", "held": "hold", "samples": "samples", "certify": "certify",
               "x": "x", "y": "y", "semantics": "semantics", "uniform": "uniform",
-              "seed": "seed"}
+              "seed": "seed", "contributions": "contributions", "precision": "precision",
+              "relative_precision": "relative_precision", "max_draws": "max_draws",
+              "envelope": "envelope", "from": "from", "to": "to", "steps": "steps",
+              "grid": "grid", "samples_per_cell": "samples_per_cell", "x_range": "x_range",
+              "y_range": "y_range"}
 
 
 def _named(exc: InputError) -> InputError:
@@ -122,7 +126,8 @@ def _run(command: str, data: dict, options: dict, limits: dict, job: str | None)
                 _report(job, stage=stage, done=done, total=total)
         if command == "analyze":
             result = problem.analyze(parse_assignments(options.get("t", []), "t"),
-                                     options.get("semantics") or "worst-case", progress)
+                                     options.get("semantics") or "worst-case", progress,
+                                     contributions=options.get("contributions", False))
         elif command == "solve":
             result = problem.solve(options.get("semantics"), certify=options.get("certify",
                                                                                  False),
@@ -130,6 +135,23 @@ def _run(command: str, data: dict, options: dict, limits: dict, job: str | None)
         elif command == "validate":
             result = problem.validate(parse_assignments(options.get("t", []), "t"),
                                       options.get("uniform", 0), options.get("seed", 0))
+        elif command == "yield":
+            result = problem.capability(parse_assignments(options.get("t", []), "t"),
+                                        options["precision"], options.get("relative_precision"),
+                                        options["max_draws"], options.get("seed", 0))
+        elif command == "pareto":
+            from ..synthesis.pareto import envelope_sizes
+
+            sizes = envelope_sizes(problem, options["envelope"], options["from"],
+                                   options["to"], options["steps"], options.get("log", False))
+            result = problem.pareto(options["envelope"], sizes, options.get("semantics"))
+        elif command == "map":
+            result = problem.utilisation_map(
+                parse_assignments(options.get("t", []), "t"), options["x"], options["y"],
+                options["grid"], parse_assignments(options.get("hold", []), "hold"),
+                options.get("samples_per_cell"), options.get("seed", 0),
+                options.get("semantics") or "worst-case", options.get("x_range"),
+                options.get("y_range"))
         elif command == "domain":
             result = problem.domain(options["x"], options["y"],
                                     parse_assignments(options.get("hold", []), "hold"),

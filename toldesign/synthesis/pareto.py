@@ -55,8 +55,8 @@ from .objectives import min_cost
 if TYPE_CHECKING:
     from ..model.problem import Problem
 
-__all__ = ["MAX_STEPS", "ParetoCurve", "ParetoPoint", "envelope_size", "pareto_curve",
-           "sweep_sizes"]
+__all__ = ["MAX_STEPS", "ParetoCurve", "ParetoPoint", "envelope_size", "envelope_sizes",
+           "pareto_curve", "sweep_sizes"]
 
 MAX_STEPS = 200  # points of one sweep: each is a cone solve over every configuration
 PARAMETRIC = "clarabel-parametric"  # the solver form of a point the one program solved
@@ -133,6 +133,17 @@ def sweep_sizes(envelope: Envelope, start, stop, steps: int, log: bool = False) 
     if isinstance(steps, bool) or not isinstance(steps, int) or not 2 <= steps <= MAX_STEPS:
         raise InputError("steps", f"must be an integer from 2 to {MAX_STEPS}, got {steps!r}")
     return (np.geomspace if log else np.linspace)(ends[0], ends[1], steps)
+
+
+def envelope_sizes(problem: "Problem", envelope: int, start, stop, steps: int,
+                   log: bool = False) -> np.ndarray:
+    """`sweep_sizes` for the problem's envelope of index `envelope`; InputError naming
+    `envelope` for an index out of range."""
+    count = len(problem.envelopes)
+    if isinstance(envelope, bool) or not isinstance(envelope, int) or not 0 <= envelope < count:
+        raise InputError("envelope", f"no envelope {envelope!r}; the problem's are 0 to "
+                                     f"{count - 1}")
+    return sweep_sizes(problem.envelopes[envelope], start, stop, steps, log)
 
 
 def pareto_curve(problem: "Problem", envelope: int, sizes, semantics=None) -> ParetoCurve:
