@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from ..kinematics.robot import Robot
     from ..model.envelopes import Envelope
 
-__all__ = ["Contributions", "contributions", "limiting_row", "shares"]
+__all__ = ["Contributions", "contributions", "limiting_row", "shares", "unit_scaled"]
 
 
 @dataclass(frozen=True)
@@ -93,13 +93,13 @@ def shares(envelope: "Envelope", A: np.ndarray, t, semantics: Semantics | str = 
     [[0.25, 0.75], [-0.5, 1.5], [0.1, 0.9]]
     """
     semantics = as_semantics(semantics)
-    A, t = _unit(np.asarray(A, dtype=float)), _unit(np.asarray(t, dtype=float))
+    A, t = unit_scaled(np.asarray(A, dtype=float)), unit_scaled(np.asarray(t, dtype=float))
     if not envelope.euclidean:
         A = A[[limiting_row(envelope, A, t, semantics) if row is None else row]]
     active = (t > 0) & np.any(A != 0, axis=0)  # the others add nothing and need no sign
     out = np.zeros(len(t))
     if isinstance(semantics, Statistical):
-        out[active] = _variance_shares(_unit(A[:, active] * t[active]))
+        out[active] = _variance_shares(unit_scaled(A[:, active] * t[active]))
     else:
         out[active] = _projection_shares(_terms(envelope, A[:, active], t[active], semantics))
     return out
@@ -116,7 +116,7 @@ def _terms(envelope: "Envelope", A: np.ndarray, t: np.ndarray, semantics: Semant
     """The contributors' terms c_j on the worst smooth piece, as columns (k, N): the piece's
     rows with the signs the semantics gives each contributor there, times t."""
     k, signs = semantics.smooth_piece(envelope, A, t)
-    return _unit(signs * A[k] * t)
+    return unit_scaled(signs * A[k] * t)
 
 
 def _projection_shares(C: np.ndarray) -> np.ndarray:
@@ -137,7 +137,7 @@ def _variance_shares(C: np.ndarray) -> np.ndarray:
     return variances / total if total > 0 else np.zeros(C.shape[1])
 
 
-def _unit(x: np.ndarray) -> np.ndarray:
+def unit_scaled(x: np.ndarray) -> np.ndarray:
     """x scaled to a largest magnitude of 1 (unchanged if it is all zero or empty)."""
     top = float(np.abs(x).max()) if x.size else 0.0
     return x / top if top > 0 and np.isfinite(top) else x

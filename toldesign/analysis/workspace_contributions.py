@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..model.semantics import AbsBound, Paper, Semantics, Statistical, WorstCase, worst_vertex
+from ..model.semantics import Semantics, Statistical
+from .contributions import unit_scaled
 
 if TYPE_CHECKING:
     from ..model.envelopes import Envelope
@@ -87,7 +88,7 @@ def share_matrix(envelope: "Envelope", A: np.ndarray, t, semantics: Semantics
     and t, so each configuration's rows and t are scaled to a largest entry of 1 first (no
     square over- or underflows). An error at the rounding level of its terms
     (||e|| <= eps sum_j ||c_j||: they cancel) counts as zero, as in `contributions`."""
-    A, t = np.asarray(A, dtype=float), _unit(np.asarray(t, dtype=float))
+    A, t = np.asarray(A, dtype=float), unit_scaled(np.asarray(t, dtype=float))
     M = A.shape[0]
     if not envelope.euclidean:
         _, rows = envelope.utilisation(A, t, semantics)
@@ -99,28 +100,9 @@ def share_matrix(envelope: "Envelope", A: np.ndarray, t, semantics: Semantics
         total = variances.sum(axis=1)
         nonzero = total > 0
         return variances / np.where(nonzero, total, 1.0)[:, None], nonzero
-    C = _signs(envelope, A, t, semantics) * A * t  # (M, k, N): the terms c_j as columns
+    C = semantics.worst_signs(envelope, A, t) * A * t  # (M, k, N): the terms c_j as columns
     e = C.sum(axis=2)  # (M, k)
     size = np.sqrt(np.einsum("mk,mk->m", e, e))
     nonzero = size > np.finfo(float).eps * np.sqrt(np.einsum("mkn,mkn->mn", C, C)).sum(axis=1)
     projections = np.einsum("mk,mkn->mn", e, C)
     return projections / np.where(nonzero, size**2, 1.0)[:, None] * nonzero[:, None], nonzero
-
-
-def _signs(envelope: "Envelope", A: np.ndarray, t: np.ndarray, semantics: Semantics):
-    """The sign each contributor takes on the worst smooth piece, per configuration:
-    (M, k, N) or broadcastable to it (`Semantics.smooth_piece`, vectorised)."""
-    if isinstance(semantics, Paper):
-        return np.ones(1)
-    if isinstance(semantics, AbsBound) or (isinstance(semantics, WorstCase)
-                                           and not envelope.euclidean):
-        return np.where(A >= 0, 1.0, -1.0)
-    if isinstance(semantics, WorstCase):
-        return worst_vertex(A, t)[1][:, None, :]
-    raise TypeError(f"no workspace shares for the semantics {semantics!r}")
-
-
-def _unit(x: np.ndarray) -> np.ndarray:
-    """x scaled to a largest magnitude of 1 (unchanged if it is all zero or empty)."""
-    top = float(np.abs(x).max()) if x.size else 0.0
-    return x / top if top > 0 and np.isfinite(top) else x

@@ -79,6 +79,12 @@ class Semantics:
         utilisation there is ||(S * A[k]) t||. Used to follow the worst case continuously."""
         raise NotImplementedError
 
+    def worst_signs(self, envelope: "Envelope", A: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """`smooth_piece`'s signs at every configuration at once: A (M, k, N) the rows of the
+        piece (a per-component envelope's limiting row alone, k = 1), the signs (M, k, N) or
+        broadcastable to it. A semantics whose error is a standard deviation has none."""
+        raise NotImplementedError(f"the {self.name} semantics measures no signed error")
+
     def to_dict(self) -> dict:
         return {"name": self.name}
 
@@ -145,6 +151,11 @@ class WorstCase(Semantics):
         best = worst_vertex(A[None], t)[1][0]
         return list(range(A.shape[0])), np.broadcast_to(best, A.shape).copy()
 
+    def worst_signs(self, envelope, A, t):
+        if not envelope.euclidean:
+            return np.where(A >= 0, 1.0, -1.0)
+        return worst_vertex(A, t)[1][:, None, :]
+
 
 @dataclass(frozen=True)
 class Paper(Semantics):
@@ -176,6 +187,9 @@ class Paper(Semantics):
             return [k], np.ones((1, A.shape[1]))
         return list(range(A.shape[0])), np.ones(A.shape)
 
+    def worst_signs(self, envelope, A, t):
+        return np.ones(1)
+
 
 @dataclass(frozen=True)
 class AbsBound(WorstCase):
@@ -205,6 +219,9 @@ class AbsBound(WorstCase):
         if not envelope.euclidean:
             return super().smooth_piece(envelope, A, t)
         return list(range(A.shape[0])), np.where(A >= 0, 1.0, -1.0)
+
+    def worst_signs(self, envelope, A, t):
+        return np.where(A >= 0, 1.0, -1.0)
 
 
 @dataclass(frozen=True)

@@ -86,7 +86,8 @@ BOUND_SLACK = 1e-7  # relative: the continuous programs' accuracy, below which c
 # HiGHS: no optimality gap, relative or absolute (its default absolute gap, 1e-6, would
 # accept a choice that much dearer in the scaled objective), and feasibility at FEASIBLE
 HIGHS = {"mip_rel_gap": 0.0, "mip_abs_gap": 0.0, "primal_feasibility_tolerance": FEASIBLE,
-         "mip_feasibility_tolerance": FEASIBLE}
+         "mip_feasibility_tolerance": FEASIBLE,
+         "time_limit": 600.0}  # seconds: past it, a SolverError, never a choice unproven
 
 
 @dataclass(frozen=True)
@@ -295,7 +296,13 @@ def _option_columns(setup: _Setup) -> tuple[list, list, list[range]]:
 def _milp(setup: _Setup) -> tuple[list[int], int]:
     """Frontier positions per discrete group from the MILP (HiGHS, zero gaps), grown over a
     working set of configurations as the module docstring proves exact; and the number of
-    configurations its final round held."""
+    configurations its final round held.
+
+    A round ends the loop when no configuration outside the set overruns 1 + FEASIBLE;
+    those inside it hold to HiGHS's feasibility tolerance (FEASIBLE), and the answer's own
+    check (`_result`, ACCEPTED) measures every row again. Each round that grows the set cuts
+    off the choice before it, so the loop would end within the finitely many choices; it is
+    cut at WORKING_SET_ROUNDS with a SolverError (2 to 8 rounds were seen)."""
     a = setup.allocator
     columns, prices, blocks = _option_columns(setup)
     T, prices = np.array(columns).T, np.array(prices)
@@ -313,7 +320,8 @@ def _milp(setup: _Setup) -> tuple[list[int], int]:
         problem.solve(solver=cp.HIGHS, **HIGHS)
         if problem.status != cp.OPTIMAL:  # _check_tightest found a feasible choice
             raise SolverError(f"HiGHS could not solve the catalogue MILP (status "
-                              f"{problem.status})")
+                              f"{problem.status}; its time limit is "
+                              f"{HIGHS['time_limit']:g} s): fewer options or samples help")
         picks = [int(np.argmax(x.value[b.start:b.stop])) for b in blocks]
         if not setup.allocator.grow(working, setup.t(picks), FEASIBLE):
             return picks, int(sum(len(w) for w in working))
