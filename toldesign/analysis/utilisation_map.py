@@ -142,7 +142,7 @@ def utilisation_map(problem: "Problem", tolerances: np.ndarray, x: str, y: str,
     robot = problem.robot
     index = {axis: _joint(robot, name, axis) for axis, name in (("x", x), ("y", y))}
     if index["x"] == index["y"]:
-        raise InputError("y", "choose a joint other than --x")
+        raise InputError("y", f"{y!r} is the x axis's joint too: choose another")
     nx, ny = _grid(grid)
     xs = _axis(robot, index["x"], x_range, nx, "x_range")
     ys = _axis(robot, index["y"], y_range, ny, "y_range")
