@@ -136,7 +136,7 @@ def test_every_section_and_the_footer(made, page):
     text = "".join(page.text)
     assert all(h in text for h in HEADINGS)
     assert "chain: rz(q1) tx(0.4) rz(q2) tx(0.3)" in text  # the file's chain, in SI
-    assert sum(t == "svg" for t, _ in page.tags) == 2  # the domain and the map
+    assert sum(t == "svg" for t, _ in page.tags) == 3  # contributions, the domain, the map
     assert f"toldesign {importlib.metadata.version('toldesign')}" in " ".join(text.split())
     assert shlex.join(["toldesign", *args]) in text  # the command exactly, to rerun it
 
@@ -157,6 +157,14 @@ def test_numbers_are_the_cli_json(page, solved):
     for row, e in zip(contributions[1:], analysis["envelopes"], strict=True):
         assert row[2:] == [report.percent(s) for s in e["contributions"].values()]
     assert contributions[2][2:] == ["50.0 %", "50.0 %"]  # the triangle: 1 / 2 each
+    workspace = json.loads(run("analyze", "planar2r", *t, "--contributions", "--json"))
+    for table, e in zip(page.tables["contributions"][1:], workspace["envelopes"],
+                        strict=True):  # one table per envelope: contributor, worst, median..
+        assert table[0] == ["contributor", "at worst", "median", "largest"]
+        assert {row[0]: row[2:] for row in table[1:]} == {
+            j: [report.percent(e["contributions_median"][j]),
+                report.percent(e["contributions_largest"][j])]
+            for j in e["contributions_median"]}
 
     capability = json.loads(run("yield", "planar2r", *t, "--max-draws", "10000", "--json"))
     assert page.column("yield", 0, "envelope")[-1] == "all at once"
@@ -290,7 +298,7 @@ def test_user_text_is_no_table_and_dollars_reach_the_report(tmp_path):
     assert [t[0] for t in page.tables["problem"]] == [["joint", "type", "lower", "upper"]]
     assert "robot: planar 2R (Textbook arm ------------ more text)" in " ".join(
         "".join(page.text).split())
-    for key in ("domain", "map"):
+    for key in ("contributions", "domain", "map"):
         figure = html[html.index(f'id="{key}-figure"'):]
         assert DOLLARS in figure[:figure.index("</figure>")]
 

@@ -36,7 +36,7 @@ import numpy as np
 from ..analysis.direct import Analysis
 from ..errors import InputError
 from ..model.problem import Problem
-from . import capability_report, figures, map_view, plot, report
+from . import capability_report, contributions_view, figures, map_view, plot, report
 from .html_text import block
 from .svg_inline import inline
 
@@ -91,7 +91,8 @@ def build(problem: Problem, tolerances: dict | None = None, certify: bool = Fals
             raise InputError("--result", f"no result {result}; the solve has 0 to "
                                          f"{len(solution.results) - 1}")
         t = solution.results[result].tolerances
-    analysis = problem.analyze(t, semantics=None)  # None: the allocation's
+    # None: the allocation's semantics; the workspace's shares need every configuration held
+    analysis = problem.analyze(t, semantics=None, contributions=not problem.streamed)
     capability = problem.capability(t, max_draws=max_draws, seed=seed)
     return Report(problem, t, solution, result, analysis, capability,
                   _domain(problem, *domain_axes),
@@ -262,10 +263,18 @@ def _contributions(a: Analysis, user: list[str]) -> str:
     text = report.table(["envelope", "at sample", *names], rows)
     share = ("joint j's part of the error's variance" if a.semantics.name == "statistical"
              else "(e . c_j) / ||e||^2, where c_j is joint j's term of the error e")
-    return (_semantics(a.semantics)
+    html = (_semantics(a.semantics)
             + "<p>Each joint's share of the envelope's worst error, at the configuration "
             f"where it peaks: {share}; a share is how much of the error goes, to first "
             f"order, as that tolerance shrinks.</p>\n{block(text, user=user)}")
+    if a.envelopes[0].workspace is None:  # a streamed workspace: no shares held for all
+        return html
+    figure = inline(contributions_view.draw, a, prefix="contributions")
+    return (html + "<p>Over the workspace (as <code>analyze --contributions</code> prints "
+            "it): each contributor's median and largest share, and the one to tighten "
+            "first.</p>\n"
+            + f'<figure id="contributions-figure">{figure}</figure>\n'
+            + block(contributions_view.text(a), user=user))
 
 
 def _domain_section(r: Report, user: list[str]) -> str:
