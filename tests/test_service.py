@@ -336,7 +336,8 @@ def test_a_study_runs_as_a_job_and_its_rows_are_each_points_solve(server):
             time.sleep(0.02)
         assert done["status"] == "done", done["error"]
         counts = [p["done"] for p in seen if p is not None]
-        assert counts == sorted(counts) and set(counts) <= {0, 1, 2, 3}  # points, in order
+        # points, in order (4 of 4 may show while the worker still returns its answer)
+        assert counts == sorted(counts) and set(counts) <= {0, 1, 2, 3, 4}
         assert all(p["total"] == 4 and p["stage"] == "points" for p in seen if p)
         assert done["progress"] == {"stage": "points", "done": 4, "total": 4}  # the worker's
         result = done["result"]
