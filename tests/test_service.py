@@ -363,12 +363,11 @@ def test_a_study_renaming_a_joint_is_answered_at_once(server):
     study = {"problem": "planar2r", "axes": [{"path": "robot.joints[q2].name",
                                               "values": ["zz", "yy"]}]}
     response = client.post("/v1/jobs", json=study, params={"command": "study"}, timeout=30)
-    assert response.status_code in (202, 422), response.text
-    if response.status_code == 202:
-        done = wait_for(client, response.json()["id"], ("done", "failed"), seconds=60)
-        rows = done["result"]["rows"]  # its ETS still names q2: each point fails, recorded
-        assert [r["robot.joints[q2].name"] for r in rows] == ["zz", "yy"]
-        assert all(r["status"] == "error" and "'q2'" in r["error"] for r in rows)
+    assert response.status_code == 202, response.text  # each point is valid as a file
+    done = wait_for(client, response.json()["id"], ("done", "failed"), seconds=60)
+    rows = done["result"]["rows"]  # its ETS still names q2: each point fails, recorded
+    assert [r["robot.joints[q2].name"] for r in rows] == ["zz", "yy"]
+    assert all(r["status"] == "error" and "'q2'" in r["error"] for r in rows)
 
 
 def _urdf_chain(joints: int) -> str:

@@ -129,7 +129,8 @@ def sweep_sizes(envelope: Envelope, start, stop, steps: int, log: bool = False) 
     `from`, `to` or `steps`."""
     ends = [_size(envelope, start, "from"), _size(envelope, stop, "to")]
     if not ends[0] < ends[1]:
-        raise InputError("to", f"must be above --from ({ends[1]:g} <= {ends[0]:g} SI)")
+        raise InputError("to", f"must be above the sweep's start, from ({ends[1]:g} <= "
+                               f"{ends[0]:g} SI)")
     if isinstance(steps, bool) or not isinstance(steps, int) or not 2 <= steps <= MAX_STEPS:
         raise InputError("steps", f"must be an integer from 2 to {MAX_STEPS}, got {steps!r}")
     return (np.geomspace if log else np.linspace)(ends[0], ends[1], steps)
