@@ -25,8 +25,9 @@ import numpy as np
 from toldesign.model import envelopes as env
 from toldesign.model.bundled import PROBLEMS_DIR, bundled_problems
 
-__all__ = ["ALL_TYPES", "BUNDLED", "brute_force", "fd_jacobian", "fd_twist", "problem_text",
-           "random_configurations", "reference_sample"]
+__all__ = ["ALL_TYPES", "BUNDLED", "adversarial_worst", "brute_force", "fd_jacobian",
+           "fd_twist", "problem_text", "random_configurations", "random_robot",
+           "reference_sample"]
 
 BUNDLED = sorted(bundled_problems())
 
@@ -129,6 +130,85 @@ def fd_jacobian(robot, Q, frame, h=1e-6):
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     columns = [fd_twist(robot, Q, np.eye(Q.shape[1])[j], frame, h) for j in range(Q.shape[1])]
     return np.stack(columns, axis=2)
+
+
+def random_robot(seed, scale=1.0):
+    """A random serial arm of 2 to 7 joints as a URDF (revolute about skewed unit axes,
+    one in four prismatic along one; random origins, a random tool offset), with lengths
+    times `scale`: the robot, and a list of envelopes sized to it (positions x scale)."""
+    import math
+
+    from toldesign import Robot
+
+    rng = np.random.default_rng(seed)
+    count = int(rng.integers(2, 8))
+    parent, body = "base", []
+    for k in range(count):
+        xyz = " ".join(repr(float(v)) for v in rng.uniform(-0.3, 0.3, 3) * scale)
+        rpy = " ".join(repr(float(v)) for v in rng.uniform(-math.pi, math.pi, 3))
+        axis = rng.normal(size=3) if rng.random() < 0.7 else np.eye(3)[rng.integers(3)]
+        axis = " ".join(repr(float(v)) for v in axis / np.linalg.norm(axis))
+        if rng.random() < 0.25:
+            kind, limits = "prismatic", sorted(rng.uniform(-0.3, 0.3, 2) * scale)
+        else:
+            kind = "revolute"
+            limits = ([-math.pi, math.pi] if rng.random() < 0.2
+                      else sorted(rng.uniform(-math.pi, math.pi, 2)))
+        body.append(f'<link name="l{k}"/><joint name="q{k + 1}" type="{kind}">'
+                    f'<parent link="{parent}"/><child link="l{k}"/>'
+                    f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis}"/>'
+                    f'<limit lower="{float(limits[0])!r}" upper="{float(limits[1])!r}" '
+                    'effort="1" velocity="1"/></joint>')
+        parent = f"l{k}"
+    tool = " ".join(repr(float(v)) for v in rng.uniform(-0.15, 0.15, 3) * scale)
+    body.append(f'<link name="tip"/><joint name="tool" type="fixed"><parent link="{parent}"/>'
+                f'<child link="tip"/><origin xyz="{tool}"/></joint>')
+    robot = Robot.from_urdf(f'<robot name="r{seed}"><link name="base"/>{"".join(body)}'
+                            '</robot>', "base", "tip")
+    envelopes = [rng.choice([env.prism(1e-3 * scale, "tool"), env.prism(1e-3 * scale, "base"),
+                             env.sphere(1e-3 * scale)]),
+                 rng.choice([env.cone("z", 2e-3), env.pyramid("x", (1e-3, 2e-3)),
+                             env.triangle("y", 2e-3), env.prism((1e-3 * scale, 2e-3 * scale,
+                                                                 1.5e-3 * scale), "tool")])]
+    return robot, envelopes
+
+
+def adversarial_worst(robot, envelope, t, box, starts, seed, iterations=80):
+    """The largest utilisation (as `validate` measures it, through fk(q + dq)) that a local
+    maximisation over q in `box` (N, 2) and dq in [-t, t] together finds from `starts`
+    random starts (dq at random sign vertices): projected gradient ascent on central
+    differences of that utilisation, every start at once, written here with nothing of
+    the prover's."""
+    from toldesign.analysis.validate import nonlinear_utilisation
+
+    rng = np.random.default_rng(seed)
+    N = robot.dof
+    lower = np.concatenate([box[:, 0], -t])
+    upper = np.concatenate([box[:, 1], t])
+    width = upper - lower
+
+    def values(Z):
+        return nonlinear_utilisation(robot, Z[:, :N], Z[:, None, N:], [envelope])[0][:, 0]
+
+    Z = np.concatenate([lower[:N] + width[:N] * rng.random((starts, N)),
+                        t * rng.choice([-1.0, 1.0], (starts, N))], axis=1)
+    value = values(Z)
+    step = np.full(starts, 0.05)
+    eye = np.eye(2 * N) * (1e-6 * width + 1e-300)
+    for _ in range(iterations):
+        ahead = np.clip(Z[:, None, :] + eye, lower, upper).reshape(-1, 2 * N)
+        behind = np.clip(Z[:, None, :] - eye, lower, upper).reshape(-1, 2 * N)
+        span = np.maximum((ahead - behind).reshape(starts, 2 * N, 2 * N)
+                          .diagonal(axis1=1, axis2=2), 1e-300)
+        gradient = (values(ahead) - values(behind)).reshape(starts, 2 * N) / span
+        direction = width * gradient
+        largest = np.maximum(np.abs(direction).max(axis=1, keepdims=True), 1e-300)
+        trial = np.clip(Z + step[:, None] * width * direction / largest, lower, upper)
+        trial_value = values(trial)
+        better = trial_value > value
+        Z[better], value[better] = trial[better], trial_value[better]
+        step = np.where(better, step * 2, step / 4)
+    return float(value.max())
 
 
 def urdf_of(robot, name="twin"):

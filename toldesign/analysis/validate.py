@@ -52,8 +52,8 @@ if TYPE_CHECKING:
     from ..model.problem import Problem
 
 __all__ = ["MAX_JOINTS", "MAX_SEARCHED", "Validation", "ValidationResult", "box_vertices",
-           "first_order_vertices", "nonlinear_utilisation", "rotation_vector", "validate",
-           "validate_problem"]
+           "first_order_vertices", "nonlinear_errors", "nonlinear_utilisation",
+           "rotation_vector", "validate", "validate_problem"]
 
 MAX_JOINTS = 16  # 2**16 = 65536 sign vertices per configuration is the most we evaluate
 MAX_SEARCHED = MAX_SEARCH_JOINTS  # beyond MAX_JOINTS: the first-order worst vertices, up to 64
@@ -305,6 +305,17 @@ def _unresolved(r: ValidationResult, consequence: str) -> str:
             f"{unit}, is less than {1 / RESOLUTION:.0e} times fk's rounding there "
             f"({r.rounding * limit:.2g} {unit}); {consequence} (the linearised worst case is "
             "exact to first order at this size)")
+
+
+def nonlinear_errors(robot: Robot, Q, dQ, frame: str) -> np.ndarray:
+    """The real errors of joint errors dQ (M, K, N) at configurations Q (M, N): (M, K, 6),
+    the position error and the rotation vector in `frame`, SI (as the envelopes measure
+    them)."""
+    Q, dQ = np.asarray(Q, dtype=float), np.asarray(dQ, dtype=float)
+    M, K, N = dQ.shape
+    desired = robot.fk(Q).reshape(M, 4, 4)
+    actual = robot.fk((Q[:, None, :] + dQ).reshape(M * K, N)).reshape(M, K, 4, 4)
+    return _Errors(desired, actual).vector(frame)
 
 
 def nonlinear_utilisation(robot: Robot, Q, dQ, envelopes: list[Envelope]) -> list[np.ndarray]:

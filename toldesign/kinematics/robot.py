@@ -23,8 +23,8 @@ from ..units import to_si
 from . import compiled, ets, parallel, urdf
 from .ets import Elementary
 
-__all__ = ["MAX_CHAIN", "MAX_JOINTS", "Frame", "Geometric", "Joint", "Robot", "prismatic",
-           "revolute"]
+__all__ = ["MAX_CHAIN", "MAX_JOINTS", "Frame", "Geometric", "Joint", "Robot", "chain_pose",
+           "prismatic", "revolute"]
 
 Frame = Literal["base", "tool"]
 MAX_JOINTS = 64  # joints of one robot
@@ -557,12 +557,13 @@ def _dh_row(row, field: str) -> tuple[float, float, float, float]:
     return tuple(out)
 
 
-def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:
-    """Build fk and the base- and tool-frame Jacobians symbolically, once."""
-    q = ca.SX.sym("q", dof)
+def chain_pose(chain: list[Elementary], q) -> tuple:
+    """The tool's rotation R (3 x 3) and position p (3) for symbolic joint values q (CasADi
+    SX, one entry per variable), and each variable's rotation axis in the base frame (zero
+    for a prismatic one): the chain's transforms multiplied left to right."""
     R = ca.SX.eye(3)
     p = ca.SX.zeros(3)
-    omega = [ca.SX.zeros(3) for _ in range(dof)]
+    omega = [ca.SX.zeros(3) for _ in range(q.shape[0])]
     for e in chain:
         axis = ca.DM(e.axis)
         value = e.offset + (q[e.joint] if e.joint is not None else 0)
@@ -572,6 +573,13 @@ def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:
             if e.joint is not None:
                 omega[e.joint] = omega[e.joint] + ca.mtimes(R, axis)
             R = ca.mtimes(R, _rotation(e.axis, value))
+    return R, p, omega
+
+
+def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:
+    """Build fk and the base- and tool-frame Jacobians symbolically, once."""
+    q = ca.SX.sym("q", dof)
+    R, p, omega = chain_pose(chain, q)
     T = ca.vertcat(ca.horzcat(R, p), ca.DM([[0, 0, 0, 1]]))
     J_base = ca.vertcat(ca.jacobian(p, q), ca.horzcat(*omega))
     Rt = R.T
