@@ -49,6 +49,7 @@ from ..errors import InputError
 from ..kinematics import parallel
 from ..kinematics.robot import Robot
 from ..model.envelopes import AXIS_INDEX, PERPENDICULAR, Envelope
+from . import box_polynomials
 from . import intervals as iv
 from .box_polynomials import Polynomial, Vertices, chain_polynomials
 from .interval_chain import Chain, cross, stack
@@ -136,6 +137,7 @@ class PieceBounds:
 
     bound: np.ndarray  # (n,)
     sensitivity: np.ndarray  # (n, N)
+    natural: np.ndarray  # (n,) the bound the natural interval extension alone gives
 
 
 def second_order(chain: Chain, piece: Piece, wide, delta: float) -> tuple[Iv, Iv]:
@@ -196,50 +198,74 @@ def _tilt_rows(x: Iv, axis: int, at: int = -1) -> Iv:
 
 def bound_piece(piece: Piece, A: Polynomial, vertices: Vertices, G: Iv, V: Iv,
                 t: np.ndarray, factor: float, active: np.ndarray) -> PieceBounds:
-    """The piece's utilisation bound over each box (module docstring): `A` the linear
+    """The piece's utilisation bounds over each box (module docstring): `A` the linear
     part's polynomials, `vertices` the boxes' polygons, `factor` Theta / sin Theta for
     orientation pieces (else 1), `active` (N,) the joints whose columns a Euclidean bound
-    enumerates signs of."""
+    enumerates signs of. Each row's bound is the lesser of the vertices' and the natural
+    one (which takes the linear part from G alone: sound, cheaper to check, looser)."""
     if piece.euclidean:
-        value, sensitivity = _euclidean(A, vertices, V, t, active)
+        exact, natural, sensitivity = _euclidean(A, vertices, G, V, t, active)
         limits = np.full(1, piece.limits[0])
-        value, sensitivity = value[:, None], sensitivity[:, None]
+        exact, natural, sensitivity = exact[:, None], natural[:, None], sensitivity[:, None]
     else:
-        value, sensitivity = _per_component(A, vertices, G, V, t)
+        exact, natural, sensitivity = _per_component(A, vertices, G, V, t)
         limits = np.asarray(piece.limits)
     scale = float(up(factor * (1 + MODEL_MARGIN)))
-    utilisation = up(up(value * scale) / limits)
-    utilisation = np.where(np.isnan(utilisation), np.inf, utilisation)  # 0 * inf: unbounded
-    worst = np.argmax(utilisation, axis=1)
+    exact, natural = (_utilisation(x, scale, limits) for x in (exact, natural))
+    best = np.minimum(exact, natural)
+    worst = np.argmax(best, axis=1)
     rows = np.arange(len(worst))
-    return PieceBounds(utilisation[rows, worst],
-                       sensitivity[rows, worst] * scale / limits[worst][:, None])
+    return PieceBounds(best[rows, worst], sensitivity[rows, worst] * scale / limits[worst][:, None],
+                       natural.max(axis=1))
 
 
-def _per_component(A: Polynomial, vertices: Vertices, G: Iv, V: Iv, t: np.ndarray):
-    """Bounds of |v_i| (n, r), and the parts of the linear bound each joint's variation
-    makes (n, r, N)."""
-    decided = (t > 0) & ((G.lo > 0) | (G.hi < 0))
-    x = np.where(decided, np.where(G.lo > 0, 1.0, -1.0) * t, 0.0)  # (n, r, N), exact
-    n, r, N = x.shape
-    # sum_j |A_ij| t_j is convex in each joint's (u, v): its largest at a product vertex
-    columns = vertices.largest(A)  # (n, r, N, V)
-    linear = _upper_sum(up(columns * t[None, None, :, None]), axis=2).max(axis=-1)  # (n, r)
+def _utilisation(value: np.ndarray, scale: float, limits: np.ndarray) -> np.ndarray:
+    """Errors (n, r) as utilisations, rounded up; NaN (0 * inf) read as unbounded."""
+    out = up(up(value * scale) / limits)
+    return np.where(np.isnan(out), np.inf, out)
+
+
+def _second_order(x: np.ndarray, decided: np.ndarray, V: Iv, t: np.ndarray) -> np.ndarray:
+    """1/2 |x^T V_i x| + 1/2 sum_{(j,k) not both decided} |V_ijk| t_j t_k, (n, r)."""
     quadratic = mag((V * (x[..., :, None] * x[..., None, :])).sum(axis=-1).sum(axis=-1))
     both = decided[..., :, None] & decided[..., None, :]
     rest = _upper_sum(_upper_sum(up(mag(V) * np.where(both, 0.0, np.outer(t, t))), -1), -1)
-    total = up(linear + _upper_sum(np.stack([up(quadratic / 2), up(rest / 2)]), 0))
+    return _upper_sum(np.stack([up(quadratic / 2), up(rest / 2)]), 0)
+
+
+def _per_component(A: Polynomial, vertices: Vertices, G: Iv, V: Iv, t: np.ndarray):
+    """Bounds of |v_i| (n, r) at the vertices and naturally, and the parts of the linear
+    bound each joint's variation makes (n, r, N).
+
+    Where G_ij keeps its sign over the box, so does A_ij on it (G holds A at dq = 0):
+    there sum_j |A_ij| t_j = sum_j s_j t_j A_ij, affine in each joint's (u, v), and the
+    undecided columns' |A_ij| t_j convex: the sum's largest over the box is at a vertex."""
+    decided = (t > 0) & ((G.lo > 0) | (G.hi < 0))
+    x = np.where(decided, np.where(G.lo > 0, 1.0, -1.0) * t, 0.0)  # (n, r, N), exact
+    n, r, N = x.shape
+    mid, radius = vertices.values(A)  # (n, r, N, V)
+    signed = (mid * x[..., None]).sum(axis=2)  # float: its rounding below
+    size = (np.abs(mid) * t[None, None, :, None]).sum(axis=2)
+    loose = np.where(decided, 0.0, t)[..., None]
+    linear = up(signed + up(size * (2 * N * iv.EPS))
+                + _upper_sum(up(radius * t[None, None, :, None]), axis=2)
+                + _upper_sum(up(np.abs(mid) * loose), axis=2)).max(axis=-1)  # (n, r)
+    natural = _upper_sum(up(mag(G) * t), axis=-1)  # G holds A over the box
+    second = _second_order(x, decided, V, t)
     shares = _upper_sum(up(vertices.shares(A) * t[None, None, :, None]), axis=2)
-    return total, shares
+    return up(linear + second), up(natural + second), shares
 
 
-def _euclidean(A: Polynomial, vertices: Vertices, V: Iv, t: np.ndarray, active: np.ndarray):
-    """Bounds of ||v|| (n,), and the parts each joint's variation makes (n, N).
+def _euclidean(A: Polynomial, vertices: Vertices, G: Iv, V: Iv, t: np.ndarray,
+               active: np.ndarray):
+    """Bounds of ||v|| (n,) at the vertices and naturally, and the parts each joint's
+    variation makes (n, N).
 
     For each sign vector s, ||A(q) (s t)|| is convex in each joint's (u, v): its largest at
     a product vertex, where every column's value is known within its radius; so the bound
     is the largest over the vertices and the sign vectors of the norm of
-    |sum_j s_j t_j mid_j| + sum_j t_j radius_j (the float sum's own rounding added)."""
+    |sum_j s_j t_j mid_j| + sum_j t_j radius_j (the float sum's own rounding added). The
+    natural bound takes the norm of sum_j s_j t_j G_j instead."""
     n, r, N = A.mid.shape[:3]
     on = active & (t > 0)
     off = ~active & (t > 0)
@@ -249,7 +275,7 @@ def _euclidean(A: Polynomial, vertices: Vertices, V: Iv, t: np.ndarray, active: 
         signs = _sign_vectors(np.count_nonzero(on))
         X = np.zeros((len(signs), N))
         X[:, on] = signs * t[on]  # (S, N), exact
-        linear = np.zeros(n)
+        linear, natural = np.zeros(n), np.zeros(n)
         for chunk in range(0, len(X), SIGN_CHUNK):
             part = X[chunk:chunk + SIGN_CHUNK]  # (s, N)
             combined = np.einsum("nrjv,sj->nrsv", mid, part)
@@ -257,17 +283,22 @@ def _euclidean(A: Polynomial, vertices: Vertices, V: Iv, t: np.ndarray, active: 
             bound = up(np.abs(combined) + up(size * (4 * N * iv.EPS)) + spread[:, :, None, :])
             norms = iv.sqrt_up(_upper_sum(up(bound * bound), axis=1))  # (n, s, V)
             linear = np.maximum(linear, norms.max(axis=(1, 2)))
+            moved = mag((G[:, :, :, None] * part.T).sum(axis=2))  # (n, r, s)
+            natural = np.maximum(natural, iv.sqrt_up(_upper_sum(up(moved * moved), axis=1))
+                                 .max(axis=1))
     else:  # every column at its largest: the abs-bound, still at the vertices
         column = up(np.abs(mid) + radius)
         row = _upper_sum(up(column * np.where(on, t, 0.0)[None, None, :, None]), axis=2)
         linear = iv.sqrt_up(_upper_sum(up(row * row), axis=1)).max(axis=-1)
-    rest = _upper_sum(up(vertices.magnitude(A) * np.where(off, t, 0.0)), axis=-1)  # (n, r)
+        row = _upper_sum(up(mag(G) * np.where(on, t, 0.0)), axis=-1)
+        natural = iv.sqrt_up(_upper_sum(up(row * row), axis=1))
+    rest = _upper_sum(up(mag(G) * np.where(off, t, 0.0)), axis=-1)  # (n, r)
     second = _upper_sum(_upper_sum(up(mag(V) * np.outer(t, t)), -1), -1)  # (n, r)
     tail = up(iv.sqrt_up(_upper_sum(up(rest * rest), -1))
               + iv.sqrt_up(_upper_sum(up(second * second), -1)) / 2)
     shares = _upper_sum(up(vertices.shares(A) * np.where(on, t, 0.0)[None, None, :, None]),
                         axis=(1, 2))
-    return up(linear + tail), shares
+    return up(linear + tail), up(natural + tail), shares
 
 
 def _sign_vectors(count: int) -> np.ndarray:
@@ -330,16 +361,23 @@ class EnvelopeBound:
         chunks of BOXES boxes (the vertices' arrays stay small), spread over the cores
         (`kinematics.parallel`: numpy releases the GIL)."""
         n = len(lo)
-        bound, sensitivity = np.empty(n), np.empty((n, self.chain.dof))
+        bound, natural = np.empty(n), np.empty(n)
+        sensitivity = np.empty((n, self.chain.dof))
+        # boxes with the same polygons together (a triangle where a joint's half-width
+        # allows one), so that chunks are alike and each box gets its own polygons
+        pattern = (hi - lo) <= 2 * box_polynomials.TRIANGLE
+        order = np.lexsort(pattern.T[::-1]) if n else np.arange(0)
 
         def work(start: int, stop: int) -> None:
             for a in range(start, stop, BOXES):
                 b = min(a + BOXES, stop)
-                found = self._bound(lo[a:b], hi[a:b])
-                bound[a:b], sensitivity[a:b] = found.bound, found.sensitivity
+                chunk = order[a:b]
+                found = self._bound(lo[chunk], hi[chunk])
+                bound[chunk], sensitivity[chunk] = found.bound, found.sensitivity
+                natural[chunk] = found.natural
 
         parallel.split(n, work, grain=BOXES)
-        return PieceBounds(bound, sensitivity)
+        return PieceBounds(bound, sensitivity, natural)
 
     def _bound(self, lo: np.ndarray, hi: np.ndarray) -> PieceBounds:
         centre = 0.5 * (lo + hi)
@@ -356,12 +394,13 @@ class EnvelopeBound:
             found = bound_piece(piece, A, vertices, G, V, self.t, factor, self.active[k])
             shares = np.zeros((len(lo), self.chain.dof))
             shares[:, varying] = found.sensitivity
-            found = PieceBounds(found.bound, shares)
+            found = PieceBounds(found.bound, shares, found.natural)
             if best is None:
                 best = found
             else:
                 worse = found.bound > best.bound
                 best = PieceBounds(np.where(worse, found.bound, best.bound),
                                    np.where(worse[:, None], found.sensitivity,
-                                            best.sensitivity))
+                                            best.sensitivity),
+                                   np.maximum(found.natural, best.natural))
         return best

@@ -28,11 +28,15 @@ Codac, whose rounding is directed in hardware, and with mpmath's `iv`, which rou
 software, as independent opinions.
 """
 
+import contextlib
+import ctypes
+import ctypes.util
+import functools
 import math
 
 import numpy as np
 
-__all__ = ["Iv", "cos", "down", "mag", "point", "sin", "sqrt_up", "up"]
+__all__ = ["Iv", "cos", "down", "mag", "nearest", "point", "sin", "sqrt_up", "up"]
 
 ROUNDING_ULPS = 8  # ulps added to each libm cos/sin value
 EPS = 2.0**-52
@@ -40,6 +44,29 @@ WIDEN = 2.0**-51  # two ulps of a double in [1, 2): the relative widening of eve
 SUBNORMAL = 2.0**-1074  # the least positive double: the widening near zero
 TINY = 2.0**-1060  # absolute floor of every widening: covers results near underflow
 PI = math.pi  # 3.141592653589793116 < pi; the tests of extrema allow for it (see _extremum)
+
+
+@functools.cache
+def _libm():
+    name = ctypes.util.find_library("m")
+    return ctypes.CDLL(name) if name else None
+
+
+@contextlib.contextmanager
+def nearest():
+    """Floating point rounds to nearest inside (and as it did, after): every error bound here
+    assumes it, and some interval libraries leave the processor rounding upward (Codac
+    does, measured: after one of its products fegetround() is FE_UPWARD)."""
+    libm = _libm()
+    if libm is None:
+        yield
+        return
+    before = libm.fegetround()
+    libm.fesetround(0)  # FE_TONEAREST
+    try:
+        yield
+    finally:
+        libm.fesetround(before)
 
 
 def down(x):

@@ -311,6 +311,85 @@ def validate_command(problem, tolerances, uniform_samples, seed, samples, as_jso
     _failed_if(not result.passed)
 
 
+def _prove_progress():
+    """The search's state on a terminal's stderr, one line rewritten (nothing on a pipe)."""
+    if not sys.stderr.isatty():
+        return None
+    from .proof_view import progress_line
+
+    def show(state: dict) -> None:
+        click.echo("\r" + progress_line(state).ljust(78), err=True, nl=False)
+
+    return show
+
+
+@cli.command("prove")
+@problem_argument
+@tolerance_option
+@click.option("--budget", type=click.FloatRange(0, min_open=True), default=60.0,
+              show_default=True, help="Seconds for all the envelopes together.")
+@click.option("--gap", type=click.FloatRange(0, min_open=True), default=1e-3, show_default=True,
+              help="Stop when each upper bound is within this fraction of its lower bound.")
+@click.option("--proof", "proof_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Also write the proof (the partition, every leaf's bound) "
+                                 "for `toldesign check-proof`.")
+@semantics_option
+@json_option
+def prove_command(problem, tolerances, budget, gap, proof_file, semantics, as_json):
+    """Proved bounds: each envelope's largest utilisation over the whole joint box and the
+    whole joint-error box, through fk(q + dq), in outward-rounded interval arithmetic;
+    exit 0 when every envelope is proved <= 1, 1 when one is disproved or left open."""
+    from .proof_view import text
+
+    if proof_file is not None:
+        _writable(proof_file)
+    p = _load(problem)
+    progress = _prove_progress()
+    result = p.prove(parse_assignments(tolerances, "--tolerance"), budget, gap, semantics,
+                     progress)
+    if progress is not None:
+        click.echo(err=True)
+    if proof_file is not None:
+        proof_file.write_text(json.dumps(result.file_dict()))
+        click.echo(f"wrote {proof_file}", err=True)
+    if as_json:
+        _print_json(result.to_dict())
+    else:
+        click.echo(text(result))
+    _failed_if(not result.passed)
+
+
+def _writable(path: Path) -> None:
+    """Refuse an output file that cannot be written, before any work."""
+    if path.exists() and path.is_dir() or not path.parent.is_dir():
+        raise InputError("--proof", f"cannot write {path}: no such folder")
+
+
+@cli.command("check-proof")
+@click.argument("proof_file", metavar="FILE", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--iv-leaves", type=click.IntRange(0), default=1000, show_default=True,
+              help="Leaves per envelope re-checked with mpmath's iv too (all, below this).")
+@json_option
+def check_proof_command(proof_file, iv_leaves, as_json):
+    """Re-check a proof file (`prove --proof`) with other interval libraries: every leaf
+    with Codac, a sample with mpmath's iv, and the leaves' cover of the box; exit 1 naming
+    the first leaf that is not confirmed (the prove extra)."""
+    from ..analysis.check_proof import check_proof
+    from ..model.loader import read_text_file
+    from .proof_view import check_text
+
+    try:
+        data = json.loads(read_text_file(proof_file, 2**31, "proof file"))
+    except json.JSONDecodeError as exc:
+        raise InputError("FILE", f"{proof_file} is not JSON: {exc}") from None
+    result = check_proof(data, iv_leaves)
+    if as_json:
+        _print_json(result.to_dict())
+    else:
+        click.echo(check_text(result))
+    _failed_if(not result.passed)
+
+
 @cli.command("yield")
 @problem_argument
 @tolerance_option

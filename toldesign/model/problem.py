@@ -287,6 +287,52 @@ class Problem:
 
         return validate_problem(self, self.tolerances(tolerances), uniform, seed)
 
+    def prove(self, tolerances, budget: float = 60.0, gap: float = 1e-3,
+              semantics: Semantics | str = "worst-case", progress=None):
+        """Proved upper bounds of every envelope's utilisation over the whole joint box (a
+        listed workspace: at each configuration) x the whole joint-error box, through the
+        exact kinematics fk(q + dq), in outward-rounded interval arithmetic; the best lower
+        bound found, where, and the gap. See `synthesis.prove.prove`.
+
+        Parameters
+        ----------
+        tolerances : dict or array_like
+            As for `analyze`.
+        budget : float, default 60
+            Seconds for all the envelopes together.
+        gap : float, default 1e-3
+            Stop when every upper bound is within this fraction of its lower bound.
+        semantics : str, default "worst-case"
+            The only one proved: "paper" and "abs-bound" are defined on the linearised
+            errors, "statistical" is no worst case (each refused, saying so).
+        progress : callable, optional
+            ``progress({"envelope", "boxes", "upper", "lower", "seconds"})`` after each step.
+
+        Returns
+        -------
+        Proof
+            ``.status`` ("proved", "disproved" or "open"), ``.envelopes``: upper, lower, gap,
+            worst configuration and joint error, boxes; ``.file_dict()`` for a proof file.
+
+        Raises
+        ------
+        InputError
+            Bad tolerances, budget or gap; a semantics other than worst-case; revolute
+            tolerances adding up to pi/2 or more.
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> proof = load_problem("planar2r").prove({"q1": "0.5 mrad", "q2": "0.5 mrad"},
+        ...                                        budget=10, gap=1e-3)
+        >>> proof.status, round(proof.envelopes[1].lower, 6)  # the triangle: |dq1 + dq2| / 2 mrad
+        ('proved', 0.5)
+        """
+        from ..synthesis.prove import prove_problem
+
+        return prove_problem(self, self.tolerances(tolerances), budget, gap, semantics,
+                             progress)
+
     def capability(self, tolerances, precision: float = 1e-3,
                    relative_precision: float | None = None, max_draws: int = 1_000_000,
                    seed: int = 0):

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..analysis.box_bounds import Chain, EnvelopeBound, Piece, pieces
 from ..analysis.direct import PASS_SLACK
+from ..analysis.intervals import nearest, up
 from ..analysis.reductions import Reduction, reduce
 from ..analysis.validate import first_order_vertices, nonlinear_errors, nonlinear_utilisation
 from ..errors import InputError
@@ -44,7 +45,7 @@ from ..model.semantics import Semantics, as_semantics
 if TYPE_CHECKING:
     from ..model.problem import Problem
 
-__all__ = ["BATCH", "EnvelopeProof", "Partition", "Proof", "prove", "prove_problem"]
+__all__ = ["BATCH", "METHODS", "EnvelopeProof", "Partition", "Proof", "prove", "prove_problem"]
 
 BATCH = 1024  # boxes split per step, at most; fewer while a step takes over STEP seconds
 STEP = 0.5  # seconds a step aims at (the batch doubles below a quarter of it, halves above)
@@ -53,8 +54,13 @@ POLISH_EVERY = 4  # steps between polishes of an improved lower bound
 POLISH_ITERATIONS = 300  # gradient steps of one polish
 POLISH_TOP = 3  # leaves of largest bound polished from, besides the witness
 STATUSES = ("proved", "disproved", "open")
+CHECK_MARGIN = 1e-11  # relative: each leaf's stored bound above the computed one, so that
+# an independent interval library, which rounds differently, confirms it
 
 Progress = Callable[[dict], None]
+
+
+METHODS = ("natural", "vertices")  # how a leaf's bound was had (`box_bounds.bound_piece`)
 
 
 @dataclass(frozen=True)
@@ -62,14 +68,17 @@ class Partition:
     """A bisection tree over root boxes (R, N, 2): `splits` in pre-order, the joint a node
     is split along (its children: lower half first, at the midpoint (lo + hi) / 2 rounded
     to the nearest double), or -1 for a leaf; `bounds` each leaf's bound, in the same
-    order."""
+    order, and `methods` how (an index into METHODS): "natural", the linear part from the
+    natural interval extension alone, wherever that is within the proof's upper bound
+    (cheaper to check), else "vertices", each row the lesser of the two."""
 
     roots: np.ndarray
     splits: np.ndarray
     bounds: np.ndarray
+    methods: np.ndarray
 
     def leaves(self):
-        """(lo, hi, bound) of every leaf, in pre-order: the boxes the splits make."""
+        """(lo, hi, bound, method) of every leaf, in pre-order: the boxes the splits make."""
         position, leaf = 0, 0
         for root in self.roots:
             stack = [(root[:, 0].copy(), root[:, 1].copy())]
@@ -82,7 +91,7 @@ class Partition:
                 if dim < 0:
                     if leaf >= len(self.bounds):
                         raise ValueError("more leaves than bounds")
-                    yield lo, hi, float(self.bounds[leaf])
+                    yield lo, hi, float(self.bounds[leaf]), METHODS[int(self.methods[leaf])]
                     leaf += 1
                     continue
                 middle = 0.5 * (lo[dim] + hi[dim])
@@ -95,13 +104,15 @@ class Partition:
 
     def to_dict(self) -> dict:
         return {"roots": self.roots.tolist(), "splits": self.splits.tolist(),
-                "bounds": self.bounds.tolist()}
+                "bounds": self.bounds.tolist(),
+                "methods": [METHODS[int(m)] for m in self.methods]}
 
     @classmethod
     def from_dict(cls, data: dict) -> "Partition":
         return cls(np.asarray(data["roots"], dtype=float),
                    np.asarray(data["splits"], dtype=np.int64),
-                   np.asarray(data["bounds"], dtype=float))
+                   np.asarray(data["bounds"], dtype=float),
+                   np.array([METHODS.index(m) for m in data["methods"]], dtype=np.int8))
 
 
 @dataclass(frozen=True)
@@ -263,20 +274,21 @@ def prove(problem: "Problem", robot: Robot, envelopes: list[Envelope], t, budget
     if not (0 < gap < math.inf):
         raise InputError("gap", f"must be positive, got {gap!r}")
     start = time.perf_counter()
-    chain = Chain(robot)
-    searches = [_Search(chain, envelope, i, t, gap, listed)
-                for i, envelope in enumerate(envelopes)]
-    while time.perf_counter() - start < budget:
-        running = [s for s in searches if not s.finished]
-        if not running:
-            break
-        for search in running:
-            search.step()
-            if progress is not None:
-                progress(search.progress(time.perf_counter() - start))
-            if time.perf_counter() - start >= budget:
+    with nearest():
+        chain = Chain(robot)
+        searches = [_Search(chain, envelope, i, t, gap, listed)
+                    for i, envelope in enumerate(envelopes)]
+        while time.perf_counter() - start < budget:
+            running = [s for s in searches if not s.finished]
+            if not running:
                 break
-    results = [s.result() for s in searches]
+            for search in running:
+                search.step()
+                if progress is not None:
+                    progress(search.progress(time.perf_counter() - start))
+                if time.perf_counter() - start >= budget:
+                    break
+        results = [s.result() for s in searches]
     return Proof(problem, t, results, float(budget), float(gap), time.perf_counter() - start)
 
 
@@ -302,6 +314,7 @@ class _Search:
         self.sensitivity = np.empty((capacity, N))
         self.bound = np.empty(capacity)  # each node's own bound
         self.effective = np.empty(capacity)  # and the least along its path from the root
+        self.natural = np.empty(capacity)  # the natural interval extension's bound alone
         self.split = np.empty(capacity, dtype=np.int16)
         self.left = np.empty(capacity, dtype=np.int64)  # a split node's children
         self.right = np.empty(capacity, dtype=np.int64)
@@ -326,14 +339,15 @@ class _Search:
         self.lo[ids], self.hi[ids] = lo, hi
         self.bound[ids], self.sensitivity[ids] = found.bound, found.sensitivity
         self.effective[ids] = np.minimum(found.bound, inherited)
+        self.natural[ids] = found.natural
         self.split[ids], self.stuck[ids] = -1, False
         self.count += k
         self._try(0.5 * (lo + hi))
         return ids
 
     def _grow(self, capacity: int) -> None:
-        for name in ("lo", "hi", "sensitivity", "bound", "effective", "split", "left", "right",
-                     "stuck"):
+        for name in ("lo", "hi", "sensitivity", "bound", "effective", "natural", "split",
+                     "left", "right", "stuck"):
             old = getattr(self, name)
             new = np.empty((capacity, *old.shape[1:]), dtype=old.dtype)
             new[:self.count] = old[:self.count]
@@ -479,9 +493,11 @@ class _Search:
         self._polish()
         q, dq = self.witness
         error = nonlinear_errors(self.robot, q[None], dq[None, None], self.envelope.frame)[0, 0]
-        return EnvelopeProof(self.index, self.envelope, self.upper, self.lower, q, dq, error,
-                             self.leaves, self.count, time.perf_counter() - self.started,
-                             self.reduction, self._partition(), self.pieces)
+        partition = self._partition()
+        return EnvelopeProof(self.index, self.envelope, float(partition.bounds.max()),
+                             self.lower, q, dq, error, len(partition.bounds), self.count,
+                             time.perf_counter() - self.started, self.reduction, partition,
+                             self.pieces)
 
     def _partition(self) -> Partition:
         """The tree as proved: a node whose own bound is at most what its subtree proves
@@ -493,21 +509,26 @@ class _Search:
             if self.split[node] >= 0:
                 below = max(value[self.left[node]], value[self.right[node]])
                 value[node] = min(value[node], below)
-        splits, bounds = [], []
+        claim = float(max(value[:self.roots]))
+        splits, bounds, methods = [], [], []
         for root in range(self.roots):
             stack = [root]
             while stack:
                 node = stack.pop()
                 dim = int(self.split[node])
                 if dim < 0 or self.bound[node] <= value[node]:
+                    cheap = self.natural[node] <= claim
                     splits.append(-1)
-                    bounds.append(self.bound[node])
+                    bounds.append(self.natural[node] if cheap else self.bound[node])
+                    methods.append(0 if cheap else 1)
                 else:
                     splits.append(dim)
                     stack.append(int(self.right[node]))
                     stack.append(int(self.left[node]))
         roots = np.stack([self.lo[:self.roots], self.hi[:self.roots]], axis=-1)
-        return Partition(roots, np.array(splits, dtype=np.int64), np.array(bounds))
+        stored = up(np.array(bounds) * (1 + CHECK_MARGIN))  # room for another library's
+        return Partition(roots, np.array(splits, dtype=np.int64), stored,  # rounding
+                         np.array(methods, dtype=np.int8))
 
 
 class _Polisher:
