@@ -265,8 +265,15 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Spread a streamed workspace's passes over the workers of the Dask "
                    "scheduler at ADDRESS, e.g. tcp://host:8786 (the studies extra).")
+@click.option("--prove", "proved", is_flag=True,
+              help="Certify, then prove each answer over the whole joint and error boxes "
+                   "(as `toldesign prove`), shrinking it until proved <= 1.")
+@click.option("--budget", type=click.FloatRange(0, min_open=True), default=60.0,
+              show_default=True, help="With --prove: seconds for each proof.")
+@click.option("--gap", type=click.FloatRange(0, min_open=True), default=1e-2,
+              show_default=True, help="With --prove: each proof's gap.")
 @json_option
-def solve(problem, semantics, certify, samples, scheduler, as_json):
+def solve(problem, semantics, certify, samples, scheduler, proved, budget, gap, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
     p = _load(problem, samples)
     if scheduler is not None and not p.streamed:
@@ -281,7 +288,8 @@ def solve(problem, semantics, certify, samples, scheduler, as_json):
             solution = p.solve(semantics, certify=certify, progress=_progress(),
                                spread=spread)
     else:
-        solution = p.solve(semantics, certify=certify, progress=_progress())
+        solution = p.solve(semantics, certify=certify, progress=_progress(), prove=proved,
+                           budget=budget, gap=gap)
     if as_json:
         _print_json(solution.to_dict())
         return

@@ -208,6 +208,8 @@ def solution(solution) -> str:
                          f"{first.candidates:,} candidates after one screening pass; every "
                          f"configuration verified at each answer ({min(passes)} to "
                          f"{max(passes)} verification passes)")
+    for k, proved in enumerate(solution.proved or []):
+        lines.append(_proved_sentence(problem, solution, k, proved))
     yields = solution.yields or []
     for k, y in enumerate(yields):
         where = f" (k1/k2 = {solution.results[k].ratio:g})" if len(yields) > 1 else ""
@@ -258,6 +260,27 @@ def _certified_sentence(c) -> str:
             f"the sampled answer reached utilisation {worst:.6f} between the samples"
             + (f" (total cost {c.sampled.total_cost:.6g} sampled, {c.certified.total_cost:.6g}"
                " certified)" if c.sampled.total_cost is not None else ""))
+
+
+def _proved_sentence(problem, solution, k, proved) -> str:
+    """The price of the proof: sampled -> certified -> proved cost, or tolerances."""
+    c = solution.certified[k]
+    uppers = ", ".join(f"[{e.index}] {e.upper:.6f}" for e in proved.proof.envelopes)
+    shrunk = ", ".join(f"{(1 - f) * 100:.2f} %" for f in proved.shrink)
+    if proved.total_cost is not None:
+        price = (f"total cost {c.sampled.total_cost:.6g} sampled -> "
+                 f"{c.certified.total_cost:.6g} certified -> {proved.total_cost:.6g} proved "
+                 f"({(proved.total_cost / c.certified.total_cost - 1) * 100:+.2f} %)")
+    else:
+        price = "tolerances " + "; ".join(
+            f"{j.name} {quantity(a, j.unit)} -> {quantity(b, j.unit)} -> {quantity(x, j.unit)}"
+            for j, a, b, x in zip(problem.robot.joints, c.sampled.tolerances,
+                                  c.certified.tolerances, proved.tolerances, strict=True)
+            if b > 0)
+        price = "sampled -> certified -> proved " + price
+    return (f"proved ({proved.rounds} round{'s' if proved.rounds > 1 else ''}, envelopes "
+            f"shrunk by {shrunk}): every envelope at most 1 over the whole joint box and "
+            f"error box (upper bounds {uppers}); {price}")
 
 
 def yield_sentence(y, envelopes) -> str:

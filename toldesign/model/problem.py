@@ -136,6 +136,10 @@ class Problem:
         """The same problem over another workspace."""
         return self._with(workspace=workspace)
 
+    def with_envelopes(self, envelopes: list[Envelope]) -> "Problem":
+        """The same problem with other envelopes."""
+        return self._with(envelopes=list(envelopes))
+
     def _with(self, **changes) -> "Problem":
         fields = {"robot": self.robot, "workspace": self.workspace,
                   "envelopes": self.envelopes, "allocation": self.allocation}
@@ -204,7 +208,8 @@ class Problem:
                                progress, contributions)
 
     def solve(self, semantics: Semantics | str | None = None, certify: bool = False,
-              ratios=None, progress=None, spread=None):
+              ratios=None, progress=None, spread=None, prove: bool = False,
+              budget: float = 60.0, gap: float = 1e-2):
         """Inverse analysis: the largest tolerances the allocation admits (see `solve_problem`).
 
         Along a ray t = t0 + P k s (P: groups, k: ratios or weights) the largest s keeping
@@ -222,6 +227,8 @@ class Problem:
             ``progress(stage, done, total)`` while streaming.
         spread : callable, optional
             Run a streamed workspace's passes elsewhere (see `solve_problem`).
+        prove, budget, gap : optional
+            Also prove each answer (certified first), shrunk until proved: ``.proved``.
 
         Returns
         -------
@@ -247,7 +254,7 @@ class Problem:
 
         problem = self if ratios is None else self.with_allocation(
             self.allocation.with_ratios(ratios))
-        return solve_problem(problem, semantics, certify, progress, spread)
+        return solve_problem(problem, semantics, certify, progress, spread, prove, budget, gap)
 
     def validate(self, tolerances, uniform: int = 0, seed: int = 0):
         """Nonlinear check of `tolerances` through the exact kinematics fk(q + dq).

@@ -45,6 +45,7 @@ class Solution:
     semantics: Semantics
     results: list[RayResult | OptimalResult]
     certified: list[Certified] | None = None  # with certify: sampled beside certified
+    proved: list | None = None  # with prove: `proved_solve.Proved` per result
     scale: list[ScaleReport] | None = None  # streamed workspaces: screening and verification
     yields: list[YieldReport] | None = None  # statistical semantics: per result
 
@@ -58,6 +59,8 @@ class Solution:
                      if isinstance(r, RayResult) else r.to_dict(names, envelopes))
             if self.certified:
                 entry["certification"] = self.certified[k].to_dict(names)
+            if self.proved:
+                entry["proved"] = self.proved[k].to_dict(names)
             if self.yields:
                 entry["yield"] = self.yields[k].to_dict()
             results.append(entry)
@@ -73,7 +76,8 @@ class Solution:
 
 def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
                   certify: bool = False, progress: Progress | None = None,
-                  spread: Spread | None = None) -> Solution:
+                  spread: Spread | None = None, prove: bool = False, budget: float = 60.0,
+                  gap: float = 1e-2) -> Solution:
     """Solve the problem's [allocation] over its workspace (what `Problem.solve` runs).
 
     The workspace is held in memory, or streamed when it is larger than
@@ -97,6 +101,10 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     spread : callable, optional
         A streamed workspace's passes run elsewhere on its parts (`scale.solve_streaming`;
         `app.distributed.on_cluster` spreads them over a Dask cluster), with the same answer.
+    prove : bool, default False
+        Certify, then prove each answer over the whole joint and error boxes and shrink it
+        until proved (`proved_solve`): worst-case semantics only. `budget` (seconds) and
+        `gap` are each proof's.
 
     Returns
     -------
@@ -121,6 +129,16 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     1.2339
     """
     semantics = problem.semantics(semantics)
+    if prove:
+        if semantics.name != "worst-case":
+            raise InputError("semantics", f"solve --prove proves worst-case allocations, not "
+                                          f"{semantics}")
+        from .proved_solve import prove_solution
+
+        solution = _solve(problem, semantics, True, progress, spread)
+        proved = prove_solution(problem, solution, budget, gap,
+                                lambda p: _solve(p, semantics, True, None))
+        return replace(solution, proved=proved)
     solution = _solve(problem, semantics, certify, progress, spread)
     if not isinstance(semantics, Statistical):
         return solution
