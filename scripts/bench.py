@@ -566,10 +566,209 @@ def bench_distributed(args):
         rows, notes
 
 
+PAPER_K01 = np.array([0.319679e-3] * 3 + [3.19679e-3] * 3) * 0.995  # Table I k = 0.1, x 0.995
+
+
+def _load_note() -> str:
+    return f"load average at start: {os.getloadavg()[0]:.2f} (2 cores)"
+
+
+def _certified(name: str) -> tuple[np.ndarray, float, float]:
+    """A bundled problem's certified optimum (solve --certify): tolerances, cost, seconds."""
+    problem = toldesign.load_problem(name)
+    start = time.perf_counter()
+    solution = problem.solve(certify=True)
+    return (solution.results[0].tolerances, solution.results[0].total_cost,
+            time.perf_counter() - start)
+
+
+def _proof_row(label, target, proof, seconds, check=None):
+    worst = max(proof.envelopes, key=lambda e: e.upper)
+    gaps = max(e.gap for e in proof.envelopes)
+    row = [label, target, f"{worst.upper:.6f}", f"{worst.lower:.9f}", f"{gaps:.2e}",
+           sum(e.boxes for e in proof.envelopes), f"{seconds:.1f}", proof.status]
+    return row + ([f"{check[0]:.1f} ({check[0] / seconds:.1f}x), {check[1]}"]
+                  if check else ["-"])
+
+
+def _checked(proof) -> tuple[float, str]:
+    """check-proof's wall time on the proof (Codac on every leaf, iv on none), and verdict."""
+    import json
+
+    from toldesign.analysis.check_proof import check_proof
+
+    data = json.loads(json.dumps(proof.file_dict()))
+    start = time.perf_counter()
+    result = check_proof(data, sample=0)
+    return time.perf_counter() - start, "confirmed" if result.passed else "NOT confirmed"
+
+
+def bench_prove(args):
+    """Proved bounds (issue 21): the required targets, the moonshots, check-proof's time, and
+    a plain bisection over Codac's centred form as the reference, side by side."""
+    from toldesign.synthesis.prove import prove
+
+    rows, notes = [], [_load_note()]
+    paper = toldesign.load_problem(PROBLEM)
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        proof = prove(paper, paper.robot, paper.envelopes, PAPER_K01, budget=60, gap=1e-4)
+        times.append(time.perf_counter() - start)
+    rows.append(_proof_row("paper k = 0.1 x 0.995, gap 1e-4", "required: <= 1, <= 5 s",
+                           proof, statistics.median(times), _checked(proof)))
+    reference = _codac_reference(paper, PAPER_K01, proof.envelopes[0].lower,
+                                 20 if args.quick else 60)
+    rows.append(["  reference: Codac centred form, plain bisection", "(same bound)",
+                 f"{reference[0]:.6f}", f"{proof.envelopes[0].lower:.9f}",
+                 f"{reference[0] / proof.envelopes[0].lower - 1:.2e}", reference[1],
+                 f"{reference[2]:.1f}", "proved" if reference[0] <= 1 else "open", "-"])
+    puma = toldesign.load_problem("puma560-cost")
+    t, cost, certify_seconds = _certified("puma560-cost")
+    notes.append(f"puma560-cost certified optimum: cost {cost:.6g} (solve --certify, "
+                 f"{certify_seconds:.0f} s)")
+    for gap, budget, target in ((2e-2, 300, "required: gap 2e-2, <= 300 s"),
+                                (1e-2, 120, "moonshot: gap 1e-2, <= 120 s")):
+        start = time.perf_counter()
+        proof = prove(puma, puma.robot, puma.envelopes, t, budget=budget, gap=gap)
+        seconds = time.perf_counter() - start
+        rows.append(_proof_row(f"puma560-cost certified, gap {gap:g}", target, proof, seconds,
+                               _checked(proof) if gap == 2e-2 else None))
+    start = time.perf_counter()
+    solution = puma.solve(prove=True, budget=120, gap=1e-2)
+    seconds = time.perf_counter() - start
+    proved = solution.proved[0]
+    rows.append(_proof_row("solve puma560-cost --prove (gap 1e-2)",
+                           "required: <= 1, cost within 2 %", proved.proof, seconds))
+    sampled, certified = (solution.certified[0].sampled.total_cost,
+                          solution.certified[0].certified.total_cost)
+    notes.append(f"solve --prove: total cost {sampled:.6g} sampled -> {certified:.6g} "
+                 f"certified -> {proved.total_cost:.6g} proved "
+                 f"({(proved.total_cost / certified - 1) * 100:+.2f} %), {proved.rounds} "
+                 f"rounds, {seconds:.0f} s in all")
+    if not args.quick:
+        ur5e = toldesign.load_problem("ur5e-tolerances")
+        t, cost, _ = _certified("ur5e-tolerances")
+        start = time.perf_counter()
+        proof = prove(ur5e, ur5e.robot, ur5e.envelopes, t, budget=600, gap=5e-2)
+        rows.append(_proof_row("ur5e-tolerances certified, gap 5e-2",
+                               "moonshot: <= 600 s", proof, time.perf_counter() - start))
+        for name in ("panda", "iiwa14"):
+            problem = toldesign.load_problem(name)
+            t = problem.solve().results[0].tolerances
+            start = time.perf_counter()
+            proof = prove(problem, problem.robot, problem.envelopes, t, budget=300, gap=1e-3)
+            rows.append(_proof_row(f"{name} sampled ray k = 1", "moonshot: gap in 300 s",
+                                   proof, time.perf_counter() - start))
+    headers = ["case", "target", "upper", "lower", "gap", "boxes", "seconds", "status",
+               "check-proof s (x prove), verdict"]
+    notes.append("upper: the largest envelope's proved bound; lower: its best found through "
+                 "fk(q + dq); gap: the largest (upper - lower) / lower; check-proof: Codac on "
+                 "every leaf, two workers (mpmath's iv sample aside)")
+    return "Proved bounds (prove)", headers, rows, notes
+
+
+def _codac_reference(problem, t, lower: float, budget: float):
+    """The paper robot's cube bounded by a plain bisection loop over Codac's centred form of
+    the exact error R(q)^T (p(q + dq) - p(q)) in the 9 variables (q4, q5, q6, dq1..dq6): the
+    largest bound first, split at the middle of its relatively widest side, its children's
+    bounds |e_i| / c from f.eval(CENTERED); the best upper bound it reaches in `budget`
+    seconds, boxes, seconds."""
+    import heapq
+
+    import codac
+
+    from toldesign.analysis.intervals import nearest
+
+    x = codac.VectorVar(9)
+    q4, q5, q6 = x[0], x[1], x[2]
+    d = [x[3 + k] for k in range(6)]
+
+    def rotation(a, b, c):
+        ca, sa, cb, sb, cc, sc = (codac.cos(a), codac.sin(a), codac.cos(b), codac.sin(b),
+                                  codac.cos(c), codac.sin(c))
+        return [[ca * cc - sa * cb * sc, -ca * sc - sa * cb * cc, sa * sb],
+                [sa * cc + ca * cb * sc, -sa * sc + ca * cb * cc, -ca * sb],
+                [sb * sc, sb * cc, cb]]  # Rz(a) Rx(b) Rz(c)
+
+    R = rotation(q4, q5, q6)
+    R2 = rotation(q4 + d[3], q5 + d[4], q6 + d[5])
+    tool = 0.1
+    moved = [d[i] + (R2[i][2] - R[i][2]) * tool for i in range(3)]
+    error = [R[0][i] * moved[0] + R[1][i] * moved[1] + R[2][i] * moved[2] for i in range(3)]
+    f = codac.AnalyticFunction([x], error)
+    limits = [[0.0, np.pi]] * 3 + [[-v, v] for v in t]
+    widths = np.array([b - a for a, b in limits])
+
+    def bound(box):
+        y = f.eval(codac.EvalMode.CENTERED, codac.IntervalVector(box))
+        return max(max(abs(y[i].lb()), abs(y[i].ub())) for i in range(3)) / 1e-3
+
+    start = time.perf_counter()
+    with nearest():
+        heap = [(-bound(limits), 0, limits)]
+        count = 1
+        while time.perf_counter() - start < budget:
+            value, _, box = heapq.heappop(heap)
+            if -value <= lower * (1 + 1e-4):
+                heapq.heappush(heap, (value, 0, box))
+                break
+            k = int(np.argmax([(b - a) / w for (a, b), w in zip(box, widths, strict=True)]))
+            middle = 0.5 * (box[k][0] + box[k][1])
+            for half in ([box[k][0], middle], [middle, box[k][1]]):
+                child = [list(side) for side in box]
+                child[k] = half
+                count += 1
+                heapq.heappush(heap, (-bound(child), count, child))
+        return -heap[0][0], count, time.perf_counter() - start
+
+
+def bench_prove_sound(args):
+    """Soundness at scale (issue 21): proved bounds against fresh configurations x every sign
+    vertex through fk(q + dq) (10^6 for the bundled problems, 10^5 for 20 random arms; a
+    tenth with --quick) and against 100 local searches."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from helpers import adversarial_worst, random_robot
+
+    from toldesign.analysis.validate import validate
+    from toldesign.synthesis.prove import prove
+
+    rows, notes = [], [_load_note()]
+    cases = []
+    for name in ("benhabib1987", "puma560-cost", "ur5e-tolerances"):
+        problem = toldesign.load_problem(name)
+        t = PAPER_K01 if name == "benhabib1987" else problem.solve().results[0].tolerances
+        cases.append((name, problem.robot, problem.envelopes, t, 1_000_000))
+    for seed in range(20):
+        robot, envelopes = random_robot(seed)
+        t = np.random.default_rng(seed).uniform(0.2, 1.0, robot.dof) * 4e-4
+        cases.append((f"random arm {seed} ({robot.dof} joints)", robot, envelopes, t, 100_000))
+    worst_margin = np.inf
+    for name, robot, envelopes, t, count in cases:
+        count //= 10 if args.quick else 1
+        count = max(1000, count * 64 // 2 ** int(np.count_nonzero(t)))  # vertices x configs
+        proof = prove(None, robot, envelopes, t, budget=10, gap=1e-2)
+        Q = np.random.default_rng(7).uniform(robot.limits[:, 0], robot.limits[:, 1],
+                                             (count, robot.dof))
+        sampled = validate(robot, Q, envelopes, t)
+        for e, found in zip(proof.envelopes, sampled, strict=True):
+            searched = adversarial_worst(robot, e.envelope, t, robot.limits, 100, 7)
+            margin = e.upper - max(found.nonlinear, searched) + found.rounding
+            worst_margin = min(worst_margin, margin)
+            rows.append([name, e.envelope.label[:40], f"{count:,}", f"{found.nonlinear:.6f}",
+                         f"{searched:.6f}", f"{e.upper:.6f}", "sound" if margin >= 0 else
+                         "UNSOUND"])
+    notes.append(f"smallest margin (upper - largest found + rounding): {worst_margin:.3e}")
+    headers = ["case", "envelope", "configurations", "sampled worst", "searched worst",
+               "proved upper", ""]
+    return "Proved bounds: soundness (prove-sound)", headers, rows, notes
+
+
 SECTIONS = {"kernels": bench_kernels, "peers": bench_peers, "compile": bench_compile,
             "solve": bench_solve, "pipeline": bench_pipeline, "wall": bench_wall,
             "certify": bench_certify, "redundant": bench_redundant, "vertices": bench_vertices,
-            "distributed": bench_distributed}
+            "distributed": bench_distributed, "prove": bench_prove,
+            "prove-sound": bench_prove_sound}
 
 
 def main(argv=None) -> None:
