@@ -412,8 +412,9 @@ def test_extreme_envelope_sizes_are_solved_exactly(tmp_path, radius):
     """A 1e-200 m sphere gave a RuntimeWarning and "unbounded"; a 1e9 m one "q1, q2 move no
     envelope". Closed form: with t1 = t2 = s the worst sign vertex of the 2R arm's sphere is
     ||c1 + c2|| s = s sqrt(0.52 + 0.48 cos q2) (the columns 0.4 n1 + 0.3 n12 and 0.3 n12),
-    so s = R / max over the samples of sqrt(0.52 + 0.48 cos q2), to 1e-9."""
-    path = write(tmp_path, "arm", TWO_R.format(l1="0.4", l2="0.3", radius=repr(radius)))
+    so s = R / max over the samples of sqrt(0.52 + 0.48 cos q2), to 1e-9. The radius is
+    written in m: a bare 1e9 would be noted as likely meant in mm (unit_notes)."""
+    path = write(tmp_path, "arm", TWO_R.format(l1="0.4", l2="0.3", radius=f"\"{radius!r} m\""))
     result = run("solve", str(path), "--json")
     assert result.exit_code == 0 and result.stderr == "", result.output
     data = json.loads(result.stdout)
@@ -428,11 +429,12 @@ def test_extreme_envelope_sizes_are_solved_exactly(tmp_path, radius):
 
 
 def test_a_chain_that_overflows_is_refused_not_nan(tmp_path):
-    """Links of 1e308 m: analyze printed `nan ... FAIL` with exit 0."""
+    """Links of 1e308 m: analyze printed `nan ... FAIL` with exit 0. No robot is that large:
+    refused as it is read, naming the constant (beyond 1e6 m)."""
     path = write(tmp_path, "huge", TWO_R.format(l1="1e308", l2="1e308", radius="0.001"))
     for args in (("analyze", str(path), "-t", "q1=1mrad"), ("solve", str(path))):
         result = run(*args)
-        one_error(result, "robot: its Jacobian is not finite", "overflow double precision")
+        one_error(result, "robot.ets: 1e308: 1e+308 m is no robot's dimension", "1e+06 m")
 
 
 def test_no_joint_is_free_for_being_small_beside_another_envelope(tmp_path):

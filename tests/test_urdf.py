@@ -154,7 +154,7 @@ def test_a_loop_of_single_parents_is_refused_not_walked_forever():
     text = ('<robot name="r"><link name="base"/><link name="a"/><link name="b"/>'
             '<joint name="j1" type="fixed"><parent link="a"/><child link="b"/></joint>'
             '<joint name="j2" type="fixed"><parent link="b"/><child link="a"/></joint></robot>')
-    with pytest.raises(InputError, match="closes a loop"):
+    with pytest.raises(InputError, match="joints j1, j2 make a loop"):
         Robot.from_urdf(text, "base", "a")
 
 

@@ -3,10 +3,18 @@
 The core names its own parameters (`samples`, `x`, `held`, `problem.workspace.samples`), never
 a command-line flag; the CLI maps them to its options. The CLI turns every `ToldesignError`
 into one line on stderr and exit code 2; anything else escaping is a bug in toldesign.
+
+Input that is valid but very likely not what was meant (a bare number likely meant in another
+unit) is a `doubt`: a `Note` naming the field, or, within `strict()` (the CLI's `--strict`, a
+problem file's `[options] strict = true`), an `InputError`.
 """
 
+import contextlib
+import contextvars
+import warnings
+
 __all__ = ["InfeasibleError", "InputError", "Note", "SolverError", "ToldesignError",
-           "UnboundedError"]
+           "UnboundedError", "doubt", "strict"]
 
 
 class ToldesignError(Exception):
@@ -42,3 +50,25 @@ class Note(RuntimeWarning):
 
     Issued with `warnings.warn`; the command line shows each as one line, `toldesign: note:
     ...`, and silences every other warning."""
+
+
+_STRICT = contextvars.ContextVar("toldesign_strict", default=False)
+
+
+@contextlib.contextmanager
+def strict(on: bool = True):
+    """Within it (if `on`), `doubt` refuses instead of noting; strictness once on stays on in
+    nested blocks."""
+    token = _STRICT.set(_STRICT.get() or on)
+    try:
+        yield
+    finally:
+        _STRICT.reset(token)
+
+
+def doubt(field: str, message: str) -> None:
+    """Say that input `field` is very likely not what was meant: a `Note` ("field: message"),
+    or within `strict()` an `InputError(field, message)` that says strictness refused it."""
+    if _STRICT.get():
+        raise InputError(field, f"{message} (refused as strict: --strict or [options] strict)")
+    warnings.warn(Note(f"{field}: {message}" if field else message), stacklevel=2)

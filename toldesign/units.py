@@ -11,17 +11,25 @@ One slip of case is refused rather than taken at its word: a length over 1 km or
 over 1000 rad written in a unit whose first letter, in the other case, makes another unit of
 the same kind ("1 Mm", megametres, for "1 mm"; "2 Mrad" for "2 mrad"; "5 Pm" for "5 pm").
 No robot's dimension or tolerance is that large; write such a value in "km", "m" or a bare
-number if it is meant.
+number if it is meant. Nor is any that small: a nonzero value that underflows to 0 ("1e-400
+mm") or below the smallest normal double (2.2e-308, where doubles keep fewer digits, e.g.
+5e-324) is refused, as a NaN or an infinity is.
+
+`read` keeps how a quantity was written, as a `Written`: its SI value and the unit the input
+used. Messages and notes echo a quantity in that unit (`Written.show`); a built problem keeps
+it per joint (`Joint.written`, its limits) and per envelope (`Envelope.written`, its limits).
 """
 
 import math
 import re
+import sys
+from dataclasses import dataclass
 from functools import cache
 from typing import Literal
 
 from .errors import InputError
 
-__all__ = ["Kind", "article", "to_si"]
+__all__ = ["Kind", "Written", "article", "read", "to_si"]
 
 Kind = Literal["length", "angle"]
 _SI = {"length": "meter", "angle": "radian"}
@@ -46,6 +54,41 @@ def _registry():
         return pint.UnitRegistry()
 
 
+@dataclass(frozen=True)
+class Written:
+    """A quantity as its input wrote it: its value in SI (m, rad) and the unit written.
+
+    `unit` is the unit as written ("mm", "deg", "arcsec", "'"), "" for a bare number (which
+    is SI); `per_unit` is one such unit in SI (1 for a bare number), so the number written is
+    ``si / per_unit``. `show` gives a value in that unit: what messages and notes echo, and
+    what a figure may take as its display unit (``unit or "m"`` / ``"rad"``).
+
+    >>> limit = read("170 deg", "angle")
+    >>> round(limit.si, 6), limit.unit, limit.bare, limit.show(), limit.show(math.pi)
+    (2.96706, 'deg', False, '170 deg', '180 deg')
+    >>> read(-90, "angle").show()  # a bare number is SI
+    '-90 rad'
+    """
+
+    si: float
+    kind: Kind
+    unit: str = ""
+    per_unit: float = 1.0
+
+    @property
+    def bare(self) -> bool:
+        """Written without a unit: a number taken as SI."""
+        return not self.unit
+
+    def show(self, si: float | None = None) -> str:
+        """`si` (default: this quantity's value) in the unit the input used, e.g. "170 deg";
+        for a bare number in SI, "2.96706 rad"."""
+        value = self.si if si is None else si
+        if self.bare:
+            return f"{value:g} {_SI_SYMBOL[self.kind]}"
+        return f"{value / self.per_unit:g}{'' if self.unit in MARKS else ' '}{self.unit}"
+
+
 def to_si(value: object, kind: Kind) -> float:
     """Return `value` in metres or radians.
 
@@ -55,28 +98,45 @@ def to_si(value: object, kind: Kind) -> float:
     >>> to_si("20 arcsec", "angle") * 3600 * 180 / math.pi  # back to degrees x 3600
     20.0
     """
+    return read(value, kind).si
+
+
+def read(value: object, kind: Kind) -> Written:
+    """`value` (a number in SI, a string with a unit, or a `Written` already) as a `Written`:
+    its SI value and the unit it was written in. Refuses what `to_si` refuses."""
+    if isinstance(value, Written):
+        if value.kind != kind:
+            raise InputError("", f"expected {article(kind)}, got {value.show()}")
+        return value
     if isinstance(value, bool):
         raise InputError("", f"expected {article(kind)}, got {value!r}")
     if isinstance(value, int | float):
-        number = float(value)
+        written = Written(float(value), kind)
     elif isinstance(value, str):
-        number = _parse(value, kind)
+        written = _parse(value, kind)
     else:
         raise InputError("", f"expected {article(kind)} (a number in SI units or a string like "
                          f"{_example(kind)!r}), got {value!r}")
-    if not math.isfinite(number):
+    if not math.isfinite(written.si):
         raise InputError("", f"{kind} must be a finite number, got {value!r}")
-    return number
+    if 0 < abs(written.si) < sys.float_info.min:
+        raise InputError("", f"{value!r} is {written.si:g} {_SI_SYMBOL[kind]}, below "
+                         f"{sys.float_info.min:.3g}, the smallest double with all its digits: "
+                         f"no robot's quantity is that small (write 0 if none is meant)")
+    return written
 
 
-def _parse(text: str, kind: Kind) -> float:
+def _parse(text: str, kind: Kind) -> Written:
     match = _QUANTITY.match(text)
     if not match:
         raise InputError("", f"cannot read {text!r} as {article(kind)}: write a number and one "
                          f"unit, e.g. {_example(kind)!r}")
     number, unit = float(match.group(1)), match.group(2)
+    if number == 0 and re.search(r"[1-9]", re.split("[eE]", match.group(1))[0]):
+        raise InputError("", f"{text!r} underflows to 0 in double precision (nonzero values "
+                         "below about 1e-308 are not representable): write 0 if zero is meant")
     if unit is None:
-        return number
+        return Written(number, kind)
     if unit in MARKS:
         if kind == "length":
             raise InputError("", f"{text!r} is not a length: ' and \" are taken as minutes and "
@@ -91,6 +151,9 @@ def _parse(text: str, kind: Kind) -> float:
         raise InputError("", f"{text!r} is not {article(kind)} (its unit is {unit}); "
                          f"write e.g. {_example(kind)!r}")
     value = _convert(number, units, kind, ureg)
+    if value == 0 and number != 0:
+        raise InputError("", f"{text!r} underflows to 0 {_SI_SYMBOL[kind]} in double "
+                         "precision: write 0 if zero is meant")
     if abs(value) > IMPLAUSIBLE[kind] and unit[0].isupper():
         slip = unit[0].lower() + unit[1:]
         other = _units(slip, kind, ureg)
@@ -100,7 +163,8 @@ def _parse(text: str, kind: Kind) -> float:
                              f" did you mean {slip}? ({article(kind)} over {over} in a unit that "
                              f"differs from {slip} only by case is refused as a slip; write it "
                              f"in {instead} if it is meant)")
-    return value
+    per_unit = value / number if number else _convert(1.0, units, kind, ureg)
+    return Written(value, kind, match.group(2), per_unit)
 
 
 _SI_SYMBOL = {"length": "m", "angle": "rad"}

@@ -6,7 +6,7 @@ quantities in mm and mrad (`report.quantity`).
 
 from ..analysis.capability import Capability, YieldEstimate
 from ..analysis.statistics import Yield
-from .report import angle, length, quantity, table
+from .report import angle, fixed, length, quantity, table
 
 __all__ = ["capability"]
 
@@ -52,7 +52,7 @@ def _box(c: Capability) -> str:
 
 def _row(name: str, y: YieldEstimate) -> tuple:
     verdict = "inside" if y.worst_case_inside else "OUT"
-    return (name, f"{y.worst_case:.4f} {verdict}", f"{100 * y.rss:.4f} %",
+    return (name, f"{fixed(y.worst_case)} {verdict}", f"{100 * y.rss:.4f} %",
             f"{1e6 * (1 - y.rss):.4g}", _percent(y.linear), _dpm(y.linear),
             _percent(y.nonlinear), _dpm(y.nonlinear))
 
@@ -76,7 +76,7 @@ def _dpm(y: Yield) -> str:
 
 
 def _index(value: float) -> str:
-    return f"{value:.4f}" if value < float("inf") else "inf (no spread)"
+    return fixed(value) if value < float("inf") else "inf (no spread)"
 
 
 def _precision(c: Capability) -> str:

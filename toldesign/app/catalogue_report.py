@@ -1,7 +1,7 @@
 """The CLI's table of a catalogue min-cost solve: the option each group takes, its tolerance
 and price, the total beside the relaxation's bound, and the chosen tolerances' own check."""
 
-from .report import quantity, table, where
+from .report import fixed, quantity, table, where
 
 __all__ = ["catalogue"]
 
@@ -47,12 +47,12 @@ def catalogue(problem, solution) -> str:
     lines.append("")
     lines.append(table(["envelope", "utilisation", "worst at"],
                        [[f"[{e.envelope}] {problem.envelopes[e.envelope].label}",
-                         f"{e.utilisation:.4f}",
+                         fixed(e.utilisation),
                          f"{e.where.row or 'norm'} {where(problem, e.where.configuration)}"]
                         for e in result.envelopes]))
     verdict = "<= 1 at every sample: pass" if info["passed"] else "above 1: FAIL"
     lines.append(f"check: the chosen tolerances analysed directly reach utilisation "
-                 f"{result.utilisation:.6f}, {verdict}")
+                 f"{fixed(result.utilisation, 6)}, {verdict}")
     if result.certificate is not None:
         c = result.certificate
         lines.append(f"continuous groups certified ({c.solver}): KKT stationarity "
@@ -61,7 +61,7 @@ def catalogue(problem, solution) -> str:
         c = solution.certified[0]
         worst = max(f.utilisation for f in c.sampled_overrun)
         lines.append(f"certified: {len(c.added)} configurations from the joint box added to "
-                     f"the samples; the sampled choice reached utilisation {worst:.6f} between "
-                     f"the samples (total cost {c.sampled.total_cost:.6g} sampled, "
+                     f"the samples; the sampled choice reached utilisation {fixed(worst, 6)} "
+                     f"between the samples (total cost {c.sampled.total_cost:.6g} sampled, "
                      f"{c.certified.total_cost:.6g} certified)")
     return "\n".join(lines)

@@ -22,6 +22,7 @@ from ..model.expectations import (
 from ..model.loader import read_text_file
 from ..model.problem import Problem
 from . import report
+from .printable import printable
 
 __all__ = ["Outcome", "check_problem", "ensure_writable", "problem_files", "summary",
            "write_junit"]
@@ -167,21 +168,22 @@ def ensure_writable(path: Path) -> None:
 
 
 def write_junit(outcomes: list[Outcome], path: Path) -> None:
-    """JUnit XML: one testsuite per problem file, one testcase per expectation."""
+    """JUnit XML: one testsuite per problem file, one testcase per expectation; the file's
+    text with its control characters escaped (XML 1.0 admits none but tab and line breaks)."""
     suites = ET.Element("testsuites", name="toldesign check", tests=str(len(outcomes)),
                         failures=str(sum(not o.passed for o in outcomes)))
     for problem in dict.fromkeys(o.problem for o in outcomes):
         mine = [o for o in outcomes if o.problem == problem]
-        suite = ET.SubElement(suites, "testsuite", name=problem, tests=str(len(mine)),
+        suite = ET.SubElement(suites, "testsuite", name=_xml(problem), tests=str(len(mine)),
                               failures=str(sum(not o.passed for o in mine)),
                               time=f"{sum(o.seconds for o in mine):.3f}")
         for o in mine:
-            case = ET.SubElement(suite, "testcase", classname=problem, name=o.name,
+            case = ET.SubElement(suite, "testcase", classname=_xml(problem), name=_xml(o.name),
                                  time=f"{o.seconds:.3f}")
-            detail = f"measured {o.measured}, expected {o.expected}" + (
-                f"; why: {o.why}" if o.why else "")
+            detail = _xml(f"measured {o.measured}, expected {o.expected}" + (
+                f"; why: {o.why}" if o.why else ""))
             if o.error:
-                ET.SubElement(case, "error", message=o.error).text = o.error
+                ET.SubElement(case, "error", message=_xml(o.error)).text = _xml(o.error)
             elif not o.passed:
                 ET.SubElement(case, "failure", message=detail).text = detail
             else:
@@ -192,3 +194,7 @@ def write_junit(outcomes: list[Outcome], path: Path) -> None:
         tree.write(path, encoding="utf-8", xml_declaration=True)
     except OSError as exc:
         raise InputError("junit", f"cannot write {str(path)!r} ({exc.strerror})") from None
+
+
+def _xml(text: str) -> str:
+    return printable(text, keep="\t\n")

@@ -5,6 +5,7 @@ parameters (`samples`, `held`, ...), which `_flag` maps to this command line's o
 """
 
 import contextlib
+import errno
 import json
 import os
 import sys
@@ -22,6 +23,7 @@ from ..model.semantics import SEMANTICS
 from ..model.tolerances import parse_assignments
 from . import report
 from . import reproduce as paper
+from .printable import printable
 
 __all__ = ["cli", "main"]
 
@@ -55,6 +57,8 @@ Exit codes, the same for every command:
   3    an internal error (a bug: please report it, with TOLDESIGN_DEBUG=1)
   130  interrupted"""
 CHECK_FAILED, REFUSED, INTERNAL, INTERRUPTED = 1, 2, 3, 130
+# a write that fails for want of room or a device: the output cannot be written
+UNWRITABLE = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO}
 
 
 class _Group(click.Group):
@@ -89,11 +93,17 @@ class _Group(click.Group):
         try:
             return super().invoke(ctx)
         except ToldesignError as exc:
-            click.echo(f"toldesign: error: {_flag(exc)}", err=True)
+            click.echo(f"toldesign: error: {printable(str(_flag(exc)))}", err=True)
             ctx.exit(REFUSED)
         except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError,
                 KeyboardInterrupt):
             raise
+        except OSError as exc:
+            if exc.errno not in UNWRITABLE:
+                raise
+            click.echo(f"toldesign: error: output: cannot be written ({exc.strerror})",
+                       err=True)  # e.g. `toldesign list > /dev/full`
+            ctx.exit(REFUSED)
         except Exception as exc:  # a bug: say so in one line; TOLDESIGN_DEBUG=1 shows where
             if os.environ.get("TOLDESIGN_DEBUG"):
                 raise
@@ -116,7 +126,7 @@ def _notes():
             text = " ".join(str(message).split())
             if text not in shown:
                 shown.add(text)
-                click.echo(f"toldesign: note: {text}", err=True)
+                click.echo(f"toldesign: note: {printable(text)}", err=True)
         elif debug:
             python_shows(message, category, filename, lineno, file, line)
 
@@ -155,6 +165,21 @@ semantics_option = click.option(
 )
 
 
+def _strictly(ctx, param, value):
+    if value:  # for the whole command: loading, analysing, solving
+        from ..errors import strict
+
+        ctx.with_resource(strict())
+    return value
+
+
+strict_option = click.option(
+    "--strict", is_flag=True, expose_value=False, callback=_strictly,
+    help="Refuse (exit 2) what would be a note that the input is likely not what was meant: "
+         "a bare number very likely in another unit, an optimum no envelope limits (as "
+         "[options] strict = true in the file does).")
+
+
 samples_option = click.option(
     "--samples", type=click.IntRange(1), default=None,
     help="Sample this many configurations instead of [workspace].samples (more than "
@@ -181,6 +206,11 @@ def _load(name_or_path: str, samples: int | None = None) -> Problem:
     return problem if samples is None else problem.with_samples(samples)
 
 
+def _echo(text: str, err: bool = False) -> None:
+    """Text for the terminal, the problem file's control characters escaped (`printable`)."""
+    click.echo(printable(text, keep="\n"), err=err)
+
+
 def _print_json(data: dict) -> None:
     click.echo(json.dumps(data, indent=2))
 
@@ -193,7 +223,7 @@ def list_problems(as_json):
         _print_json(bundled_summaries())
         return
     problems = [load_problem(path) for path in bundled.bundled_problems().values()]
-    click.echo(report.table(("name", "joints", "robot", "kinematics from"),
+    _echo(report.table(("name", "joints", "robot", "kinematics from"),
                             [(p.name, _joint_count(p.robot), p.robot.name,
                               _shortened(p.robot.source)) for p in problems]))
     click.echo("(toldesign show NAME: the problem's title, envelopes and allocation)")
@@ -211,6 +241,7 @@ def _shortened(text: str, width: int = 64) -> str:
 
 
 @cli.command()
+@strict_option
 @problem_argument
 @json_option
 def show(problem, as_json):
@@ -219,10 +250,11 @@ def show(problem, as_json):
     if as_json:
         _print_json(p.to_dict())
         return
-    click.echo(report.problem(p))
+    _echo(report.problem(p))
 
 
 @cli.command()
+@strict_option
 @problem_argument
 @tolerance_option
 @semantics_option
@@ -249,13 +281,14 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
     if as_json:
         _print_json(result.to_dict())
     else:
-        click.echo(report.analysis(result))
+        _echo(report.analysis(result))
         if with_contributions:
-            click.echo("\n" + contributions_view.text(result))
+            _echo("\n" + contributions_view.text(result))
     _failed_if(not result.passed)
 
 
 @cli.command()
+@strict_option
 @problem_argument
 @semantics_option_override
 @click.option("--certify", is_flag=True,
@@ -285,10 +318,11 @@ def solve(problem, semantics, certify, samples, scheduler, as_json):
     if as_json:
         _print_json(solution.to_dict())
         return
-    click.echo(report.solution(solution))
+    _echo(report.solution(solution))
 
 
 @cli.command("validate")
+@strict_option
 @problem_argument
 @tolerance_option
 @click.option("--uniform", "uniform_samples", type=click.IntRange(0, 10_000), default=0,
@@ -305,13 +339,14 @@ def validate_command(problem, tolerances, uniform_samples, seed, samples, as_jso
     if as_json:
         _print_json(result.to_dict())
     else:
-        click.echo(report.validation(result))
+        _echo(report.validation(result))
     for note in result.notes:  # the ratios not given ("-", JSON null), and why
-        click.echo(f"toldesign: note: {note}", err=True)
+        click.echo(f"toldesign: note: {printable(note)}", err=True)
     _failed_if(not result.passed)
 
 
 @cli.command("yield")
+@strict_option
 @problem_argument
 @tolerance_option
 @click.option("--precision", type=click.FloatRange(0, 0.5, min_open=True), default=1e-3,
@@ -337,9 +372,9 @@ def yield_command(problem, tolerances, precision, relative_precision, max_draws,
     if as_json:
         _print_json(result.to_dict())
     else:
-        click.echo(capability_report.capability(result))
+        _echo(capability_report.capability(result))
     for note in result.notes:  # the cap stopped the draws before the precision
-        click.echo(f"toldesign: note: {note}", err=True)
+        click.echo(f"toldesign: note: {printable(note)}", err=True)
 
 
 @cli.command("reproduce")
@@ -366,13 +401,13 @@ def reproduce_command(study, overrun_samples, figures, run_checks, as_json):
     if as_json:
         _print_json(reproduction.to_dict())
     else:
-        click.echo(report.reproduction(reproduction))
+        _echo(report.reproduction(reproduction))
     if run_checks:
         from . import check
 
         outcomes = [o for name in paper.PROBLEMS
                     for o in check.check_problem(load_problem(name))]
-        click.echo(check.summary(outcomes, len(paper.PROBLEMS)), err=as_json)
+        _echo(check.summary(outcomes, len(paper.PROBLEMS)), err=as_json)
         _failed_if(not all(o.passed for o in outcomes))
 
 
@@ -397,6 +432,7 @@ def cache_command(clear, as_json):
 
 
 @cli.command("check")
+@strict_option
 @click.argument("targets", nargs=-1, required=True, metavar="FILE_OR_NAME...")
 @click.option("--junit", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the outcomes as JUnit XML (one testcase per expectation).")
@@ -410,7 +446,7 @@ def check_command(targets, junit):
         check.ensure_writable(junit)
     problems = [load_problem(path) for path in files]  # every file valid before any runs
     outcomes = [o for problem in problems for o in check.check_problem(problem)]
-    click.echo(check.summary(outcomes, len(files), len(skipped)))
+    _echo(check.summary(outcomes, len(files), len(skipped)))
     if junit is not None:
         check.write_junit(outcomes, junit)
         click.echo(f"wrote {junit}", err=True)
@@ -418,6 +454,7 @@ def check_command(targets, junit):
 
 
 @cli.command()
+@strict_option
 @problem_argument
 @click.option("--x", "x", required=True, metavar="GROUP", help="The group on the x axis.")
 @click.option("--y", "y", required=True, metavar="GROUP", help="The group on the y axis.")
@@ -441,12 +478,13 @@ def domain(problem, x, y, held, semantics, out, as_json):
     if as_json:
         _print_json(result.to_dict())
         return
-    click.echo(report.domain(result))
+    _echo(report.domain(result))
     if out is not None:
         click.echo(f"wrote {out}", err=True)
 
 
 @cli.command("report")
+@strict_option
 @problem_argument
 @tolerance_option
 @click.option("--certify", is_flag=True, help="Certify the solve (without --tolerance).")
@@ -485,6 +523,7 @@ def report_command(problem, tolerances, certify, result, domain_x, domain_y, map
 
 
 @cli.command("pareto")
+@strict_option
 @problem_argument
 @click.option("--envelope", type=int, required=True, metavar="N",
               help="The envelope to sweep, by its index in the problem (toldesign show).")
@@ -516,12 +555,13 @@ def pareto_command(problem, envelope, start, stop, steps, log_spacing, semantics
     if as_json:
         _print_json(curve.to_dict())
     else:
-        click.echo(pareto_view.text(curve))
+        _echo(pareto_view.text(curve))
     if out is not None:
         click.echo(f"wrote {out}", err=True)
 
 
 @cli.command("map")
+@strict_option
 @problem_argument
 @tolerance_option
 @click.option("--x", "x", required=True, metavar="JOINT", help="The joint on the x axis.")
@@ -561,7 +601,7 @@ def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples
     if as_json:
         _print_json(result.to_dict())
     else:
-        click.echo(map_view.text(result))
+        _echo(map_view.text(result))
     if out is not None:
         click.echo(f"wrote {out}", err=True)
     _failed_if(not result.passed)
@@ -651,3 +691,8 @@ def main():
     except BrokenPipeError:  # e.g. `toldesign list | head -1`: the reader has gone
         os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
         raise SystemExit(0) from None
+    finally:  # output that could not be written (said above) is dropped, not retried at exit
+        try:
+            sys.stdout.flush()
+        except OSError:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), 1)

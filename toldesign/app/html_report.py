@@ -27,7 +27,6 @@ import importlib.metadata
 import shlex
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from html import escape
 from pathlib import Path
 
 import click
@@ -38,6 +37,7 @@ from ..errors import InputError
 from ..model.problem import Problem
 from . import capability_report, contributions_view, figures, map_view, plot, report
 from .html_text import block
+from .printable import escape
 from .svg_inline import inline
 
 __all__ = ["Report", "build", "check_target", "command_line", "map_joints", "render", "write"]

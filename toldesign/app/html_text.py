@@ -16,7 +16,8 @@ underline) would pass for a rule: each string given as `user` is put on one line
 """
 
 from collections.abc import Iterable
-from html import escape
+
+from .printable import escape
 
 __all__ = ["block", "one_line"]
 

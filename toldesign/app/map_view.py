@@ -7,7 +7,7 @@ import numpy as np
 
 from ..analysis.utilisation_map import UtilisationMap
 from . import plot
-from .report import table
+from .report import fixed, table
 
 __all__ = ["draw", "text"]
 
@@ -42,13 +42,13 @@ def text(m: UtilisationMap) -> str:
     rows = []
     for e, layer in enumerate(m.per_envelope):
         j, i = np.unravel_index(int(np.argmax(layer)), layer.shape)
-        rows.append([f"[{e}] {p.envelopes[e].label}", f"{layer[j, i]:.4f}",
+        rows.append([f"[{e}] {p.envelopes[e].label}", fixed(layer[j, i]),
                      coordinate(m.xs[i], ux), coordinate(m.ys[j], uy),
                      f"{int(np.sum(m.over[e]))}", f"{int(np.sum(m.envelope == e))}"])
     lines.append(table(["envelope", "worst", f"at {m.x}", f"at {m.y}", "cells over 1",
                         "cells where worst"], rows))
     j, i = m.worst_cell
-    lines.append(f"worst cell: {values[j, i]:.4f} (envelope {m.envelope[j, i]}) at "
+    lines.append(f"worst cell: {fixed(values[j, i])} (envelope {m.envelope[j, i]}) at "
                  f"{m.x} = {coordinate(m.xs[i], ux)}, {m.y} = {coordinate(m.ys[j], uy)}; "
                  f"{int(np.sum(m.over.any(axis=0)))} of {values.size} cells over 1")
     return "\n".join(lines)
@@ -72,7 +72,7 @@ def draw(m: UtilisationMap, out: Path) -> None:
         ax.plot([], [], "-", color="r", label="utilisation 1")
     j, i = m.worst_cell
     ax.plot(xs[i], ys[j], "*", color="w", mec="k", ms=14,
-            label=f"worst: {values[j, i]:.4f}, envelope [{m.envelope[j, i]}]")
+            label=f"worst: {fixed(values[j, i])}, envelope [{m.envelope[j, i]}]")
     # user text (the title, joint names) drawn as typed: no "$" read as mathtext
     ax.set_xlabel(f"{m.x} ({sx})", parse_math=False)
     ax.set_ylabel(f"{m.y} ({sy})", parse_math=False)

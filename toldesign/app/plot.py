@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import InputError
+from .printable import printable
 
 if TYPE_CHECKING:
     from ..synthesis.domain import Domain
@@ -99,10 +100,14 @@ def legend(ax, **kwargs):
 
 def save(fig, path: Path, field: str = "out") -> None:
     """Write a finished figure to `path` and close it; InputError naming `field` if the
-    file cannot be written."""
+    file cannot be written. An SVG's control characters (from user text in its labels) are
+    escaped (`printable`): XML admits none."""
     plt = _pyplot(field)
     try:
         fig.savefig(path, dpi=130)
+        if path.suffix == ".svg":
+            path.write_text(printable(path.read_text(encoding="utf-8"), keep="\t\n\r"),
+                            encoding="utf-8")
     except OSError as exc:
         raise InputError(field, f"cannot write {str(path)!r} ({exc.strerror or exc})") from None
     finally:

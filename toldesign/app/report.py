@@ -10,10 +10,11 @@ from collections.abc import Sequence
 from ..analysis.direct import Analysis
 from ..analysis.validate import Validation
 from ..model.problem import Problem
+from .printable import printable
 from .reproduce import Reproduction
 
-__all__ = ["analysis", "angle", "domain", "length", "limit", "percent", "problem", "quantity",
-           "reproduction", "solution", "table", "validation"]
+__all__ = ["analysis", "angle", "domain", "fixed", "length", "limit", "percent", "problem",
+           "quantity", "reproduction", "solution", "table", "validation"]
 
 
 def length(value: float) -> str:
@@ -35,7 +36,10 @@ def limit(value: float, unit: str) -> str:
 
 
 def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    cells = [[str(h) for h in headers]] + [[str(c) for c in row] for row in rows]
+    """Columns aligned under a rule of dashes; each cell on one line, its control characters
+    escaped (`printable`), so that a name from the file cannot break the layout."""
+    cells = [[printable(str(h)) for h in headers]] + [[printable(str(c)) for c in row]
+                                                       for row in rows]
     widths = [max(len(row[i]) for row in cells) for i in range(len(headers))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
              for row in cells]
@@ -80,7 +84,7 @@ def analysis(a: Analysis) -> str:
     for r in a.envelopes:
         show_value = length if r.envelope.rows[0] < 3 else angle
         row = [r.index, r.envelope.label, r.row or "norm", show_value(r.error),
-               show_value(r.allowed), f"{r.utilisation:.4f}", "pass" if r.passed else "FAIL",
+               show_value(r.allowed), fixed(r.utilisation), "pass" if r.passed else "FAIL",
                r.configuration_index]
         if split:
             row += [percent(r.contributions.joints), percent(r.contributions.geometry)]
@@ -91,6 +95,12 @@ def analysis(a: Analysis) -> str:
         f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} configurations",
         _tolerance_line(p, a.tolerances),
         table(headers, rows)])
+
+
+def fixed(value: float, digits: int = 4) -> str:
+    """A utilisation or ratio with `digits` decimals, in scientific notation past 1e6 (a
+    1e200 m tool must not print 200 digits): 0.9956 -> "0.9956", 1e200 -> "1.0000e+200"."""
+    return f"{value:.{digits}f}" if not abs(value) >= 1e6 else f"{value:.{digits}e}"
 
 
 def percent(share: float) -> str:
@@ -108,8 +118,8 @@ def validation(v: Validation) -> str:
     rows = []
     for r in v.envelopes:
         signs = "".join("0" if x == 0 else "+" if x > 0 else "-" for x in r.dq)
-        ratio = "-" if math.isnan(r.ratio) else f"{r.ratio:.6f}"  # no error, or unresolved
-        rows.append((r.index, r.envelope.label, f"{r.nonlinear:.4f}", f"{r.linear:.4f}",
+        ratio = "-" if math.isnan(r.ratio) else fixed(r.ratio, 6)  # no error, or unresolved
+        rows.append((r.index, r.envelope.label, fixed(r.nonlinear), fixed(r.linear),
                      ratio, "pass" if r.passed else "FAIL",
                      r.configuration_index, signs if r.at_vertex else "uniform sample"))
     return "\n".join([
@@ -236,7 +246,7 @@ def rays(problem, solution) -> str:
             for sampled, certified in zip(c.sampled.group_tolerances, r.group_tolerances,
                                           strict=True):
                 row += [f"{sampled * 1e3:.6g}", f"{certified * 1e3:.6g}"]
-            row.append(f"{max(f.utilisation for f in c.sampled_overrun):.6f}")
+            row.append(fixed(max(f.utilisation for f in c.sampled_overrun), 6))
         else:
             row += [f"{v * 1e3:.6g}" for v in r.group_tolerances]
         a = r.active
@@ -255,7 +265,7 @@ def rays(problem, solution) -> str:
 def _certified_sentence(c) -> str:
     worst = max(f.utilisation for f in c.sampled_overrun)
     return (f"certified: {len(c.added)} configurations from the joint box added to the samples; "
-            f"the sampled answer reached utilisation {worst:.6f} between the samples"
+            f"the sampled answer reached utilisation {fixed(worst, 6)} between the samples"
             + (f" (total cost {c.sampled.total_cost:.6g} sampled, {c.certified.total_cost:.6g}"
                " certified)" if c.sampled.total_cost is not None else ""))
 
@@ -315,7 +325,7 @@ def optimal(problem, result, sampled=None) -> str:
     for e in result.envelopes:
         at = f"{e.where.row or 'norm'} {where(problem, e.where.configuration)}"
         envelope_rows.append([f"[{e.envelope}] {problem.envelopes[e.envelope].label}",
-                              f"{e.utilisation:.4f}", at,
+                              fixed(e.utilisation), at,
                               "active" if e.utilisation >= 1 - 1e-6 else "slack"]
                              + ([f"{e.saving_per_percent:.4g}"] if setup.costs else []))
     lines.append(table(["envelope", "utilisation", "worst at", ""]

@@ -7,16 +7,30 @@ needs no other change.
 """
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 from ..errors import InputError
-from ..units import article, to_si
+from ..units import Written, article, read, to_si
 
-__all__ = ["AXES", "DH_PARAMETERS", "POSE_PARAMETERS", "Elementary", "modified_dh",
-           "parse_ets", "pose", "standard_dh", "vary"]
+__all__ = ["AXES", "DH_PARAMETERS", "MAX_LENGTH", "POSE_PARAMETERS", "Elementary", "in_scale",
+           "modified_dh", "parse_ets", "pose", "standard_dh", "vary", "written_constants"]
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+# the largest length a robot's chain may have (m): "moves no envelope" is judged against the
+# largest Jacobian entry (1e-12 of it is round-off), so beside 1000 km a lever of 1 um is
+# still resolved, and no robot is larger
+MAX_LENGTH = 1e6
+
+
+def in_scale(value: float, label: str = "") -> float:
+    """`value` (m), or beyond MAX_LENGTH an `InputError` led by `label` (no field: the
+    caller names it)."""
+    if abs(value) > MAX_LENGTH:
+        raise InputError("", f"{label + ': ' if label else ''}{value:g} m is no robot's "
+                             f"dimension: at most {MAX_LENGTH:g} m (1000 km), beyond which a "
+                             "micrometre's lever is lost in round-off beside it")
+    return value
 
 
 @dataclass(frozen=True)
@@ -133,6 +147,24 @@ def parse_ets(text: str, joint_names: list[str], prismatic: list[bool],
     return chain
 
 
+def written_constants(text: str) -> list[tuple[str, Written]]:
+    """Each constant of a string `parse_ets` reads (a transform's, or a joint's offset), as
+    written, with its transform: "rz(q1 - 90) tx(0.4 m)" -> [("rz(q1 - 90)", -90 bare),
+    ("tx(0.4 m)", 0.4 m)]."""
+    out = []
+    for match in _TOKEN.finditer(text):
+        kind, _, argument = match.groups()
+        value = _VALUE.match(argument)
+        if value and value.group(2) is None:  # a joint alone
+            continue
+        written = read((value.group(3) if value else argument).strip(),
+                       "length" if kind == "t" else "angle")
+        if value and value.group(2) == "-":
+            written = replace(written, si=-written.si)
+        out.append((match.group(0).strip(), written))
+    return out
+
+
 def _element(kind: str, axis: str, argument: str, joint_names: list[str],
              prismatic: list[bool], field: str) -> Elementary:
     quantity_kind = "length" if kind == "t" else "angle"
@@ -161,6 +193,7 @@ def _looks_numeric(text: str) -> bool:
 
 def _quantity(text: str, kind, field: str) -> float:
     try:
-        return to_si(text.strip(), kind)
+        value = to_si(text.strip(), kind)
+        return in_scale(value, text.strip()) if kind == "length" else value
     except ValueError as exc:
         raise InputError(field, str(exc)) from None

@@ -11,7 +11,7 @@ or tool coordinates.
 
 import threading
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Literal
 
@@ -19,9 +19,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from ..units import to_si
+from ..units import Written, read, to_si
 from . import compiled, ets, parallel, urdf
-from .ets import Elementary
+from .ets import Elementary, in_scale
 
 __all__ = ["MAX_CHAIN", "MAX_JOINTS", "Frame", "Geometric", "Joint", "Robot", "prismatic",
            "revolute"]
@@ -65,13 +65,19 @@ class Joint:
     A `geometric` one is a geometric parameter's deviation as a tolerance contributor (a
     link length, a twist): a variable of the chain like a joint's, held at 0 (limits
     [0, 0]), with a tolerance like a joint's; "prismatic" for a length, "revolute" for an
-    angle."""
+    angle.
+
+    `written` keeps the limits as the input wrote them (`units.Written`: SI value and unit;
+    a URDF's are bare numbers, SI), None for a contributor's or a Joint made directly:
+    messages echo the limits in that unit, and a figure may show the joint's coordinate in
+    it. It takes no part in comparisons."""
 
     name: str
     type: Literal["revolute", "prismatic"]
     lower: float
     upper: float
     geometric: bool = False
+    written: tuple[Written, Written] | None = field(default=None, compare=False, repr=False)
 
     @property
     def prismatic(self) -> bool:
@@ -115,13 +121,20 @@ def _joint(name: str, kind: str, lower, upper) -> Joint:
     values = []
     for which, value in (("lower", lower), ("upper", upper)):
         try:
-            values.append(to_si(value, quantity))
+            values.append(read(value, quantity))
         except InputError as exc:
             raise InputError(f"joint {name} {which} limit", exc.message) from None
-    if not values[0] < values[1]:
-        raise InputError(f"joint {name} limits", f"lower limit {values[0]:g} must be below "
-                                                 f"upper limit {values[1]:g}")
-    return Joint(name, kind, *values)
+    low, high = values
+    if kind == "prismatic":
+        for which, written in (("lower", low), ("upper", high)):
+            try:
+                in_scale(written.si)
+            except InputError as exc:
+                raise InputError(f"joint {name} {which} limit", exc.message) from None
+    if not low.si < high.si:
+        raise InputError(f"joint {name} limits", f"lower limit {low.show()} must be below "
+                                                 f"upper limit {high.show()}")
+    return Joint(name, kind, low.si, high.si, written=(low, high))
 
 
 class Robot:
@@ -532,7 +545,7 @@ def _pose(pose, field: str) -> list[Elementary]:
     pose = list(pose)
     xyz, rpy = (pose, (0, 0, 0)) if len(pose) == 3 else (pose + [None])[:2]
     try:
-        xyz = [to_si(v, "length") for v in xyz]
+        xyz = [in_scale(to_si(v, "length"), "xyz") for v in xyz]
         rpy = [to_si(v, "angle") for v in rpy]
         if len(xyz) != 3 or len(rpy) != 3:
             raise InputError("", "give xyz (three lengths) or (xyz, rpy)")
@@ -551,7 +564,9 @@ def _dh_row(row, field: str) -> tuple[float, float, float, float]:
     out = []
     for key in names:
         try:
-            out.append(to_si(values[key], "length" if key in ("a", "d") else "angle"))
+            length = key in ("a", "d")
+            value = to_si(values[key], "length" if length else "angle")
+            out.append(in_scale(value) if length else value)
         except InputError as exc:
             raise InputError(f"{field}.{key}", exc.message) from None
     return tuple(out)

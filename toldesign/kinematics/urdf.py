@@ -21,9 +21,17 @@ u = z, p1 = x and p2 = y.
 The XML is parsed by urdfdom-py (`urdf_parser_py`), from an lxml tree built with external
 entities, DTD loading and the network off, and a document with any <!DOCTYPE> is
 refused: a URDF can name no file to read and expand no entity.
+
+The file is read one way only, or refused naming the joint or link: the whole file's joints
+must make one tree (every joint's links declared, each link the child of one joint at most,
+no loop, one root: a link that is nobody's child), checked over every joint, not only the
+chain's; no two links or two joints share a name; an axis is scaled by its largest component
+before it is normalised (so that "1e160 0 0" is x, not an overflow), and one that is zero or
+not finite is no direction; an origin's lengths are at most `ets.MAX_LENGTH`.
 """
 
 import math
+import re
 import threading
 from dataclasses import dataclass
 
@@ -73,25 +81,13 @@ def read_urdf(text: str | bytes, base_link: str, tip_link: str,
         if name not in links:
             raise InputError(f"robot.{which}", f"no link {name!r} in the URDF; its links are "
                                                f"{', '.join(sorted(links))}")
-    parent_joint = {}
-    for joint in robot.joints:
-        if joint.child in parent_joint:
-            raise InputError(f"{field}: joint {joint.name}",
-                             f"link {joint.child!r} already has parent joint "
-                             f"{parent_joint[joint.child].name!r}: a closed chain, which a "
-                             "serial robot cannot have")
-        parent_joint[joint.child] = joint
-    path, link, seen = [], tip_link, {tip_link}
+    parent_joint = _tree(robot, field)
+    path, link = [], tip_link
     while link != base_link:
         if link not in parent_joint:
             raise InputError("robot.tip_link", f"link {tip_link!r} is not below link "
                                                f"{base_link!r} in the URDF's tree")
         joint = parent_joint[link]
-        if joint.parent in seen:  # every link one parent, and yet a loop
-            raise InputError(f"{field}: joint {joint.name}",
-                             f"closes a loop back to link {joint.parent!r}: a closed chain, "
-                             "which a serial robot cannot have")
-        seen.add(joint.parent)
         path.append(joint)
         link = joint.parent
     if len(path) > MAX_JOINTS:
@@ -114,14 +110,15 @@ def read_urdf(text: str | bytes, base_link: str, tip_link: str,
         rpy = tuple(float(v) for v in (origin.rpy if origin is not None else (0, 0, 0)))
         if not all(math.isfinite(v) for v in xyz + rpy):
             raise InputError(where, f"its origin is not finite: xyz {xyz}, rpy {rpy}")
+        for name, v in zip("xyz", xyz, strict=True):
+            try:
+                ets.in_scale(v, f"its origin's {name}")
+            except InputError as exc:
+                raise InputError(where, exc.message) from None
         chain += ets.pose(xyz, rpy, mine)
         if joint.type == "fixed":
             continue
-        axis = np.array(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
-        norm = float(np.linalg.norm(axis))
-        if not (np.all(np.isfinite(axis)) and norm > 1e-12):
-            raise InputError(where, f"its axis {axis.tolist()} is not a direction")
-        axis = tuple(float(v) for v in _snap(axis / norm))
+        axis = _direction(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), where)
         prismatic = joint.type == "prismatic"
         chain += _tilted(Elementary("t" if prismatic else "r", axis, 0.0, len(joints)), mine)
         joints.append((joint.name, "prismatic" if prismatic else "revolute",
@@ -130,6 +127,76 @@ def read_urdf(text: str | bytes, base_link: str, tip_link: str,
         raise InputError("robot.tip_link", f"no moving joint between {base_link!r} and "
                                            f"{tip_link!r}")
     return UrdfChain(robot.name or "robot", joints, chain, [j.name for j in path])
+
+
+def _tree(robot, field: str) -> dict:
+    """child link -> its joint, once the whole file's joints are found to make one tree:
+    names unique, every joint's links declared, one parent per link, no loop, one root."""
+    for kind, items in (("link", robot.links), ("joint", robot.joints)):
+        seen: dict[str, int] = {}
+        for k, item in enumerate(items):
+            if item.name in seen:
+                first = seen[item.name]
+                ends = (f" ({items[first].parent} -> {items[first].child} and {item.parent} "
+                        f"-> {item.child})" if kind == "joint" else "")
+                raise InputError(f"{field}: {kind} {item.name}",
+                                 f"two {kind}s have this name: the {_ordinal(first)} and the "
+                                 f"{_ordinal(k)} <{kind}>{ends}; names must be unique")
+            seen[item.name] = k
+    declared = [link.name for link in robot.links]
+    known = set(declared)
+    parent_joint: dict = {}
+    for joint in robot.joints:
+        for end, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in known:
+                raise InputError(f"{field}: joint {joint.name}",
+                                 f"its {end} link {link!r} is no <link> of the file")
+        if joint.child in parent_joint:
+            raise InputError(f"{field}: joint {joint.name}",
+                             f"link {joint.child!r} already has parent joint "
+                             f"{parent_joint[joint.child].name!r}: a closed chain, which a "
+                             "serial robot cannot have")
+        parent_joint[joint.child] = joint
+    order = {joint.name: k for k, joint in enumerate(robot.joints)}
+    rooted = {link for link in declared if link not in parent_joint}
+    for start in declared:  # up from each link until a root or a link seen on the way
+        trail, link = [], start
+        while link not in rooted:
+            if link in trail:
+                loop = sorted((parent_joint[x] for x in trail[trail.index(link):]),
+                              key=lambda j: order[j.name])
+                last = loop[-1]
+                why = (f"its parent and child are both link {last.child!r}"
+                       if last.child == last.parent else
+                       f"its child {last.child!r} is an ancestor of its parent "
+                       f"{last.parent!r}: joints {', '.join(j.name for j in loop)} make a loop")
+                raise InputError(f"{field}: joint {last.name}", f"{why}, and a URDF is a tree")
+            trail.append(link)
+            link = parent_joint[link].parent
+        rooted.update(trail)
+    roots = [link for link in declared if link not in parent_joint]
+    if len(roots) > 1:
+        raise InputError(field, f"links {roots[0]!r} and {roots[1]!r} are both roots (nobody's "
+                                "child): a URDF is one tree; join them by a joint or drop one")
+    return parent_joint
+
+
+def _ordinal(k: int) -> str:
+    """0 -> "1st", 1 -> "2nd", 10 -> "11th"."""
+    n = k + 1
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
+
+
+def _direction(axis, where: str) -> tuple[float, float, float]:
+    """The unit vector along `axis`, scaled by its largest component first so that no square
+    overflows or underflows; refused if zero or not finite."""
+    vector = np.array(axis, dtype=float)
+    largest = float(np.abs(vector).max()) if vector.size == 3 else 0.0
+    if not (np.all(np.isfinite(vector)) and largest > 0):
+        raise InputError(where, f"its axis {vector.tolist()} is not a direction")
+    vector = vector / largest
+    return tuple(float(v) for v in _snap(vector / np.linalg.norm(vector)))
 
 
 def _contributors(path: list, geometric) -> dict[str, dict[str, int]]:
@@ -211,10 +278,32 @@ def _parse(text: str | bytes, field: str):
         core.on_error = xml_reflection.on_error = lambda message: None
         try:
             return urdf_module.URDF.from_xml(node, urdf_module.xmlr.Path("robot")), node
-        except Exception as exc:  # urdf_parser_py raises bare exceptions (ParseError, ...)
-            raise InputError(field, f"not a URDF this parser reads: {exc}") from None
+        except core.ParseError as exc:  # where, and why, in one line
+            raise InputError(f"{field}: {_element_named(exc.path)}",
+                             _one_line(exc.e)) from None
+        except Exception as exc:  # urdf_parser_py raises bare exceptions too
+            raise InputError(field, f"not a URDF this parser reads: {_one_line(exc)}") from None
         finally:
             core.on_error, xml_reflection.on_error = printing
+
+
+def _element_named(path) -> str:
+    """urdf_parser_py's path "/robot[@name='r']/joint[@name='j1']/limit[@lower]" as
+    "joint j1 <limit lower>"."""
+    parts = []
+    for tag, suffix in re.findall(r"/([^/\[]+)((?:\[[^\]]*\])*)", str(path))[1:]:
+        name = re.search(r"@name=['\"]([^'\"]*)", suffix)
+        attribute = re.search(r"\[@(?!name=)([^\]=]+)\]", suffix)
+        parts.append(f"{tag} {name.group(1)}" if name else
+                     f"<{tag} {attribute.group(1)}>" if attribute else f"<{tag}>")
+    return " ".join(parts) or "<robot>"
+
+
+def _one_line(exc) -> str:
+    """An exception's text on one line; float()'s complaint as "... is not a number"."""
+    text = " ".join(str(exc).split())
+    found = re.fullmatch(r"could not convert string to float: (.*)", text)
+    return f"{found.group(1)} is not a number" if found else text
 
 
 def _limits(joint, node) -> tuple[float, float] | None:

@@ -9,13 +9,13 @@ The constructors take SI values or strings with units: ``prism("1 mm")`` is a 1 
 pseudocube, ``cone("z", "0.5 deg")`` a pseudocone about the tool's z axis.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 
 from ..errors import InputError
-from ..units import to_si
+from ..units import Written, read
 from .semantics import Semantics, as_semantics
 
 __all__ = ["AXIS_INDEX", "PERPENDICULAR", "ROW_NAMES", "Envelope", "cone", "ordinary_scale",
@@ -31,7 +31,11 @@ class Envelope:
     """Rows `rows` of the Jacobian in `frame`, each limited by `limits` (SI: m or rad).
 
     `euclidean`: the rows form one vector whose norm is limited by `limits[0]`; otherwise
-    each row's absolute value is limited by its own entry of `limits`.
+    each row's absolute value is limited by its own entry of `limits`. `written` keeps the
+    values the envelope was made from as they were written (`units.Written`: SI value and
+    unit; a prism's three half-widths, a sphere's radius, ...), None for one made directly:
+    notes echo them, and a figure may show the envelope's size in their unit. It takes no
+    part in comparisons.
     """
 
     kind: str
@@ -40,6 +44,7 @@ class Envelope:
     limits: tuple[float, ...]
     euclidean: bool
     label: str = ""
+    written: tuple[Written, ...] | None = field(default=None, compare=False, repr=False)
 
     def scaled_rows(self, J: np.ndarray) -> np.ndarray:
         """(M, r, N) rows of the Jacobians J (M, 6, N) divided by their allowed values."""
@@ -120,9 +125,10 @@ def prism(half_widths, frame: str = "tool") -> Envelope:
     >>> prism(["1 mm", "2 mm", "0.5 mm"], frame="base").row_names
     ['dx', 'dy', 'dz']
     """
-    widths = _positive(half_widths, "length", "half_widths", count=3)
+    written = _positive(half_widths, "length", "half_widths", count=3)
+    widths = _si(written)
     return Envelope("prism", _frame(frame), (0, 1, 2), widths, False,
-                    f"prism {_lengths(widths)} half-widths ({frame} frame)")
+                    f"prism {_lengths(widths)} half-widths ({frame} frame)", written)
 
 
 def sphere(radius, frame: str = "tool") -> Envelope:
@@ -136,9 +142,10 @@ def sphere(radius, frame: str = "tool") -> Envelope:
     >>> e.limits, e.euclidean
     ((0.001,), True)
     """
-    (radius,) = _positive(radius, "length", "radius", count=1)
+    written = _positive(radius, "length", "radius", count=1)
+    (radius,) = _si(written)
     return Envelope("sphere", _frame(frame), (0, 1, 2), (radius,), True,
-                    f"sphere R = {_lengths([radius])}")
+                    f"sphere R = {_lengths([radius])}", written)
 
 
 def cone(axis: str, angle) -> Envelope:
@@ -162,10 +169,11 @@ def cone(axis: str, angle) -> Envelope:
     >>> round(float(e.utilisation(A, [1.745e-3 / math.sqrt(2)] * 3)[0][0]), 9)
     1.0
     """
-    (angle,) = _positive(angle, "angle", "angle", count=1)
+    written = _positive(angle, "angle", "angle", count=1)
+    (angle,) = _si(written)
     rows = tuple(3 + i for i in PERPENDICULAR[_axis(axis)])
     return Envelope("cone", "tool", rows, (angle,), True,
-                    f"cone about {axis}_t, alpha = {_angles([angle])}")
+                    f"cone about {axis}_t, alpha = {_angles([angle])}", written)
 
 
 def pyramid(axis: str, angles) -> Envelope:
@@ -178,10 +186,11 @@ def pyramid(axis: str, angles) -> Envelope:
     >>> e.row_names, e.limits
     (['rx', 'ry'], (0.001, 0.002))
     """
-    angles = _positive(angles, "angle", "angles", count=2)
+    written = _positive(angles, "angle", "angles", count=2)
+    angles = _si(written)
     rows = tuple(3 + i for i in PERPENDICULAR[_axis(axis)])
     return Envelope("pyramid", "tool", rows, angles, False,
-                    f"pyramid about {axis}_t, {_angles(angles)}")
+                    f"pyramid about {axis}_t, {_angles(angles)}", written)
 
 
 def triangle(axis: str, angle) -> Envelope:
@@ -194,13 +203,14 @@ def triangle(axis: str, angle) -> Envelope:
     >>> e.row_names, e.limits
     (['rz'], (0.002,))
     """
-    (angle,) = _positive(angle, "angle", "angle", count=1)
+    written = _positive(angle, "angle", "angle", count=1)
+    (angle,) = _si(written)
     return Envelope("triangle", "tool", (3 + AXIS_INDEX[_axis(axis)],), (angle,), False,
-                    f"triangle about {axis}_t, beta = {_angles([angle])}")
+                    f"triangle about {axis}_t, beta = {_angles([angle])}", written)
 
 
-def _positive(values, kind, field: str, count: int) -> tuple[float, ...]:
-    """`count` positive quantities in SI from one value (repeated) or `count` values."""
+def _positive(values, kind, field: str, count: int) -> tuple[Written, ...]:
+    """`count` positive quantities, as written, from one value (repeated) or `count` values."""
     many = isinstance(values, list | tuple | np.ndarray)
     values = list(values) if many else [values] * count
     if len(values) != count:
@@ -209,12 +219,16 @@ def _positive(values, kind, field: str, count: int) -> tuple[float, ...]:
     for k, value in enumerate(values):
         where = f"{field}[{k}]" if count > 1 else field
         try:
-            out.append(to_si(value, kind))
+            out.append(read(value, kind))
         except InputError as exc:
             raise InputError(where, exc.message) from None
-        if not out[-1] > 0:
+        if not out[-1].si > 0:
             raise InputError(where, "must be positive")
     return tuple(out)
+
+
+def _si(written: tuple[Written, ...]) -> tuple[float, ...]:
+    return tuple(w.si for w in written)
 
 
 def _frame(frame: str) -> Literal["tool", "base"]:

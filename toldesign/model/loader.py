@@ -14,16 +14,18 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
-from ..errors import InputError
+from ..errors import InputError, doubt, strict
 from ..kinematics import urdf
-from ..kinematics.robot import MAX_JOINTS, Geometric, Joint, Robot
+from ..kinematics.robot import MAX_JOINTS, Geometric, Robot, prismatic, revolute
 from ..kinematics.workspace import Workspace
-from ..units import to_si
+from ..units import Written, read
 from . import bundled
 from .allocation import build_allocation
 from .expectations import build_expectations
+from .keys import closest_key
 from .problem import Problem
-from .schema import CHECKS, ENVELOPE_TYPES, ProblemFile, RobotSpec, WorkspaceSpec
+from .schema import CHECKS, ENVELOPE_TYPES, LIMIT_KEYS, ProblemFile, RobotSpec, WorkspaceSpec
+from .unit_notes import angle_notes
 
 __all__ = ["MAX_EXTENDS", "MAX_FILE_BYTES", "bundled_summaries", "load_problem",
            "problem_from_dict", "self_contained",
@@ -151,14 +153,18 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
 
     `robots`, if given, keeps built robots by a hash of their spec (the `[robot]` table and
     the geometric contributors): a problem on a robot built before reuses it, compiled
-    kernels and all (the HTTP service's workers keep one per process)."""
+    kernels and all (the HTTP service's workers keep one per process).
+
+    Joints and envelopes keep their values as the file wrote them (`units.Written`); a bare
+    angle over a turn is noted (`unit_notes.angle_notes`), or refused under strict
+    (`[options] strict = true`, or `errors.strict()` around the call)."""
     prefix = f"{path}: " if path else ""
     try:
         spec = ProblemFile.model_validate(data)
     except ValidationError as exc:
         raise _first_error(exc, prefix) from None
     try:
-        robot = _kept(robots, spec, path is not None)
+        robot = _kept(robots, spec, path is not None, data["robot"])
         workspace = _workspace(spec.workspace, robot)
         a = spec.allocation
         allocation = build_allocation(
@@ -169,25 +175,31 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
             bounds={g: b.model_dump() for g, b in a.bounds.items()},
             sigma=a.statistical.sigma, mean_shift=a.statistical.mean_shift)
         expectations = build_expectations(spec.expect, robot, allocation)
-        return Problem(robot, workspace, [e.build() for e in spec.envelopes], allocation,
-                       name=name, title=spec.title, source=spec.source, path=path,
-                       expectations=expectations)
+        envelopes = [e.build(given[LIMIT_KEYS[e.type]])  # as written: their units kept
+                     for e, given in zip(spec.envelopes, data["envelopes"], strict=True)]
+        problem = Problem(robot, workspace, envelopes, allocation, name=name,
+                          title=spec.title, source=spec.source, path=path,
+                          expectations=expectations, strict=spec.options.strict)
+        notes = angle_notes(data, spec, robot, _urdf_label(spec.robot))
     except InputError as exc:
         raise InputError(prefix + exc.field, exc.message) from None
+    with strict(problem.strict):
+        for field, message in notes:
+            doubt(prefix + field, message)
+    return problem
 
 
-def _kept(robots: MutableMapping | None, spec: ProblemFile, files: bool) -> Robot:
-    """The problem's robot: from `robots` if one with the same spec is there, else built
-    (and kept there)."""
+def _kept(robots: MutableMapping | None, spec: ProblemFile, files: bool, raw: dict) -> Robot:
+    """The problem's robot: from `robots` if one with the same tables is there (`raw`, the
+    [robot] table as written: the units its joints keep), else built (and kept there)."""
     geometric = spec.tolerances.geometric
     if robots is None:
-        return _robot(spec.robot, files, geometric)
-    key = hashlib.sha256(json.dumps([spec.robot.model_dump(mode="json"),
-                                     [g.model_dump(mode="json") for g in geometric], files],
-                                    sort_keys=True).encode()).hexdigest()
+        return _robot(spec.robot, files, geometric, raw)
+    key = hashlib.sha256(json.dumps([raw, [g.model_dump(mode="json") for g in geometric],
+                                     files], sort_keys=True, default=str).encode()).hexdigest()
     if key in robots:
         return robots[key]
-    robot = robots[key] = _robot(spec.robot, files, geometric)
+    robot = robots[key] = _robot(spec.robot, files, geometric, raw)
     return robot
 
 
@@ -211,7 +223,7 @@ def bundled_summaries() -> dict:
                           "robot": p.robot.name, "source": p.robot.source} for p in problems]}
 
 
-def _robot(spec: RobotSpec, files: bool, geometric=()) -> Robot:
+def _robot(spec: RobotSpec, files: bool, geometric, raw: dict) -> Robot:
     poses = {"base": (spec.base.xyz, spec.base.rpy), "tool": (spec.tool.xyz, spec.tool.rpy)}
     contributors = _contributors(spec, geometric)
     if len(spec.joints) + len(contributors) > MAX_JOINTS:
@@ -223,7 +235,13 @@ def _robot(spec: RobotSpec, files: bool, geometric=()) -> Robot:
         for key in ("type", "limits"):
             if getattr(j, key) is None:
                 raise InputError(f"robot.joints[{k}].{key}", "required field is missing")
-    joints = [Joint(j.name, j.type, *j.limits) for j in spec.joints]
+    joints = []
+    for k, (j, written) in enumerate(zip(spec.joints, raw.get("joints", []), strict=True)):
+        try:  # from the limits as written: the joint keeps their units
+            joints.append((revolute if j.type == "revolute" else prismatic)(
+                j.name, *written["limits"]))
+        except InputError as exc:
+            raise InputError(f"robot.joints[{k}].limits", exc.message) from None
     try:
         if spec.ets is not None:
             return Robot.from_ets(spec.ets, joints, name=spec.name, source=spec.source,
@@ -238,7 +256,9 @@ def _robot(spec: RobotSpec, files: bool, geometric=()) -> Robot:
 def _robot_field(field: str) -> str:
     """A robot builder's error field as the problem file's: its contributors are
     tolerances.geometric[k], the rest robot.*."""
-    return ("tolerances." if field.startswith("geometric") else "robot.") + field
+    if field.startswith("geometric"):
+        return "tolerances." + field
+    return "robot." + field.replace("parameters[", "joints[", 1)  # a DH row is its joint's
 
 
 def _contributors(spec: RobotSpec, geometric) -> list[Geometric]:
@@ -274,9 +294,9 @@ def _urdf_robot(spec: RobotSpec, poses: dict, files: bool,
             text = read_text_file(Path(spec.urdf), urdf.MAX_BYTES, "URDF file")
         except InputError as exc:
             raise InputError(f"robot.urdf ({exc.field})", exc.message) from None
-        label = f"robot.urdf ({spec.urdf})"
     else:
-        text, label = spec.urdf_text, "robot.urdf_text"
+        text = spec.urdf_text
+    label = _urdf_label(spec)
 
     def named(exc: InputError) -> InputError:
         field = exc.field if exc.field.startswith("robot.") else _robot_field(exc.field)
@@ -301,12 +321,12 @@ def _urdf_robot(spec: RobotSpec, poses: dict, files: bool,
         if j.limits is not None:
             quantity = "length" if kinds[j.name] == "prismatic" else "angle"
             try:
-                lower, upper = (to_si(v, quantity) for v in j.limits)
+                lower, upper = (read(v, quantity) for v in j.limits)
             except InputError as exc:
                 raise InputError(f"{where}.limits", exc.message) from None
-            if not lower < upper:
-                raise InputError(f"{where}.limits", f"lower limit {lower:g} must be below "
-                                                    f"upper limit {upper:g}")
+            if not lower.si < upper.si:
+                raise InputError(f"{where}.limits", f"lower limit {lower.show()} must be "
+                                                    f"below upper limit {upper.show()}")
             limits[j.name] = (lower, upper)
     try:
         return Robot.from_urdf(text, spec.base_link, spec.tip_link, limits=limits,
@@ -314,6 +334,11 @@ def _urdf_robot(spec: RobotSpec, poses: dict, files: bool,
                                **poses)
     except InputError as exc:
         raise named(exc) from None
+
+
+def _urdf_label(spec: RobotSpec) -> str:
+    """How errors and notes name a URDF robot's description."""
+    return f"robot.urdf ({spec.urdf})" if spec.urdf is not None else "robot.urdf_text"
 
 
 def _workspace(spec: WorkspaceSpec, robot: Robot) -> Workspace:
@@ -331,18 +356,25 @@ def _workspace(spec: WorkspaceSpec, robot: Robot) -> Workspace:
         values = []
         for joint, value in zip(moving, row, strict=True):
             try:
-                values.append(to_si(value, joint.quantity))
+                written = read(value, joint.quantity)
             except InputError as exc:
                 raise InputError(f"{where} ({joint.name})", exc.message) from None
-            if not joint.lower <= values[-1] <= joint.upper:
-                raise InputError(f"{where} ({joint.name})", f"{values[-1]:g} {joint.unit} is "
-                                 f"outside the joint limits [{joint.lower:g}, {joint.upper:g}]")
+            values.append(written.si)
+            if not joint.lower <= written.si <= joint.upper:
+                low, high = joint.written or (Written(joint.lower, joint.quantity),
+                                              Written(joint.upper, joint.quantity))
+                raise InputError(f"{where} ({joint.name})", f"{written.show()} is outside "
+                                 f"the joint limits [{low.show()}, {high.show()}]")
         rows.append(values + [0.0] * (robot.dof - len(moving)))
     return Workspace.listed(np.array(rows))
 
 
 def _first_error(exc: ValidationError, prefix: str) -> InputError:
-    error = exc.errors()[0]
+    """The error to report: an unknown key if there is one (a misspelt key also leaves the
+    right one missing, and is the likelier cause), with the key it most likely misspells;
+    else pydantic's first."""
+    errors = exc.errors()
+    error = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     tags = ENVELOPE_TYPES + CHECKS  # pydantic's union tags, not fields of the file
     loc = [p for i, p in enumerate(error["loc"])
            if not (p in tags and i > 0 and isinstance(error["loc"][i - 1], int))]
@@ -351,7 +383,10 @@ def _first_error(exc: ValidationError, prefix: str) -> InputError:
     if error["type"] == "missing":
         message = "required field is missing"
     elif error["type"] == "extra_forbidden":
-        message = "unknown key (check its spelling against the problem-file format in the README)"
+        meant = (closest_key(ProblemFile, error["loc"][:-1], str(error["loc"][-1]))
+                 if exc.title == ProblemFile.__name__ else None)
+        message = (f"unknown key; did you mean {meant}?" if meant else "unknown key (check "
+                   "its spelling against the problem-file format in the README)")
     elif error["type"] in ("union_tag_invalid", "union_tag_not_found"):
         message = _tag_message(error["loc"][0], error["type"] == "union_tag_invalid")
     elif error["type"] == "finite_number":

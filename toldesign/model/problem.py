@@ -5,12 +5,13 @@ analysis and synthesis layers when called (the one place the model reaches up, s
 loading a problem never imports cvxpy).
 """
 
+import functools
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, doubt, strict
 from ..kinematics import workspace
 from ..kinematics.robot import Robot
 from ..kinematics.workspace import Workspace
@@ -18,8 +19,19 @@ from .allocation import Allocation, build_allocation
 from .envelopes import Envelope
 from .semantics import Semantics, as_semantics
 from .tolerances import tolerance_vector
+from .unit_notes import envelope_notes, reach
 
 __all__ = ["Problem"]
+
+
+def _checked(method):
+    """`method` under the problem's strictness, its envelopes' lengths checked first."""
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        with strict(self.strict):
+            self._note_units()
+            return method(self, *args, **kwargs)
+    return run
 
 
 class Problem:
@@ -44,6 +56,11 @@ class Problem:
     expectations : list of Expectation, optional
         What the answers must be (a file's ``[[expect]]``, see `model.expectations`), held
         by ``toldesign check``.
+    strict : bool, default False
+        Refuse what would be a note (`errors.doubt`) instead of noting it: a file's
+        ``[options] strict = true``. Either way, the first analysis or solve notes (or
+        refuses) a bare envelope length over a tenth of the robot's reach
+        (`unit_notes.envelope_notes`).
 
     Raises
     ------
@@ -67,7 +84,7 @@ class Problem:
     def __init__(self, robot: Robot, workspace: Workspace, envelopes: list[Envelope],
                  allocation: Allocation | None = None, *, name: str = "problem",
                  title: str = "", source: str = "", path: Path | None = None,
-                 expectations=(), **allocation_options):
+                 expectations=(), strict: bool = False, **allocation_options):
         if allocation is not None and allocation_options:
             raise InputError("allocation", "give an Allocation or its options, not both")
         if not envelopes:
@@ -81,6 +98,8 @@ class Problem:
         self.allocation = allocation or build_allocation(robot, **allocation_options)
         self.name, self._title, self.source, self.path = name, title, source, path
         self.expectations = list(expectations)  # a file's [[expect]], see model.expectations
+        self.strict = strict
+        self._noted = False  # the envelopes' lengths checked against the reach
 
     @property
     def title(self) -> str:
@@ -141,7 +160,24 @@ class Problem:
                   "envelopes": self.envelopes, "allocation": self.allocation}
         fields.update(changes)
         return Problem(**fields, name=self.name, title=self._title, source=self.source,
-                       path=self.path, expectations=self.expectations)
+                       path=self.path, expectations=self.expectations, strict=self.strict)
+
+    @property
+    def reach(self) -> float:
+        """The largest distance of the tool point from the base origin over the workspace's
+        samples (m): the streamed ones' first chunk."""
+        Q = self.sampler.chunk_at(0) if self.streamed else self.configurations
+        return reach(self.robot, Q)
+
+    def _note_units(self) -> None:
+        """Note (or, strict, refuse) bare envelope lengths over a tenth of the reach, once."""
+        if self._noted:
+            return
+        notes = envelope_notes(self.envelopes, self.reach)
+        self._noted = True
+        prefix = f"{self.path}: " if self.path else ""
+        for field, message in notes:
+            doubt(prefix + field, message)
 
     def tolerances(self, values) -> np.ndarray:
         """(N,) SI tolerances from {joint: quantity} (joints not named: 0) or an (N,) array."""
@@ -153,6 +189,7 @@ class Problem:
                                            f"one per joint; got {values!r}")
         return t
 
+    @_checked
     def analyze(self, tolerances, semantics: Semantics | str | None = "worst-case",
                 progress=None, contributions: bool = False):
         """Direct analysis: each envelope's worst utilisation of `tolerances` over the workspace.
@@ -203,6 +240,7 @@ class Problem:
         return analyze_problem(self, self.tolerances(tolerances), self.semantics(semantics),
                                progress, contributions)
 
+    @_checked
     def solve(self, semantics: Semantics | str | None = None, certify: bool = False,
               ratios=None, progress=None, spread=None):
         """Inverse analysis: the largest tolerances the allocation admits (see `solve_problem`).
@@ -249,6 +287,7 @@ class Problem:
             self.allocation.with_ratios(ratios))
         return solve_problem(problem, semantics, certify, progress, spread)
 
+    @_checked
     def validate(self, tolerances, uniform: int = 0, seed: int = 0):
         """Nonlinear check of `tolerances` through the exact kinematics fk(q + dq).
 
@@ -287,6 +326,7 @@ class Problem:
 
         return validate_problem(self, self.tolerances(tolerances), uniform, seed)
 
+    @_checked
     def capability(self, tolerances, precision: float = 1e-3,
                    relative_precision: float | None = None, max_draws: int = 1_000_000,
                    seed: int = 0):
@@ -320,6 +360,7 @@ class Problem:
         return capability_problem(self, self.tolerances(tolerances), precision,
                                   relative_precision, max_draws, seed)
 
+    @_checked
     def domain(self, x: str, y: str, held=None, semantics: Semantics | str | None = None):
         """The exact 2-D feasible domain of groups `x` and `y`:
         {(t_x, t_y) >= 0 : every envelope holds everywhere}, as `DomainResult`. Parameters,
@@ -338,6 +379,7 @@ class Problem:
 
         return problem_domain(self, x, y, held, semantics)
 
+    @_checked
     def pareto(self, envelope: int, sizes, semantics: Semantics | str | None = None):
         """The cost trade-off: the min-cost allocation's total cost with envelope
         `envelope` at each of `sizes` (its largest limit, SI or quantities; its other limits
@@ -358,6 +400,7 @@ class Problem:
 
         return pareto_curve(self, envelope, sizes, semantics)
 
+    @_checked
     def utilisation_map(self, tolerances, x: str, y: str, grid=41, held=None,
                         samples_per_cell: int | None = None, seed: int = 0,
                         semantics: Semantics | str = "worst-case", x_range=None, y_range=None):

@@ -10,20 +10,21 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    StrictBool,
     ValidationInfo,
     field_validator,
     model_validator,
 )
 
 from ..kinematics import workspace
-from ..units import to_si
+from ..units import read, to_si
 from . import envelopes as env
-from .semantics import SEMANTICS, Statistical
+from .semantics import SEMANTICS, Z_RANGE, Statistical, z_out_of_range
 
-__all__ = ["CHECKS", "ENVELOPE_TYPES", "AllocationSpec", "ConeSpec", "EnvelopeSpec",
-           "ExpectationSpec", "GeometricSpec", "JointSpec", "PrismSpec", "ProblemFile",
-           "PyramidSpec", "RobotSpec", "SphereSpec", "TolerancesSpec", "TriangleSpec",
-           "WorkspaceSpec"]
+__all__ = ["CHECKS", "ENVELOPE_TYPES", "LIMIT_KEYS", "AllocationSpec", "ConeSpec",
+           "EnvelopeSpec", "ExpectationSpec", "GeometricSpec", "JointSpec", "OptionsSpec",
+           "PrismSpec", "ProblemFile", "PyramidSpec", "RobotSpec", "SphereSpec",
+           "TolerancesSpec", "TriangleSpec", "WorkspaceSpec"]
 
 
 def _si(kind):
@@ -82,10 +83,11 @@ class JointSpec(Strict):
         if value is None or info.data.get("type") is None:
             return value  # a URDF joint's: converted once its type is known
         kind = "length" if info.data.get("type") == "prismatic" else "angle"
-        lower, upper = (to_si(v, kind) for v in value)
-        if not lower < upper:
-            raise ValueError(f"lower limit {lower:g} must be below upper limit {upper:g}")
-        return (lower, upper)
+        lower, upper = (read(v, kind) for v in value)
+        if not lower.si < upper.si:
+            raise ValueError(f"lower limit {lower.show()} must be below upper limit "
+                             f"{upper.show()}")
+        return (lower.si, upper.si)
 
     @property
     def dh_given(self) -> bool:
@@ -149,59 +151,71 @@ class WorkspaceSpec(Strict):
         return self
 
 
-class PrismSpec(Strict):
+class EnvelopeBase(Strict):
+    """What every envelope table has; `build(written)` makes the envelope from the values as
+    the file wrote them (`written`, the table's own, so that the envelope keeps their units),
+    or from the validated SI values."""
+
+    def build(self, written=None) -> env.Envelope:
+        values = getattr(self, LIMIT_KEYS[self.type]) if written is None else written
+        return self._make(values).named(self.name)
+
+
+class PrismSpec(EnvelopeBase):
     type: Literal["prism"]
     name: str = ""
     frame: Literal["tool", "base"] = "tool"
     half_widths: tuple[PositiveLength, PositiveLength, PositiveLength]
 
-    def build(self) -> env.Envelope:
-        return env.prism(self.half_widths, self.frame).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.prism(values, self.frame)
 
 
-class SphereSpec(Strict):
+class SphereSpec(EnvelopeBase):
     type: Literal["sphere"]
     name: str = ""
     frame: Literal["tool", "base"] = "tool"
     radius: PositiveLength
 
-    def build(self) -> env.Envelope:
-        return env.sphere(self.radius, self.frame).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.sphere(values, self.frame)
 
 
-class ConeSpec(Strict):
+class ConeSpec(EnvelopeBase):
     type: Literal["cone"]
     name: str = ""
     axis: Axis = "z"
     angle: PositiveAngle
 
-    def build(self) -> env.Envelope:
-        return env.cone(self.axis, self.angle).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.cone(self.axis, values)
 
 
-class PyramidSpec(Strict):
+class PyramidSpec(EnvelopeBase):
     type: Literal["pyramid"]
     name: str = ""
     axis: Axis = "z"
     angles: tuple[PositiveAngle, PositiveAngle]
 
-    def build(self) -> env.Envelope:
-        return env.pyramid(self.axis, self.angles).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.pyramid(self.axis, values)
 
 
-class TriangleSpec(Strict):
+class TriangleSpec(EnvelopeBase):
     type: Literal["triangle"]
     name: str = ""
     axis: Axis = "y"
     angle: PositiveAngle
 
-    def build(self) -> env.Envelope:
-        return env.triangle(self.axis, self.angle).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.triangle(self.axis, values)
 
 
 EnvelopeSpec = Annotated[PrismSpec | SphereSpec | ConeSpec | PyramidSpec | TriangleSpec,
                          Field(discriminator="type")]
 ENVELOPE_TYPES = ("prism", "sphere", "cone", "pyramid", "triangle")
+LIMIT_KEYS = {"prism": "half_widths", "sphere": "radius", "cone": "angle", "pyramid": "angles",
+              "triangle": "angle"}  # each envelope type's key of its limits
 
 
 class CostSpec(Strict):
@@ -236,6 +250,13 @@ class StatisticalSpec(Strict):
     distribution: Literal["normal", "uniform"] = "normal"
     z_t: float = Field(default=3.0, gt=0)
     z_e: float = Field(default=3.0, gt=0)
+
+    @field_validator("z_t", "z_e")
+    @classmethod
+    def _z_in_range(cls, value: float) -> float:
+        if not Z_RANGE[0] <= value <= Z_RANGE[1]:
+            raise ValueError(z_out_of_range(value))
+        return value
     sigma: dict[str, Any] = {}  # joint -> quantity; checked by model.joint_errors
     mean_shift: Any = 0.0  # a fraction of the tolerance, or a table joint -> fraction
 
@@ -331,6 +352,14 @@ class TolerancesSpec(Strict):
     geometric: list[GeometricSpec] = []
 
 
+class OptionsSpec(BaseModel):
+    """`[options]`: how strictly the file is read. `strict = true` refuses what would be a
+    note (a bare number very likely meant in another unit), as `--strict` does."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    strict: StrictBool = False
+
+
 class ProblemFile(Strict):
     title: str = ""
     source: str = ""
@@ -340,3 +369,4 @@ class ProblemFile(Strict):
     envelopes: list[EnvelopeSpec] = Field(min_length=1)
     allocation: AllocationSpec = AllocationSpec()
     expect: list[ExpectationSpec] = []
+    options: OptionsSpec = OptionsSpec()

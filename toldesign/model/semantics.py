@@ -34,9 +34,9 @@ from ..errors import InputError
 if TYPE_CHECKING:
     from .envelopes import Envelope
 
-__all__ = ["MAX_SEARCH_JOINTS", "MAX_VERTEX_JOINTS", "SEMANTICS", "AbsBound", "Paper",
+__all__ = ["MAX_SEARCH_JOINTS", "MAX_VERTEX_JOINTS", "SEMANTICS", "Z_RANGE", "AbsBound", "Paper",
            "Semantics", "Statistical", "WorstCase", "as_semantics", "sign_vertices",
-           "worst_vertex"]
+           "worst_vertex", "z_out_of_range"]
 
 SEMANTICS: tuple[str, ...] = ("worst-case", "paper", "abs-bound", "statistical")
 MAX_VERTEX_JOINTS = 16  # 2**15 sign vertices per configuration is the most we enumerate
@@ -271,6 +271,8 @@ class Statistical(Semantics):
             if (isinstance(value, bool) or not isinstance(value, int | float)
                     or not np.isfinite(value) or value <= 0):
                 raise InputError(key, f"must be a positive number, got {value!r}")
+            if not Z_RANGE[0] <= value <= Z_RANGE[1]:
+                raise InputError(key, z_out_of_range(value))
 
     @property
     def factor(self) -> float:
@@ -298,6 +300,18 @@ class Statistical(Semantics):
         return (f"statistical ({self.distribution}, z_t = {self.z_t:g}, z_e = {self.z_e:g})"
                 if self.distribution == "normal" else
                 f"statistical (uniform, z_e = {self.z_e:g})")
+
+
+# z_t and z_e, in standard deviations: beyond these no design means them (0.01 sigma covers
+# 0.8 % of normal errors; past 38 the normal tail is below the smallest double), and the
+# programs solve throughout (rays, min-cost, max-volume checked at both ends)
+Z_RANGE = (0.01, 100.0)
+
+
+def z_out_of_range(value: float) -> str:
+    return (f"{value:g} standard deviations is no design's: give between {Z_RANGE[0]:g} and "
+            f"{Z_RANGE[1]:g} (0.01 covers 0.8 % of normal errors; beyond 38 the normal tail "
+            "is below the smallest double)")
 
 
 _BY_NAME = {"worst-case": WorstCase, "paper": Paper, "abs-bound": AbsBound}

@@ -12,7 +12,7 @@ import casadi as ca
 import cvxpy as cp
 import numpy as np
 
-from ..errors import InfeasibleError, SolverError, UnboundedError
+from ..errors import InfeasibleError, SolverError, UnboundedError, doubt
 from ..model.costs import CostModel
 from ..model.groups import Bounds
 from .allocator import Active, Allocator
@@ -260,15 +260,32 @@ def _result(objective, allocator, group_t, bounds, certificate, savings) -> Opti
             at_bound[name] = "lower"
         elif np.isfinite(bounds.upper[g]) and group_t[g] >= bounds.upper[g] * (1 - ACTIVE):
             at_bound[name] = "upper"
+    if len(at_bound) == len(group_t) and set(at_bound.values()) == {"upper"} \
+            and worst < 1 - ACTIVE:
+        doubt("envelopes", f"no envelope limits the {objective} optimum: every group's "
+                           f"tolerance is on its upper bound (allocation.bounds), and the "
+                           f"envelopes are used at most {worst:.3g} of the way; are their sizes "
+                           f"in the unit meant? (a bare number is SI: 0.1 is 0.1 m)")
     return OptimalResult(objective, t, group_t, None, None, worst, shadows, at_bound,
                          certificate)
 
 
 def _check_bounds(allocator: Allocator, bounds: Bounds) -> None:
-    free = [g for g in allocator.unconstrained_groups() if not np.isfinite(bounds.upper[g])]
-    if free:
-        raise allocator.unbounded_error(free, "give them an upper bound in allocation.bounds, "
-                                              "or an envelope they move")
+    """Refuse a group that moves no envelope and has no upper bound, note one that has one
+    (it sits on it, whatever the envelopes), and refuse lower bounds that alone overrun."""
+    free = allocator.unconstrained_groups()
+    unbounded = [g for g in free if not np.isfinite(bounds.upper[g])]
+    if unbounded:
+        raise allocator.unbounded_error(unbounded, "give them an upper bound in "
+                                                   "allocation.bounds, or an envelope they move")
+    for g in free:
+        name = allocator.groups.names[g]
+        joints = ", ".join(allocator.robot.joint_names[j] for j in allocator.groups.members[g])
+        doubt(f"allocation.bounds.{name}", f"joints {joints} move no envelope at any sampled "
+                                           f"configuration, so group {name!r} sits on this "
+                                           "upper bound, which alone sets its tolerance; add "
+                                           "an envelope they move, or hold them at "
+                                           "allocation.fixed")
     t_min = allocator.t0 + allocator.P @ bounds.lower
     worst, active = allocator.utilisation(t_min)
     if worst <= 1:
