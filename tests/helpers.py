@@ -26,7 +26,7 @@ from toldesign.model import envelopes as env
 from toldesign.model.bundled import PROBLEMS_DIR, bundled_problems
 
 __all__ = ["ALL_TYPES", "BUNDLED", "brute_force", "fd_jacobian", "fd_twist", "problem_text",
-           "random_configurations", "reference_sample"]
+           "random_configurations", "reference_sample", "run_cli", "write_file"]
 
 BUNDLED = sorted(bundled_problems())
 
@@ -48,6 +48,21 @@ def problem_text(name):
     """A bundled problem file's text without its own expectations (the [[expect]] tables,
     which come last): edited copies of it change what those expectations refer to."""
     return (PROBLEMS_DIR / f"{name}.toml").read_text().split("\n[[expect]]")[0]
+
+
+def run_cli(*args):
+    """The command line, in-process, on `args` made strings (paths too)."""
+    from click.testing import CliRunner
+
+    from toldesign.app.cli import cli
+
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def write_file(folder: Path, text: str, name: str = "p.toml") -> Path:
+    path = folder / name
+    path.write_text(text)
+    return path
 
 
 def random_configurations(robot, count, seed):

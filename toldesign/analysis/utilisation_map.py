@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.semantics import Semantics
-from ..units import to_si
+from ..units import read
 from .direct import PASS_SLACK, jacobians
 
 if TYPE_CHECKING:
@@ -232,15 +232,16 @@ def _axis(robot, k: int, span, count: int, field: str) -> np.ndarray:
         values = []
         for value in span:
             try:
-                values.append(to_si(value, joint.quantity))
+                values.append(read(value, joint.quantity))
             except InputError as exc:
                 raise InputError(field, exc.message) from None
-        lower, upper = values
+        low, high = values
+        lower, upper = low.si, high.si
         if not lower < upper:
-            raise InputError(field, f"lower {lower:g} is not below upper {upper:g} {joint.unit}")
+            raise InputError(field, f"lower {low.show()} is not below upper {high.show()}")
         if lower < joint.lower or upper > joint.upper:
-            raise InputError(field, f"[{lower:g}, {upper:g}] {joint.unit} leaves joint "
-                                    f"{joint.name}'s limits [{joint.lower:g}, {joint.upper:g}]")
+            raise InputError(field, f"[{low.show()}, {high.show()}] leaves joint "
+                                    f"{joint.name}'s limits {joint.limits_shown}")
     return np.linspace(lower, upper, count)
 
 
@@ -259,11 +260,11 @@ def _held(robot, held: dict, axes: tuple[int, int]) -> dict[int, float]:
         if joint.geometric:
             raise InputError(where, "a geometric tolerance contributor stays at 0")
         try:
-            v = to_si(value, joint.quantity)
+            v = read(value, joint.quantity)
         except InputError as exc:
             raise InputError(where, exc.message) from None
-        if not joint.lower <= v <= joint.upper:
-            raise InputError(where, f"{v:g} {joint.unit} is outside the joint's limits "
-                                    f"[{joint.lower:g}, {joint.upper:g}]")
-        out[k] = float(v)
+        if not joint.lower <= v.si <= joint.upper:
+            raise InputError(where, f"{v.show()} is outside the joint's limits "
+                                    f"{joint.limits_shown}")
+        out[k] = float(v.si)
     return out

@@ -93,6 +93,14 @@ class Joint:
         """What this joint's values are, for `units.to_si`."""
         return "length" if self.prismatic else "angle"
 
+    @property
+    def limits_shown(self) -> str:
+        """The limits in the unit they were written in (SI where no one wrote them), for
+        messages: "[-150 deg, 150 deg]"."""
+        low, high = self.written or (Written(self.lower, self.quantity),
+                                     Written(self.upper, self.quantity))
+        return f"[{low.show()}, {high.show()}]"
+
 
 def revolute(name: str, lower, upper) -> Joint:
     """A revolute joint `name` with limits [lower, upper], in rad or with units (``"-160 deg"``).

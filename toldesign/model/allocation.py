@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..kinematics.robot import Robot
-from ..units import to_si
+from ..units import read
 from .catalogues import Catalogue, build_catalogue
 from .costs import CostModel, cost_model
 from .groups import Bounds, Groups
@@ -272,18 +272,20 @@ def _bounds(table: Mapping, groups: Groups, robot: Robot, field: str) -> Bounds:
             continue
         kind = robot.joints[joints[0]].quantity
         limits = table[name]
+        written = {}
         for key, target in (("min", lower), ("max", upper)):
             value = limits.get(key) if isinstance(limits, Mapping) else None
             if value is None:
                 continue
             where = f"{field}.bounds.{name}.{key}"
             try:
-                target[g] = to_si(value, kind)
+                written[key] = read(value, kind)
             except InputError as exc:
                 raise InputError(where, exc.message) from None
+            target[g] = written[key].si
             if target[g] <= 0:
                 raise InputError(where, "must be positive")
         if lower[g] > upper[g]:
-            raise InputError(f"{field}.bounds.{name}", f"min {lower[g]:g} is above "
-                                                       f"max {upper[g]:g}")
+            raise InputError(f"{field}.bounds.{name}", f"min {written['min'].show()} is above "
+                                                       f"max {written['max'].show()}")
     return bounds

@@ -18,7 +18,7 @@ from ..errors import InputError, doubt, strict
 from ..kinematics import urdf
 from ..kinematics.robot import MAX_JOINTS, Geometric, Robot, prismatic, revolute
 from ..kinematics.workspace import Workspace
-from ..units import Written, read
+from ..units import read
 from . import bundled
 from .allocation import build_allocation
 from .expectations import build_expectations
@@ -361,10 +361,8 @@ def _workspace(spec: WorkspaceSpec, robot: Robot) -> Workspace:
                 raise InputError(f"{where} ({joint.name})", exc.message) from None
             values.append(written.si)
             if not joint.lower <= written.si <= joint.upper:
-                low, high = joint.written or (Written(joint.lower, joint.quantity),
-                                              Written(joint.upper, joint.quantity))
                 raise InputError(f"{where} ({joint.name})", f"{written.show()} is outside "
-                                 f"the joint limits [{low.show()}, {high.show()}]")
+                                 f"the joint limits {joint.limits_shown}")
         rows.append(values + [0.0] * (robot.dof - len(moving)))
     return Workspace.listed(np.array(rows))
 

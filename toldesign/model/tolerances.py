@@ -4,7 +4,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..kinematics.robot import Robot
-from ..units import to_si
+from ..units import read
 
 __all__ = ["MAX_TOLERANCE", "parse_assignment", "parse_assignments", "tolerance_vector"]
 
@@ -40,15 +40,16 @@ def tolerance_vector(robot: Robot, values: dict[str, object], field: str = "tole
                                                 f"are {', '.join(robot.joint_names)}")
         index = robot.joint_names.index(name)
         try:
-            t[index] = to_si(value, robot.joints[index].quantity)
+            written = read(value, robot.joints[index].quantity)
         except InputError as exc:
             raise InputError(_where(field, name), exc.message) from None
+        t[index] = written.si
         if t[index] < 0:
             raise InputError(_where(field, name), "a tolerance cannot be negative")
         if not t[index] <= MAX_TOLERANCE:
-            raise InputError(_where(field, name), f"{t[index]:g} {robot.joints[index].unit} is "
-                                                  f"no tolerance: at most {MAX_TOLERANCE:g}, "
-                                                  "or errors overflow double precision")
+            raise InputError(_where(field, name), f"{written.show()} is no tolerance: at most "
+                                                  f"{MAX_TOLERANCE:g} {robot.joints[index].unit}"
+                                                  ", or errors overflow double precision")
     return t
 
 
