@@ -1,9 +1,10 @@
 """The large fuzz run, by hand: `python scripts/fuzz.py [--cases 10000] [--seed 0]`.
 
-Draws cases from tests/fuzzing.py (generated and mutated problem files, mangled flags),
-runs each through the command line in-process on CasADi's virtual machine, and reports how
-many ended with each exit code, and every finding (an internal error, a traceback, a
-warning, a nan in an answer, a hang) with the case that caused it. Exits 1 if any.
+Draws cases from tests/fuzzing.py (generated and mutated problem files, mangled flags, and
+mutated URDFs; `--urdf`: those alone), runs each through the command line in-process on
+CasADi's virtual machine, and reports how many ended with each exit code, and every finding
+(an internal error, a traceback, a warning, a nan in an answer, a hang, an answer that a
+mutation which must not change it changed) with the case that caused it. Exits 1 if any.
 """
 
 import argparse
@@ -21,10 +22,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--urdf", action="store_true",
+                        help="Only cases that read a mutated URDF (tests/fuzzing_urdf.py).")
     options = parser.parse_args()
     os.environ["TOLDESIGN_NO_COMPILE"] = "1"
     os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp()
     from fuzzing import cases, run
+    from fuzzing_urdf import urdf_cases
     from hypothesis import HealthCheck, given, settings
     from hypothesis import seed as hypothesis_seed
 
@@ -36,7 +40,7 @@ def main() -> None:
     @hypothesis_seed(options.seed)
     @settings(max_examples=options.cases, deadline=None, database=None,
               suppress_health_check=list(HealthCheck))
-    @given(cases())
+    @given(urdf_cases() if options.urdf else cases())
     def one(case):
         problem, code = run(cli, case)
         codes[code] += 1
@@ -52,8 +56,10 @@ def main() -> None:
     exits = ", ".join(f"exit {c}: {n:,}" for c, n in sorted(codes.items(), key=str))
     print(f"{done:,} cases in {time.perf_counter() - start:.0f} s ({exits}); "
           f"findings: {len(findings)}")
-    for problem, (args, files) in findings[:50]:
-        print(f"- {problem}\n  args: {args}\n  file: {files['problem.toml']!r}")
+    for problem, (args, files, _) in findings[:50]:
+        print(f"- {problem}\n  args: {args}")
+        for name, text in files.items():
+            print(f"  {name}: {text!r}")
     raise SystemExit(1 if findings else 0)
 
 

@@ -1,13 +1,16 @@
 """The hostile user, generated: problem files and command lines for the fuzz test.
 
-`cases()` is a hypothesis strategy of (arguments, files): problem files generated from the
-schema (random robots, envelopes and allocations, with extreme magnitudes) or mutated from
-the bundled ones (values swapped for extremes, wrong types, unknown keys, keys removed), and
-command lines mangled around them. `run(case)` runs one through the command line in-process
-and says what went wrong, if anything: every case must end with an exit code of the table
-(0, 1, or 2 with one line on stderr), never an internal error, a traceback, a Python
-warning, a `nan` in an answer, or a hang (`LIMIT` seconds). Used by tests/test_fuzz.py (a
-bounded run in CI) and scripts/fuzz.py (the large run by hand).
+`cases()` is a hypothesis strategy of (arguments, files, expected): problem files generated
+from the schema (random robots, envelopes and allocations, with extreme magnitudes) or
+mutated from the bundled ones (values swapped for extremes, wrong types, unknown keys, keys
+removed), with command lines mangled around them; and, one case in four, a problem reading a
+mutated URDF (`fuzzing_urdf`: axes, loops, names, limits, magnitudes), which says what the
+answer must be (the files it must answer as, or a refusal) where the mutation decides it.
+`run(case)` runs one through the command line in-process and says what went wrong, if
+anything: every case must end with an exit code of the table (0, 1, or 2 with one line on
+stderr), never an internal error, a traceback, a Python warning, a `nan` in an answer, a
+hang (`LIMIT` seconds), or another answer than the one it must give. Used by
+tests/test_fuzz.py (a bounded run in CI) and scripts/fuzz.py (the large run by hand).
 """
 
 import copy
@@ -22,6 +25,7 @@ import warnings
 from pathlib import Path
 
 import tomli_w
+from fuzzing_urdf import urdf_cases
 from hypothesis import strategies as st
 
 from toldesign.model.bundled import bundled_problems
@@ -231,7 +235,11 @@ def _tolerances(draw, table) -> list[str]:
 
 @st.composite
 def cases(draw):
-    """(arguments, {file name: TOML text}): one command on one problem file."""
+    """(arguments, {file name: text}, reference): one command on one problem file, or on
+    one reading a mutated URDF (`fuzzing_urdf`: its reference, the files whose answer it
+    must give, or None)."""
+    if draw(st.integers(0, 3)) == 0:
+        return draw(urdf_cases())
     table = draw(st.one_of(mutated(), generated()))
     command = draw(st.sampled_from(["show", "analyze", "solve", "validate", "domain",
                                     "check"]))
@@ -252,7 +260,7 @@ def cases(draw):
         args.append("--json")
     if command == "check":
         args = ["check", "problem.toml"]
-    return args, {"problem.toml": _toml(table)}
+    return args, {"problem.toml": _toml(table)}, None
 
 
 def _toml(table: dict) -> str:
@@ -270,7 +278,7 @@ def _toml(table: dict) -> str:
 def _without_inputs(out: str, files: dict[str, str]) -> str:
     """The output less the strings the problem file gave (a title "nan mm" is no answer)."""
     try:
-        tables = [tomllib.loads(text) for text in files.values()]
+        tables = [tomllib.loads(text) for name, text in files.items() if name.endswith(".toml")]
     except tomllib.TOMLDecodeError:
         return out
     given = sorted({v for t in tables for _, v in _paths(t) if isinstance(v, str) and v},
@@ -285,15 +293,44 @@ NAN = re.compile(r"(?<![A-Za-z_])nan(?![A-Za-z_])", re.IGNORECASE)
 
 def run(cli, case) -> tuple[str | None, int | None]:
     """(what went wrong with this case, or None; its exit code). Runs in a temporary folder,
-    with a time limit, every Python warning recorded."""
-    finding, code = _run(cli, case)
+    with a time limit, every Python warning recorded. A case with reference files must give
+    their answer: the same exit code and, where they are answered, the same JSON (numbers
+    to 1e-9 relative: a direction normalised from another length rounds differently); one
+    with a reference exit code, that code."""
+    args, files, reference = case
+    finding, code, out = _run(cli, args, files)
+    if finding is None and isinstance(reference, int):
+        if code != reference:
+            finding = f"exit {code} where the input must be refused (exit {reference})"
+    elif finding is None and reference is not None:
+        expected, expected_code, expected_out = _run(cli, args, reference)
+        if expected is None and expected_code != code:
+            finding = f"exit {code} where the unmutated files give {expected_code}"
+        elif expected is None and code in (0, 1) and not _same(json.loads(out),
+                                                               json.loads(expected_out)):
+            finding = "a different answer from the unmutated files'"
     return finding, code
 
 
-def _run(cli, case):
+TIES = ("active", "configuration", "row", "component")  # where: a tie may fall either way
+
+
+def _same(a, b) -> bool:
+    """JSON values equal, numbers to 1e-9 relative (1e-300 absolute); which configuration
+    or row is worst is not compared (two that tie to rounding may swap)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a
+                                            if not any(tie in k for tie in TIES))
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float | int) and isinstance(b, float | int) and not isinstance(a, bool):
+        return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-300)
+    return a == b
+
+
+def _run(cli, args, files):
     from click.testing import CliRunner
 
-    args, files = case
     with tempfile.TemporaryDirectory() as folder:
         for name, text in files.items():
             (Path(folder) / name).write_text(text)
@@ -310,30 +347,31 @@ def _run(cli, case):
                 warnings.simplefilter("always")
                 result = CliRunner().invoke(cli, args, catch_exceptions=True)
         except Hang:
-            return f"hang: over {LIMIT:g} s", None
+            return f"hang: over {LIMIT:g} s", None, ""
         finally:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
         seconds = time.perf_counter() - start
-    code = result.exit_code
+    code, out = result.exit_code, result.stdout
     if result.exception is not None and not isinstance(result.exception, SystemExit):
-        return f"exception escaped: {type(result.exception).__name__}: {result.exception}", code
+        escaped = result.exception
+        return f"exception escaped: {type(escaped).__name__}: {escaped}", code, out
     if caught:
-        return f"warning: {caught[0].category.__name__}: {caught[0].message}", code
-    out, err = result.stdout, result.stderr
+        return f"warning: {caught[0].category.__name__}: {caught[0].message}", code, out
+    err = result.stderr
     if "Traceback" in out + err:
-        return "traceback printed", code
+        return "traceback printed", code, out
     errors = [line for line in err.splitlines() if not line.startswith("toldesign: note: ")]
     if result.exit_code == 2:
         if len(errors) != 1 or not errors[0].startswith("toldesign: error: "):
-            return f"exit 2 without one error line: {err!r}", code
+            return f"exit 2 without one error line: {err!r}", code, out
     elif result.exit_code in (0, 1):
         if errors:
-            return f"exit {result.exit_code} with stderr: {err!r}", code
+            return f"exit {result.exit_code} with stderr: {err!r}", code, out
         if NAN.search(_without_inputs(out, files)):
-            return "nan in the answer", code
+            return "nan in the answer", code, out
     else:
-        return f"exit {result.exit_code}: {err.strip()[:300]}", code
+        return f"exit {result.exit_code}: {err.strip()[:300]}", code, out
     if seconds > LIMIT:
-        return f"slow: {seconds:.1f} s", code
-    return None, code
+        return f"slow: {seconds:.1f} s", code, out
+    return None, code, out

@@ -24,6 +24,7 @@ from toldesign.analysis import fused
 from toldesign.analysis.streaming import each_chunk, verify
 from toldesign.errors import InfeasibleError, InputError
 from toldesign.kinematics import compiled, parallel
+from toldesign.kinematics.ets import AXES, Elementary
 from toldesign.model.allocation import build_allocation
 from toldesign.model.envelopes import Envelope
 from toldesign.model.groups import Groups
@@ -86,8 +87,10 @@ def test_out_of_range_and_unfusable_cases_fall_back_to_the_reference():
     np.testing.assert_array_equal(U, R)
     assert np.all(U > 1e190)  # not the 0 or inf that squaring would give
 
-    huge = Robot.from_ets("rz(q1) tx(1.5e308) rz(q2) tx(1.5e308)",  # sums overflow
-                          [revolute("q1", -3, 3), revolute("q2", -3, 3)])
+    z, x = AXES["z"], AXES["x"]  # a chain made directly: from_ets refuses such lengths
+    huge = Robot("huge", [revolute("q1", -3, 3), revolute("q2", -3, 3)],  # sums overflow
+                 [Elementary("r", z, 0.0, 0), Elementary("t", x, 1.5e308),
+                  Elementary("r", z, 0.0, 1), Elementary("t", x, 1.5e308)])
     with pytest.raises(InputError, match="not finite"):  # the reference names it
         fused.utilisations(huge, Q, [sphere(1.0)], T, as_semantics("worst-case"))
     # a NaN row beside a finite one: C's fmax would drop it and report a pass

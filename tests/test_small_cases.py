@@ -3,6 +3,7 @@ unwritable stdout, control characters from the file on the terminal and in JUnit
 a utilisation printed with hundreds of digits, a tool no robot has, z_t and z_e that no
 design means (the programs disagreed, or Clarabel gave status None)."""
 
+import json
 import math
 import os
 import subprocess
@@ -153,3 +154,16 @@ def test_the_installed_command_is_quiet_about_a_broken_stdout_at_exit():
     finally:
         os.close(fd)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+
+
+def test_no_tolerance_beside_huge_rows_is_no_error_not_nan(tmp_path):
+    """Found by the fuzz run: a prism of 1e-200 um (rows of ~1e205 per rad) analysed with
+    no tolerance given, statistical semantics: the squared rows overflowed to inf, times the
+    zero tolerances nan, printed as the utilisation. No joint error is no task error: 0."""
+    text = PLANAR.replace('type = "sphere"\nradius = "1 mm"',
+                          'type = "prism"\nhalf_widths = ["1e-200 um", "1 mm", "1 mm"]')
+    result = run_cli("analyze", write_file(tmp_path, text), "--semantics", "statistical",
+                     "--json")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert [e["utilisation"] for e in data["envelopes"]] == [0.0, 0.0]

@@ -32,6 +32,7 @@ not finite is no direction; an origin's lengths are at most `ets.MAX_LENGTH`.
 
 import math
 import re
+import sys
 import threading
 from dataclasses import dataclass
 
@@ -195,6 +196,10 @@ def _direction(axis, where: str) -> tuple[float, float, float]:
     largest = float(np.abs(vector).max()) if vector.size == 3 else 0.0
     if not (np.all(np.isfinite(vector)) and largest > 0):
         raise InputError(where, f"its axis {vector.tolist()} is not a direction")
+    if np.any((vector != 0) & (np.abs(vector) < sys.float_info.min)):
+        raise InputError(where, f"its axis {vector.tolist()} has a component below "
+                                f"{sys.float_info.min:.3g}, where doubles keep too few digits "
+                                "to give its direction")
     vector = vector / largest
     return tuple(float(v) for v in _snap(vector / np.linalg.norm(vector)))
 

@@ -70,11 +70,13 @@ class Envelope:
         """Utilisation of each tolerance vector T[d] (D, N) at each configuration: (M, D),
         and (unless `rows` is False) the limiting row (M, D), -1 for a Euclidean envelope."""
         # utilisation is homogeneous of degree 1 in A and in T: rows or tolerances far from 1
-        # (a 1e-200 m sphere, a 1e9 m one) are scaled to 1 first, so that no square
-        # overflows or underflows, and the scales multiplied back
+        # (a 1e-200 m sphere, a 1e9 m one) are scaled to 1 first, each on its own (rows of
+        # 1e206 beside zero tolerances too: their square would be inf, times 0 nan), so that
+        # no square overflows or underflows, and the scales multiplied back
         a = float(max(A.max(), -A.min())) if A.size else 0.0  # no |A| temporary
         t = float(max(T.max(), -T.min())) if T.size else 0.0
-        if ordinary_scale(a, t) or not (np.isfinite(a) and np.isfinite(t)):
+        a, t = _scale(a), _scale(t)
+        if a == t == 1.0:
             return as_semantics(semantics).utilisations(self, A, T, rows)
         values, limiting = as_semantics(semantics).utilisations(self, A / a, T / t, rows)
         with np.errstate(over="ignore", under="ignore"):  # beyond 1e308: inf, a FAIL
@@ -92,6 +94,12 @@ class Envelope:
     def named(self, name: str) -> "Envelope":
         """The same envelope, its label led by `name`."""
         return replace(self, label=f"{name}: {self.label}") if name else self
+
+
+def _scale(value: float) -> float:
+    """What to divide by a factor of largest magnitude `value` so that its squares neither
+    overflow nor underflow: itself beyond 1e-100 .. 1e100, else 1 (0 and non-finite too)."""
+    return value if np.isfinite(value) and value > 0 and not 1e-100 < value < 1e100 else 1.0
 
 
 def ordinary_scale(a: float, t: float) -> bool:
