@@ -1,10 +1,11 @@
 """The large fuzz run, by hand: `python scripts/fuzz.py [--cases 10000] [--seed 0]`.
 
-Draws cases from tests/fuzzing.py (generated and mutated problem files, mangled flags, and
-mutated URDFs; `--urdf`: those alone), runs each through the command line in-process on
-CasADi's virtual machine, and reports how many ended with each exit code, and every finding
-(an internal error, a traceback, a warning, a nan in an answer, a hang, an answer that a
-mutation which must not change it changed) with the case that caused it. Exits 1 if any.
+Draws cases from tests/fuzzing.py (generated and mutated problem files, mangled flags) or,
+with `--urdf`, tests/fuzzing_urdf.py (mutated URDFs, each held to what it must give), runs
+each through the command line in-process on CasADi's virtual machine, and reports how many
+ended with each exit code, and every finding (an internal error, a traceback, a warning, a
+nan in an answer, a hang, an answer other than the one the case must give) with the case
+that caused it. Exits 1 if any.
 """
 
 import argparse
@@ -24,11 +25,19 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--urdf", action="store_true",
                         help="Only cases that read a mutated URDF (tests/fuzzing_urdf.py).")
+    parser.add_argument("--limit", type=float, default=None,
+                        help="Seconds a case may take before it is a hang (default: "
+                             "fuzzing.LIMIT, 30; a certified solve on the VM of a loaded "
+                             "machine can take longer)")
     options = parser.parse_args()
     os.environ["TOLDESIGN_NO_COMPILE"] = "1"
     os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp()
+    import fuzzing
     from fuzzing import cases, run
     from fuzzing_urdf import urdf_cases
+
+    if options.limit is not None:
+        fuzzing.LIMIT = options.limit
     from hypothesis import HealthCheck, given, settings
     from hypothesis import seed as hypothesis_seed
 

@@ -3,10 +3,10 @@
 `cases()` is a hypothesis strategy of (arguments, files, expected): problem files generated
 from the schema (random robots, envelopes and allocations, with extreme magnitudes) or
 mutated from the bundled ones (values swapped for extremes, wrong types, unknown keys, keys
-removed), with command lines mangled around them; and, one case in four, a problem reading a
-mutated URDF (`fuzzing_urdf`: axes, loops, names, limits, magnitudes), which says what the
-answer must be (the files it must answer as, or a refusal) where the mutation decides it.
-`run(case)` runs one through the command line in-process and says what went wrong, if
+removed), with command lines mangled around them; `fuzzing_urdf.urdf_cases()` one of
+problems reading a mutated URDF (axes, loops, names, limits, magnitudes), each saying what
+the answer must be (the files it must answer as, or a refusal) where the mutation decides
+it. `run(case)` runs one through the command line in-process and says what went wrong, if
 anything: every case must end with an exit code of the table (0, 1, or 2 with one line on
 stderr), never an internal error, a traceback, a Python warning, a `nan` in an answer, a
 hang (`LIMIT` seconds), or another answer than the one it must give. Used by
@@ -25,7 +25,6 @@ import warnings
 from pathlib import Path
 
 import tomli_w
-from fuzzing_urdf import urdf_cases
 from hypothesis import strategies as st
 
 from toldesign.model.bundled import bundled_problems
@@ -235,11 +234,8 @@ def _tolerances(draw, table) -> list[str]:
 
 @st.composite
 def cases(draw):
-    """(arguments, {file name: text}, reference): one command on one problem file, or on
-    one reading a mutated URDF (`fuzzing_urdf`: its reference, the files whose answer it
-    must give, or None)."""
-    if draw(st.integers(0, 3)) == 0:
-        return draw(urdf_cases())
+    """(arguments, {file name: text}, None): one command on one problem file (the URDF
+    cases, `fuzzing_urdf.urdf_cases`, are drawn apart: they say what they expect)."""
     table = draw(st.one_of(mutated(), generated()))
     command = draw(st.sampled_from(["show", "analyze", "solve", "validate", "domain",
                                     "check"]))

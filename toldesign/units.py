@@ -24,7 +24,7 @@ import math
 import re
 import sys
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from typing import Literal
 
 from .errors import InputError
@@ -126,6 +126,7 @@ def read(value: object, kind: Kind) -> Written:
     return written
 
 
+@lru_cache(maxsize=4096)  # a file's quantities repeat ("0 m", "-160 deg"), and so do reads
 def _parse(text: str, kind: Kind) -> Written:
     match = _QUANTITY.match(text)
     if not match:

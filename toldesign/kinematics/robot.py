@@ -302,9 +302,11 @@ class Robot:
         Raises
         ------
         InputError
-            XML that is no URDF, a missing link, a tip not below the base, a closed chain,
-            a mimic, floating or planar joint, a zero axis, missing or reversed limits, a
-            `limits` entry for no joint of the chain.
+            XML that is no URDF, joints that make no tree (a link with two parents, a loop,
+            two roots, an undeclared link: anywhere in the file), two joints or two links of
+            one name, a missing link, a tip not below the base, a mimic, floating or planar
+            joint, an axis that is no direction, an origin beyond 1e6 m, missing or reversed
+            limits, a `limits` entry for no joint of the chain.
 
         Examples
         --------
