@@ -73,8 +73,9 @@ def read_urdf(text: str | bytes, base_link: str, tip_link: str,
     parse, joints that make no tree anywhere in the file (a link with two parents, a loop, two
     roots, an undeclared link), a name given twice, a missing link, a tip that is not below
     the base, a mimic joint, a floating or planar joint, an axis that is no direction, an
-    origin beyond `ets.MAX_LENGTH`; a chain of more than MAX_JOINTS joints; a contributor of no joint on the chain, of an unknown
-    parameter, given twice, or tilting a fixed joint. Limits are as the file gives them,
+    origin beyond `ets.MAX_LENGTH`; a chain of more than MAX_JOINTS joints; a contributor
+    of no joint on the chain, of an unknown parameter, given twice, or tilting a fixed
+    joint. Limits are as the file gives them,
     None where it gives none: the caller checks them, after its own overrides.
     """
     robot, node = _parse(text, field)

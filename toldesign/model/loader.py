@@ -22,9 +22,16 @@ from ..units import read
 from . import bundled
 from .allocation import build_allocation
 from .expectations import build_expectations
-from .keys import closest_key
 from .problem import Problem
-from .schema import CHECKS, ENVELOPE_TYPES, LIMIT_KEYS, ProblemFile, RobotSpec, WorkspaceSpec
+from .schema import (
+    CHECKS,
+    ENVELOPE_TYPES,
+    LIMIT_KEYS,
+    ProblemFile,
+    RobotSpec,
+    WorkspaceSpec,
+    closest_key,
+)
 from .unit_notes import angle_notes
 
 __all__ = ["MAX_EXTENDS", "MAX_FILE_BYTES", "bundled_summaries", "load_problem",
