@@ -566,10 +566,72 @@ def bench_distributed(args):
         rows, notes
 
 
+# a process that keeps one core busy for at most `seconds` (ended sooner by the bench)
+BUSY = "import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end:\n    pass\n"
+# the command line, and the command line as before threadpoolctl (BLAS pools at their size)
+COMMAND_LINE = """
+import sys
+from toldesign.app.cli import main
+sys.argv = ["toldesign", *sys.argv[1:]]
+main()
+"""
+UNLIMITED = """
+import contextlib
+from toldesign.kinematics import parallel
+parallel.one_blas_thread = contextlib.nullcontext
+""" + COMMAND_LINE
+
+
+def load() -> str:
+    """The 1-minute load average (uptime's first figure)."""
+    return f"{os.getloadavg()[0]:.2f}"
+
+
+def _wall(code: str, arguments: list[str], busy: bool) -> float:
+    """Wall seconds of `python -c code ARGUMENTS`, beside a busy-looping process if `busy`."""
+    loop = (subprocess.Popen([sys.executable, "-c", BUSY.format(seconds=600)])
+            if busy else None)
+    try:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code, *arguments], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return time.perf_counter() - start
+    finally:
+        if loop is not None:
+            loop.kill()
+            loop.wait()
+
+
+def bench_busy(args):
+    """`toldesign solve puma560-cost --certify` on a quiet machine and beside one
+    busy-looping process, with the BLAS pools on one thread (now) and at their own size
+    (before), the four interleaved in every repeat."""
+    command = ["solve", "puma560-cost", "--certify"]
+    variants = {("now", False): COMMAND_LINE, ("now", True): COMMAND_LINE,
+                ("before", False): UNLIMITED, ("before", True): UNLIMITED}
+    _wall(COMMAND_LINE, command, False)  # warm-up: the kernels' libraries in the cache
+    loads = [load()]
+    times = {key: [] for key in variants}
+    for _ in range(max(1, args.repeats)):
+        for (label, busy), code in variants.items():
+            times[label, busy].append(_wall(code, command, busy))
+    loads.append(load())
+    rows = []
+    for label in ("now", "before"):
+        quiet, busy = (statistics.median(times[label, b]) for b in (False, True))
+        rows.append([label, f"{quiet:.2f}", f"{busy:.2f}", f"{busy / quiet:.2f}"])
+    headers = ["BLAS pools", "quiet (s)", "beside a busy core (s)", "busy / quiet"]
+    notes = [f"toldesign solve puma560-cost --certify, a fresh process each run; medians of "
+             f"{max(1, args.repeats)}; now: one BLAS thread inside certification (threadpoolctl); "
+             f"before: OpenBLAS's own pool (a thread per core). Load average before and after: "
+             f"{' and '.join(loads)}."]
+    return "Certification beside a busy core", headers, rows, notes
+
+
 SECTIONS = {"kernels": bench_kernels, "peers": bench_peers, "compile": bench_compile,
             "solve": bench_solve, "pipeline": bench_pipeline, "wall": bench_wall,
             "certify": bench_certify, "redundant": bench_redundant, "vertices": bench_vertices,
-            "distributed": bench_distributed}
+            "distributed": bench_distributed, "busy": bench_busy}
 
 
 def main(argv=None) -> None:

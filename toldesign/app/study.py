@@ -4,7 +4,11 @@ Each point is an independent solve. A task gets the point's problem as JSON (Cas
 cvxpy objects do not pickle) and builds it on its worker; every finished point is written at
 once to ``OUT/points/<hash>.json`` (the hash of its problem and options), so a study that is
 interrupted resumes where it stopped, and a rerun never recomputes a stored point. A point
-that fails is stored with its error; the others go on.
+that fails is stored with its error; the others go on. A stored file is used only if it is
+a record of the shape this module writes (else the point is solved again, with a note). A
+scheduler lost midway ends the run (`distributed.SchedulerLost`) without storing the points
+it took down, so a plain rerun solves them; one study at a time writes into a folder (a
+second is refused while the first runs).
 
 Dask (the `studies` extra) is imported when a study runs. By default an embedded
 `LocalCluster` of one single-threaded worker process per core (or ``workers``) is started
@@ -19,15 +23,17 @@ import signal
 import socket
 import sys
 import time
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import InputError, ToldesignError
+from ..errors import InputError, Note, ToldesignError
+from ..kinematics import parallel
 from ..kinematics.workspace import IN_MEMORY
 from ..model.schema import ProblemFile
 from ..model.study import Point, Study
-from .distributed import spreading
+from .distributed import SchedulerLost, connect, lost, quiet_logs, spreading, watching
 from .workers import kept_problem
 
 __all__ = ["StudyRun", "default_workers", "run_here", "run_study", "solve_point", "summary",
@@ -57,7 +63,8 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
     where = {"worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
         problem = kept_problem(json.loads(problem_json), name)
-        solution = problem.solve(semantics, certify=certify, spread=spread)
+        with parallel.one_blas_thread():
+            solution = problem.solve(semantics, certify=certify, spread=spread)
         groups = problem.allocation.groups
         units = {g: ("m" if problem.robot.joints[members[0]].type == "prismatic" else "rad")
                  for g, members in zip(groups.names, groups.members, strict=True)}
@@ -71,6 +78,8 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
         return {"status": "ok", "error": None, "solution": solution.to_dict(),
                 "results": results, "group_units": units,
                 "time": time.perf_counter() - start, **where}
+    except SchedulerLost:  # not the point's failure: the run ends, the point is not stored
+        raise
     except ToldesignError as exc:
         return _failed(f"{type(exc).__name__}: {exc}", start, where)
     except Exception as exc:  # a bug in one point must not stop the study
@@ -104,14 +113,50 @@ def _store(out: Path, point: Point, study: Study, outcome: dict) -> dict:
     return record
 
 
-def _stored(out: Path, point: Point) -> dict | None:
+def _stored(out: Path, point: Point, unusable: list[str]) -> dict | None:
+    """The point's stored record, or None: none yet, or one that is not a record of the
+    shape `_record` writes (then what is wrong with it is added to `unusable`)."""
+    path = _record_path(out, point)
     try:
-        record = json.loads(_record_path(out, point).read_text())
-    except (OSError, ValueError):
-        return None  # none yet, or unreadable: computed again
-    if record.get("hash") != point.hash or record.get("version") != RECORD_VERSION:
+        record = json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as exc:  # truncated, not UTF-8, unreadable
+        unusable.append(f"point {point.index} ({path.name}: unreadable, "
+                        f"{type(exc).__name__})")
+        return None
+    wrong = _not_a_record(record, point)
+    if wrong:
+        unusable.append(f"point {point.index} ({path.name}: {wrong})")
         return None
     return record
+
+
+def _not_a_record(record, point: Point) -> str:
+    """'' if `record` has the shape `_record` writes for `point`, else what is wrong."""
+    if not isinstance(record, dict):
+        return f"{type(record).__name__}, not a record"
+    if record.get("version") != RECORD_VERSION or record.get("hash") != point.hash:
+        return "another version's or another point's record"
+    status, solution = record.get("status"), record.get("solution")
+    if status not in ("ok", "error"):
+        return f"status {status!r}, neither 'ok' nor 'error'"
+    number = (int, float)
+    results = record.get("results")
+    if (not isinstance(record.get("time"), number) or isinstance(record.get("time"), bool)
+            or not isinstance(record.get("group_units"), dict)
+            or not isinstance(results, list)
+            or not all(isinstance(r, dict) and isinstance(r.get("groups"), dict)
+                       and isinstance(r.get("utilisations"), list) for r in results)):
+        return "its time, group_units or results are missing or malformed"
+    if status == "error":
+        ok = isinstance(record.get("error"), str) and solution is None
+        return "" if ok else "a failure without its error message"
+    solved = solution.get("results") if isinstance(solution, dict) else None
+    if (record.get("error") is not None or not isinstance(solved, list) or not solved
+            or len(solved) != len(results) or not all(isinstance(r, dict) for r in solved)):
+        return "status 'ok' without a solution"
+    return ""
 
 
 # --- the run -------------------------------------------------------------------------------
@@ -146,22 +191,67 @@ def run_study(study: Study, out: Path, scheduler: str | None = None,
         (out / "points").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError("out", f"cannot make {str(out)!r} ({exc.strerror})") from None
-    records: dict[int, dict] = {}
-    todo = []
-    for point in study.points:
-        record = _stored(out, point)
-        if record is not None and (record["status"] == "ok" or not retry_failed):
-            records[point.index] = record
-        else:
-            todo.append(point)
-    reused = len(records)
-    used = 0
-    if todo:
-        used = _compute(study, out, todo, records, scheduler, workers, progress)
-    run = StudyRun(study, out, [records[p.index] for p in study.points], len(todo), reused,
-                   used, time.perf_counter() - start)
-    run.written = write_results(run, figures=figures)
+    with _only_study_in(out):
+        records: dict[int, dict] = {}
+        todo, unusable = [], []
+        for point in study.points:
+            record = _stored(out, point, unusable)
+            if record is not None and (record["status"] == "ok" or not retry_failed):
+                records[point.index] = record
+            else:
+                todo.append(point)
+        if unusable:
+            shown = "; ".join(unusable[:3]) + ("; ..." if len(unusable) > 3 else "")
+            warnings.warn(Note(f"{len(unusable)} stored point files are not records this "
+                               f"study writes, so those points are solved again: {shown}"),
+                          stacklevel=2)
+        reused = len(records)
+        used = 0
+        if todo:
+            try:
+                used = _compute(study, out, todo, records, scheduler, workers, progress)
+            except SchedulerLost as exc:
+                left = len(study.points) - len(records)
+                raise InputError(exc.field, f"{exc.message} ({len(records)} of "
+                                            f"{len(study.points)} points are stored; the "
+                                            f"rerun solves the other {left})") from None
+        run = StudyRun(study, out, [records[p.index] for p in study.points], len(todo),
+                       reused, used, time.perf_counter() - start)
+        run.written = write_results(run, figures=figures)
     return run
+
+
+@contextmanager
+def _only_study_in(out: Path):
+    """Hold `out`'s lock (OUT/.lock, flock: released when this process ends, however it
+    ends) for the run, or refuse while another study's process holds it."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        yield
+        return
+    path = out / ".lock"
+    try:
+        handle = open(path, "a+")  # noqa: SIM115 - held open for the whole run
+    except OSError as exc:
+        raise InputError("out", f"cannot write into {str(out)!r} ({exc.strerror})") from None
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "unknown"
+            raise InputError("out", f"another study (process {holder}) is writing into "
+                                    f"{str(out)!r}; wait for it to finish (its points are "
+                                    "then stored for this one), or give another --out"
+                             ) from None
+        except OSError:  # a file system without locks: run unlocked
+            pass
+        handle.seek(0)
+        handle.truncate()
+        handle.write(str(os.getpid()))
+        handle.flush()
+        yield
 
 
 def _compute(study: Study, out: Path, todo: list[Point], records: dict, scheduler,
@@ -176,37 +266,42 @@ def _compute(study: Study, out: Path, todo: list[Point], records: dict, schedule
     streamed = [p for p, m in zip(todo, marks, strict=True) if m]
     whole = [p for p, m in zip(todo, marks, strict=True) if not m]
     # a cluster no larger than the points it runs, unless a streamed point uses every worker
-    with _terminate_as_interrupt(), _client(Client, LocalCluster, scheduler, workers,
-                                            None if streamed else len(whole)) as client:
+    with _terminate_as_interrupt(), quiet_logs(), \
+            _client(Client, LocalCluster, scheduler, workers,
+                    None if streamed else len(whole)) as client:
+        address = scheduler or client.scheduler.address
         used = len(client.nthreads())
         futures = {}
-        for point in whole:  # the problem as JSON: built on the worker
-            future = client.submit(solve_point, point.to_json(), study.name,
-                                   study.spec.certify, study.spec.semantics,
-                                   key=f"toldesign-point-{point.hash}", pure=False)
-            futures[future] = point
         try:
-            for future in as_completed(futures):
-                point = futures.pop(future)
-                try:
-                    outcome = future.result()
-                except Exception as exc:  # the worker died (KilledWorker), or was cancelled
-                    outcome = _failed(f"lost ({type(exc).__name__}: {exc})",
-                                      time.perf_counter(), {"worker": None})
-                records[point.index] = _store(out, point, study, outcome)
-                if bar is not None:
-                    bar.update(1)
-            for point in streamed:  # one at a time, each pass over every worker
-                spread = spreading(client, point.problem, None)
-                outcome = solve_point(point.to_json(), study.name, study.spec.certify,
-                                      study.spec.semantics, spread)
-                records[point.index] = _store(out, point, study, outcome)
-                if bar is not None:
-                    bar.update(1)
+            with watching(client, address):
+                for point in whole:  # the problem as JSON: built on the worker
+                    future = client.submit(solve_point, point.to_json(), study.name,
+                                           study.spec.certify, study.spec.semantics,
+                                           key=f"toldesign-point-{point.hash}", pure=False)
+                    futures[future] = point
+                for future in as_completed(futures):
+                    point = futures.pop(future)
+                    try:
+                        outcome = future.result()
+                    except Exception as exc:  # the worker died (KilledWorker): the point's
+                        if lost(client, exc):  # the scheduler went: not the point's failure
+                            raise  # watching() makes it SchedulerLost
+                        outcome = _failed(f"lost ({type(exc).__name__}: {exc})",
+                                          time.perf_counter(), {"worker": None})
+                    records[point.index] = _store(out, point, study, outcome)
+                    if bar is not None:
+                        bar.update(1)
+                for point in streamed:  # one at a time, each pass over every worker
+                    spread = spreading(client, point.problem, None, address)
+                    outcome = solve_point(point.to_json(), study.name, study.spec.certify,
+                                          study.spec.semantics, spread)
+                    records[point.index] = _store(out, point, study, outcome)
+                    if bar is not None:
+                        bar.update(1)
         finally:
             if bar is not None:
                 bar.close()
-            if futures:
+            if futures and not lost(client):
                 client.cancel(list(futures))
     return used
 
@@ -243,12 +338,7 @@ def run_here(study: Study, progress=None, check=None) -> list[dict]:
 @contextmanager
 def _client(Client, LocalCluster, scheduler, workers, count):
     if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError("scheduler", f"cannot reach the Dask scheduler at "
-                                          f"{scheduler!r} ({exc})") from None
-        with client:
+        with connect(scheduler) as client:
             yield client
         return
     n = min(workers or default_workers(), count or default_workers())

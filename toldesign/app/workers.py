@@ -8,7 +8,9 @@ error. Built robots are kept per process, keyed by a hash of their spec (the `[r
 and the geometric contributors), so repeated requests on one robot never rebuild its kernels.
 
 Everything here runs in the worker: `initialize` once per process (from the pool), `run` per
-task. Nothing reads or writes a file: the service refuses any path before a task is made.
+task, with the BLAS pools on one thread (`parallel.one_blas_thread`: the pool has a process
+per core, and spinning BLAS threads would fight the other workers for them). Nothing reads
+or writes a file: the service refuses any path before a task is made.
 """
 
 import hashlib
@@ -20,6 +22,7 @@ import warnings
 from collections import OrderedDict
 
 from ..errors import InfeasibleError, InputError, SolverError, ToldesignError, UnboundedError
+from ..kinematics import parallel
 from ..model import loader
 
 __all__ = ["COMMANDS", "ROBOT_CACHE_SIZE", "initialize", "kept_problem", "run"]
@@ -80,7 +83,8 @@ def run(command: str, data: dict, options: dict, limits: dict, job: str | None =
     exception, whose pickling could fail."""
     _report(job, state="running", pid=os.getpid(), started=time.time())
     try:
-        answer = json.dumps(_run(command, data, options, limits, job))
+        with parallel.one_blas_thread():
+            answer = json.dumps(_run(command, data, options, limits, job))
         # the last progress report travels with the answer: the queue may deliver it later
         return {"ok": answer, "progress": _last_progress.pop(job, None)}
     except ToldesignError as exc:

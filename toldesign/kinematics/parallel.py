@@ -6,6 +6,12 @@ the cores this process may use. Batches smaller than GRAIN per worker stay on th
 thread: below that, starting threads costs more than it saves. So does a batch evaluated
 inside `one_thread()`: a streamed pass already spreads its chunks over the workers, and
 splitting each chunk again would only oversubscribe the cores.
+
+The BLAS and OpenMP pools that numpy and scipy load (OpenBLAS's threads spin while they wait
+for a core) are held to one thread inside `one_blas_thread()`, with threadpoolctl, wherever
+the tool runs its own parallelism or many small linear-algebra calls: certification (some
+16,000 L-BFGS-B steps, each a few tiny BLAS calls), a Dask task, a service worker's task.
+Beside one busy-looping process, two spinning BLAS threads made certification 1.8x slower.
 """
 
 import os
@@ -17,7 +23,7 @@ from functools import cache
 
 from ..errors import InputError
 
-__all__ = ["GRAIN", "one_thread", "split", "workers"]
+__all__ = ["GRAIN", "one_blas_thread", "one_thread", "split", "workers"]
 
 GRAIN = 4096  # configurations a worker gets at least
 _serial = threading.local()
@@ -59,6 +65,17 @@ def one_thread():
         yield
     finally:
         _serial.on = before
+
+
+@contextmanager
+def one_blas_thread():
+    """The BLAS and OpenMP pools of the libraries loaded now held to one thread while
+    inside (threadpoolctl; the limits before are restored on leaving, so enter it once the
+    libraries the work uses are imported)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        yield
 
 
 @cache

@@ -5,7 +5,9 @@ sought by local maximisation (L-BFGS-B with exact CasADi gradients) from the wor
 and a few random starts. The envelope's utilisation is a max of smooth pieces; the search
 follows the piece that is worst at its start (a sign vertex, a row) and switches when
 another piece overtakes it. Configurations found above 1 + 1e-6 join the samples and the
-program is solved again, until none is found.
+program is solved again, until none is found. The search runs with the BLAS pools on one
+thread (`parallel.one_blas_thread`): its many tiny L-BFGS-B steps gain nothing from more, and
+spinning BLAS threads slow it where the other core is busy.
 """
 
 import weakref
@@ -17,6 +19,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..errors import InputError, SolverError
+from ..kinematics import parallel
 from ..kinematics.robot import Robot
 from ..model.envelopes import Envelope
 from ..model.semantics import Semantics, as_semantics
@@ -60,6 +63,11 @@ def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: S
     if not semantics.certifiable:
         raise InputError("semantics", f"certification supports worst-case, paper and "
                                       f"abs-bound semantics, not {semantics}")
+    with parallel.one_blas_thread():
+        return _certify(robot, Q, envelopes, semantics, solve, seed)
+
+
+def _certify(robot, Q, envelopes, semantics, solve, seed) -> Certified:
     rng = np.random.default_rng(seed)
     sampled = result = solve(Q)
     sampled_overrun = None
