@@ -299,7 +299,7 @@ def _median_seconds(call, repeats: int) -> float:
 
 def bench_solve(args):
     """Solve time of one ray (k1/k2 = 0.1) against M, rows already built: the program with
-    every row, the working set, and the closed form, side by side."""
+    every row, the working set (`--cross-check`'s program), and the closed form."""
     from toldesign.kinematics.workspace import sample
     from toldesign.model.groups import Groups
     from toldesign.synthesis.allocator import Allocator
@@ -312,9 +312,9 @@ def bench_solve(args):
     for M in sizes:
         Q = sample(problem.robot.limits, M, "random", 1)
         allocator = Allocator(problem.robot, Q, problem.envelopes, groups)
-        every = (f"{_median_seconds(lambda a=allocator: a.ray(k, working_set=False), 1):.3f}"
+        every = (f"{_median_seconds(lambda a=allocator: a.ray(k, False, cross_check=True), 1):.3f}"
                  if M <= 50_000 else "-")
-        working = _median_seconds(lambda a=allocator: a.ray(k), args.repeats)
+        working = _median_seconds(lambda a=allocator: a.ray(k, cross_check=True), args.repeats)
         closed = _median_seconds(lambda a=allocator: a.closed_form_ray(k), args.repeats)
         rows.append([f"{M:.0e}", every, f"{working:.3f}", f"{closed:.4f}"])
     headers = ["M", "all rows, cvxpy + Clarabel (s)", "working set (s)", "closed form (s)"]
@@ -628,10 +628,52 @@ def bench_busy(args):
     return "Certification beside a busy core", headers, rows, notes
 
 
+STARTUP_BEFORE = "67b2ede"  # main before issue 20's start-up work (--before overrides)
+STARTUP = [("toldesign list", ["list"]),
+           ("toldesign solve benhabib1987", ["solve", "benhabib1987"]),
+           ("toldesign check problems/", ["check", str(ROOT / "problems")])]
+
+
+def _tree(revision: str, folder: Path) -> Path:
+    """The repository's files at `revision`, unpacked into `folder` (its toldesign/ and
+    problems/ run from there, with this environment's libraries)."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    return folder
+
+
+def bench_startup(args):
+    """What a user waits for in short commands, a fresh process each: this tree against the
+    code before the start-up work (`--before`), interleaved in every repeat."""
+    with tempfile.TemporaryDirectory(prefix="toldesign-before-") as tmp:
+        before = _tree(args.before, Path(tmp))
+        code = {"now": COMMAND_LINE,
+                "before": f"import sys\nsys.path.insert(0, {str(before)!r})\n" + COMMAND_LINE}
+        for label in code:  # warm-up: libraries cached, files in the page cache
+            for _, arguments in STARTUP:
+                _wall(code[label], arguments, False)
+        loads = [load()]
+        times = {(label, name): [] for name, _ in STARTUP for label in code}
+        for _ in range(max(1, args.repeats)):
+            for name, arguments in STARTUP:
+                for label in code:
+                    times[label, name].append(_wall(code[label], arguments, False))
+        loads.append(load())
+    rows = []
+    for name, _ in STARTUP:
+        now, old = (statistics.median(times[label, name]) for label in ("now", "before"))
+        rows.append([name, f"{old:.2f}", f"{now:.2f}", f"{old / now:.1f}x"])
+    notes = [f"Wall seconds, medians of {max(1, args.repeats)} fresh processes each, the kernels' "
+             f"libraries cached; before: the tree at {args.before}, run with this environment. "
+             f"Load average before and after: {' and '.join(loads)}."]
+    return "Start-up", ["command", "before (s)", "now (s)", "faster"], rows, notes
+
+
 SECTIONS = {"kernels": bench_kernels, "peers": bench_peers, "compile": bench_compile,
             "solve": bench_solve, "pipeline": bench_pipeline, "wall": bench_wall,
             "certify": bench_certify, "redundant": bench_redundant, "vertices": bench_vertices,
-            "distributed": bench_distributed, "busy": bench_busy}
+            "distributed": bench_distributed, "busy": bench_busy, "startup": bench_startup}
 
 
 def main(argv=None) -> None:
@@ -640,6 +682,8 @@ def main(argv=None) -> None:
                         help=f"any of {', '.join(SECTIONS)} (default: all)")
     parser.add_argument("--quick", action="store_true", help="smaller sizes")
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats (default 5)")
+    parser.add_argument("--before", default=STARTUP_BEFORE, metavar="REV",
+                        help=f"startup: the revision to compare with (default {STARTUP_BEFORE})")
     args = parser.parse_args(argv)
     unknown = [key for key in args.sections if key not in SECTIONS]
     if unknown:

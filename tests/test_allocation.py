@@ -63,7 +63,7 @@ def test_ray_program_equals_closed_form_and_bisection(problems, semantics):
     groups = Groups(("arm", "slide", "wrist"), ((0, 1), (2,), (3, 4, 5)))
     allocator = Allocator(robot, Q, ALL_TYPES, groups, semantics)
     for k in ([1.0, 1.0, 1.0], [1e-3, 1.0, 0.5], [2.0, 0.01, 1.0]):
-        result = allocator.ray(np.array(k))
+        result = allocator.ray(np.array(k), cross_check=True)
         direction = groups.matrix(robot.dof) @ np.array(k)
         expected = bisect_scale(allocator, direction, np.zeros(robot.dof))
         assert abs(result.scale / expected - 1) <= 1e-8
@@ -82,7 +82,7 @@ def test_ray_with_fixed_joints(problems, semantics):
     fixed = np.array([0, 0, 0, 2e-4, 1e-4, 3e-4])
     groups = Groups(("prismatic",), ((0, 1, 2),))
     allocator = Allocator(robot, Q, ALL_TYPES[:3], groups, semantics, fixed)
-    result = allocator.ray(np.array([1.0]))
+    result = allocator.ray(np.array([1.0]), cross_check=True)
     direction = groups.matrix(robot.dof) @ np.array([1.0])
     expected = bisect_scale(allocator, direction, fixed)
     assert abs(result.scale / expected - 1) <= 1e-8

@@ -130,7 +130,8 @@ from toldesign.app.cli import cli
 for args in (["list"], ["show", "benhabib1987"], ["show", "puma560-cost", "--json"],
              ["analyze", "benhabib1987", "-t", "q1=1mm", "--semantics", "statistical"],
              ["analyze", "benhabib1987", "-t", "q1=1mm", "--samples", "250000"],
-             ["validate", "planar2r", "-t", "q1=1mrad"]):
+             ["validate", "planar2r", "-t", "q1=1mrad"],
+             ["solve", "benhabib1987"]):  # a ray: its closed form, no program unless asked
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, (args, result.output)
     assert "cvxpy" not in sys.modules, f"{args} imported cvxpy"
@@ -146,10 +147,35 @@ def test_loading_showing_and_analysing_do_not_import_cvxpy():
     assert run.stdout.strip() == "ok"
 
 
-def test_solving_does_import_cvxpy():
-    """The check above is not vacuous: the programs' layer does bring cvxpy in."""
+@pytest.mark.parametrize("call", ["load_problem('planar2r').solve(cross_check=True)",
+                                  "load_problem('puma560-cost').with_samples(50).solve()"])
+def test_solving_does_import_cvxpy(call):
+    """The check above is not vacuous: the programs' layer does bring cvxpy in, for a ray's
+    cross-check and for an optimum."""
     run = subprocess.run([sys.executable, "-c", "import sys, toldesign\n"
-                          "toldesign.load_problem('planar2r').solve()\n"
+                          f"toldesign.{call}\n"
                           "print('cvxpy' in sys.modules)"],
                          capture_output=True, text=True, timeout=300)
     assert run.stdout.strip() == "True", run.stderr
+
+
+LISTS_LIGHTLY = """
+import sys
+from click.testing import CliRunner
+from toldesign.app.cli import cli
+for args in (["list"], ["list", "--json"], ["--help"], ["solve", "--help"]):
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, (args, result.output)
+heavy = {"numpy", "casadi", "pydantic", "pint", "scipy", "cvxpy"} & set(sys.modules)
+assert not heavy, f"imported {sorted(heavy)}"
+print("ok")
+"""
+
+
+def test_listing_and_help_import_no_numerics():
+    """`toldesign list` (0.24 s) and --help read the bundled problems' tables and the
+    command tree only: no numpy, CasADi, pydantic, pint, scipy or cvxpy."""
+    run = subprocess.run([sys.executable, "-c", LISTS_LIGHTLY], capture_output=True,
+                         text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "ok"

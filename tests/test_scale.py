@@ -71,11 +71,11 @@ def test_ray_working_set_and_streaming_equal_all_rows(request, which):
     for k in ([1.0, 1.0], [0.1, 1.0], [100.0, 1.0]):
         k = np.array(k)
         closed, _ = allocator.closed_form_ray(k)
-        every = allocator.ray(k, working_set=False)
-        working = allocator.ray(k, working_set=True)
+        every = allocator.ray(k, working_set=False, cross_check=True)
+        working = allocator.ray(k, working_set=True, cross_check=True)
         [(streamed, report)] = solve_streaming(problem.robot, sampler, problem.envelopes,
                                                GROUPS, "worst-case", np.zeros(6),
-                                               [lambda a, k=k: a.ray(k)])
+                                               [lambda a, k=k: a.ray(k, cross_check=True)])
         for result in (every, working, streamed):
             assert abs(result.scale / closed - 1) <= 1e-8
         assert streamed.closed_form_scale == pytest.approx(closed, rel=1e-12)  # exact over all

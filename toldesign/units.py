@@ -12,6 +12,11 @@ over 1000 rad written in a unit whose first letter, in the other case, makes ano
 the same kind ("1 Mm", megametres, for "1 mm"; "2 Mrad" for "2 mrad"; "5 Pm" for "5 pm").
 No robot's dimension or tolerance is that large; write such a value in "km", "m" or a bare
 number if it is meant.
+
+The units problem files use (mm, um, deg, mrad, arcsec, ...) are converted from a table of
+their factors (`FACTORS`, each pint's own, to the last bit: a test holds them to pint's
+conversions): importing pint and loading its registry costs a command 0.3 s or more. Any
+other unit, and every error, goes through pint.
 """
 
 import math
@@ -21,7 +26,7 @@ from typing import Literal
 
 from .errors import InputError
 
-__all__ = ["Kind", "article", "to_si"]
+__all__ = ["FACTORS", "Kind", "article", "to_si"]
 
 Kind = Literal["length", "angle"]
 _SI = {"length": "meter", "angle": "radian"}
@@ -32,6 +37,21 @@ MARKS = {"'": "arcminute", "\u2032": "arcminute", '"': "arcsecond", "''": "arcse
          "\u2033": "arcsecond"}
 # a value over these, in SI, written in a unit one case-slip away from another: refused
 IMPLAUSIBLE = {"length": 1e3, "angle": 1e3}
+# SI per unit, as pint converts (value * factor); no name here starts with a capital, so no
+# case slip (above) can hide behind one
+_LENGTHS = {("m", "meter", "metre", "meters", "metres"): 1.0,
+            ("mm", "millimeter", "millimetre", "millimeters", "millimetres"): 1e-3,
+            ("cm", "centimeter", "centimetre"): 1e-2,
+            ("um", "µm", "μm", "micron", "micrometer", "micrometre", "microns"): 1e-6,
+            ("nm", "nanometer", "nanometre"): 1e-9, ("km",): 1e3, ("inch", "in"): 0.0254}
+_ANGLES = {("rad", "radian", "radians"): 1.0, ("mrad", "milliradian", "milliradians"): 1e-3,
+           ("urad", "µrad", "μrad", "microradian", "microradians"): 1e-6,
+           ("deg", "degree", "degrees"): 0.017453292519943295,
+           ("arcmin", "arcminute", "arcminutes"): 0.00029088820866572163,
+           ("arcsec", "arcsecond", "arcseconds"): 4.84813681109536e-06}
+FACTORS: dict[str, dict[str, float]] = {
+    kind: {name: factor for names, factor in table.items() for name in names}
+    for kind, table in (("length", _LENGTHS), ("angle", _ANGLES))}
 
 
 @cache
@@ -83,6 +103,8 @@ def _parse(text: str, kind: Kind) -> float:
                              "seconds of arc, not feet and inches; write e.g. '12 inch' or "
                              "'2 ft'")
         unit = MARKS[unit]
+    if unit in FACTORS[kind]:
+        return number * FACTORS[kind][unit]
     ureg = _registry()
     units = _units(unit, kind, ureg)
     if units is None:

@@ -7,7 +7,7 @@ solve per semantics, one analysis per expectation of given tolerances.
 import time
 import tomllib
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..errors import InputError, ToldesignError
@@ -89,9 +89,18 @@ def _evaluate(problem: Problem, expectation: Expectation, cache: dict) -> Outcom
 
 
 def _solution(problem: Problem, semantics, cache: dict, certify: bool = False):
+    """The problem's solution under `semantics` (certified, with `certify`), solved once per
+    problem: where the problem also holds a certified expectation under the same semantics,
+    the sampled solution is the one certification starts from (the same solve)."""
     key = (semantics, certify)
     if key not in cache:
-        cache[key] = problem.solve(semantics, certify=certify)
+        if not certify and any(isinstance(e, CertifiedWithin) and e.semantics == semantics
+                               for e in problem.expectations):
+            runs = _solution(problem, semantics, cache, certify=True).certified
+            cache[key] = replace(cache[semantics, True], results=[r.sampled for r in runs],
+                                 certified=None)
+        else:
+            cache[key] = problem.solve(semantics, certify=certify)
     return cache[key]
 
 

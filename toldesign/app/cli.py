@@ -2,6 +2,7 @@
 
 Text comes from `report`, JSON from each result's `to_dict()`; the core's errors name its
 parameters (`samples`, `held`, ...), which `_flag` maps to this command line's options.
+Each command imports the layers it runs when it runs (`toldesign list` needs no numpy).
 """
 
 import contextlib
@@ -10,18 +11,18 @@ import os
 import sys
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ..errors import InputError, Note, ToldesignError
-from ..kinematics.workspace import IN_MEMORY
 from ..model import bundled
-from ..model.loader import bundled_summaries, load_problem
-from ..model.problem import Problem
-from ..model.semantics import SEMANTICS
-from ..model.tolerances import parse_assignments
+from ..model.names import SEMANTICS
 from . import report
 from . import reproduce as paper
+
+if TYPE_CHECKING:
+    from ..model.problem import Problem
 
 __all__ = ["cli", "main"]
 
@@ -176,9 +177,18 @@ def _progress():
     return show
 
 
-def _load(name_or_path: str, samples: int | None = None) -> Problem:
+def _load(name_or_path: str, samples: int | None = None) -> "Problem":
+    from ..model.loader import load_problem
+
     problem = load_problem(name_or_path)
     return problem if samples is None else problem.with_samples(samples)
+
+
+def parse_assignments(values, flag: str):
+    """`model.tolerances.parse_assignments`, imported when a command uses it."""
+    from ..model.tolerances import parse_assignments as parse
+
+    return parse(values, flag)
 
 
 def _print_json(data: dict) -> None:
@@ -189,20 +199,20 @@ def _print_json(data: dict) -> None:
 @json_option
 def list_problems(as_json):
     """List the bundled problems."""
+    listed = bundled.summaries()
     if as_json:
-        _print_json(bundled_summaries())
+        _print_json(listed)
         return
-    problems = [load_problem(path) for path in bundled.bundled_problems().values()]
     click.echo(report.table(("name", "joints", "robot", "kinematics from"),
-                            [(p.name, _joint_count(p.robot), p.robot.name,
-                              _shortened(p.robot.source)) for p in problems]))
+                            [(p["name"], _joint_count(p), p["robot"], _shortened(p["source"]))
+                             for p in listed["problems"]]))
     click.echo("(toldesign show NAME: the problem's title, envelopes and allocation)")
 
 
-def _joint_count(robot) -> str:
+def _joint_count(summary: dict) -> str:
     """"6", or "6 + 4 geometric" with geometric tolerance contributors."""
-    extra = robot.dof - len(robot.moving)
-    return f"{len(robot.moving)}" + (f" + {extra} geometric" if extra else "")
+    extra = summary["geometric"]
+    return f"{summary['joints']}" + (f" + {extra} geometric" if extra else "")
 
 
 def _shortened(text: str, width: int = 64) -> str:
@@ -265,9 +275,14 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Spread a streamed workspace's passes over the workers of the Dask "
                    "scheduler at ADDRESS, e.g. tcp://host:8786 (the studies extra).")
+@click.option("--cross-check", is_flag=True,
+              help="Also solve each ray as a convex program (cvxpy), which must agree with "
+                   "its closed form to 1e-6 (JSON: scale, cross_checked).")
 @json_option
-def solve(problem, semantics, certify, samples, scheduler, as_json):
+def solve(problem, semantics, certify, samples, scheduler, cross_check, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
+    from ..kinematics.workspace import IN_MEMORY
+
     p = _load(problem, samples)
     if scheduler is not None and not p.streamed:
         warnings.warn(Note(f"--scheduler spreads streamed workspaces (more than "
@@ -279,9 +294,10 @@ def solve(problem, semantics, certify, samples, scheduler, as_json):
 
         with on_cluster(scheduler, problem, samples) as spread:
             solution = p.solve(semantics, certify=certify, progress=_progress(),
-                               spread=spread)
+                               spread=spread, cross_check=cross_check)
     else:
-        solution = p.solve(semantics, certify=certify, progress=_progress())
+        solution = p.solve(semantics, certify=certify, progress=_progress(),
+                           cross_check=cross_check)
     if as_json:
         _print_json(solution.to_dict())
         return
@@ -370,8 +386,7 @@ def reproduce_command(study, overrun_samples, figures, run_checks, as_json):
     if run_checks:
         from . import check
 
-        outcomes = [o for name in paper.PROBLEMS
-                    for o in check.check_problem(load_problem(name))]
+        outcomes = [o for name in paper.PROBLEMS for o in check.check_problem(_load(name))]
         click.echo(check.summary(outcomes, len(paper.PROBLEMS)), err=as_json)
         _failed_if(not all(o.passed for o in outcomes))
 
@@ -408,7 +423,7 @@ def check_command(targets, junit):
     files, skipped = check.problem_files(list(targets))
     if junit is not None:  # an output that cannot be written is found before any solve
         check.ensure_writable(junit)
-    problems = [load_problem(path) for path in files]  # every file valid before any runs
+    problems = [_load(path) for path in files]  # every file valid before any runs
     outcomes = [o for problem in problems for o in check.check_problem(problem)]
     click.echo(check.summary(outcomes, len(files), len(skipped)))
     if junit is not None:

@@ -6,11 +6,13 @@ One function per result: `problem`, `analysis`, `solution`, `validation`, `domai
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-from ..analysis.direct import Analysis
-from ..analysis.validate import Validation
-from ..model.problem import Problem
-from .reproduce import Reproduction
+if TYPE_CHECKING:  # annotations only: `toldesign list` prints a table without numpy
+    from ..analysis.direct import Analysis
+    from ..analysis.validate import Validation
+    from ..model.problem import Problem
+    from .reproduce import Reproduction
 
 __all__ = ["analysis", "angle", "domain", "length", "limit", "percent", "problem", "quantity",
            "reproduction", "solution", "table", "validation"]
@@ -43,7 +45,7 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     return "\n".join(lines)
 
 
-def problem(p: Problem) -> str:
+def problem(p: "Problem") -> str:
     """The robot, its joints, the workspace, envelopes and allocation (`toldesign show`)."""
     lines = [f"{p.title}\n  robot: {p.robot.name}  ({p.robot.source or 'no source given'})",
              f"  chain: {p.robot.ets}\n",
@@ -65,12 +67,12 @@ def problem(p: Problem) -> str:
     return "\n".join(lines)
 
 
-def _tolerance_line(p: Problem, t) -> str:
+def _tolerance_line(p: "Problem", t) -> str:
     return "tolerances: " + ", ".join(f"{j.name} = {quantity(v, j.unit)}"
                                       for j, v in zip(p.robot.joints, t, strict=True))
 
 
-def analysis(a: Analysis) -> str:
+def analysis(a: "Analysis") -> str:
     """Each envelope's worst error, its limit and utilisation, pass or FAIL, and where; for a
     robot with geometric contributors, also how much of that error comes from the joints
     and how much from the geometry (so that the table of a robot without them is as it was)."""
@@ -98,7 +100,7 @@ def percent(share: float) -> str:
     return f"{share * 100:.1f} %"
 
 
-def validation(v: Validation) -> str:
+def validation(v: "Validation") -> str:
     """Each envelope's nonlinear and linearised worst utilisation, and the joint error."""
     p, t = v.problem, v.tolerances
     extra = f", {v.uniform_samples} uniform samples each" if v.uniform_samples else ""
@@ -140,7 +142,7 @@ def domain(d) -> str:
     return "\n".join(lines)
 
 
-def reproduction(r: Reproduction) -> str:
+def reproduction(r: "Reproduction") -> str:
     """Tables I and II beside the paper's printed values, with what the overrun means."""
     table_one, table_two, overrun_samples = r.table_one, r.table_two, r.overrun_samples
     one = table(

@@ -1,13 +1,15 @@
-"""The paper's Tables I and II, recomputed in its reading and in the exact worst case."""
+"""The paper's Tables I and II, recomputed in its reading and in the exact worst case.
+
+The numerics are imported where the tables are computed: the command line reads this
+module's constants (its --help) at every start."""
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from ..analysis.streaming import verify
 from ..errors import InputError
-from ..kinematics import workspace
-from ..model.problem import Problem
+
+if TYPE_CHECKING:
+    from ..model.problem import Problem
 
 __all__ = ["OVERRUN_SAMPLES", "TABLE_I", "TABLE_II", "Reproduction", "TableOneRow",
            "TableTwoRow", "reproduce", "table_one", "table_two"]
@@ -40,8 +42,13 @@ class TableTwoRow:
     worst_case: float
 
 
-def table_one(problem: Problem, overrun_samples: int = OVERRUN_SAMPLES) -> list[TableOneRow]:
+def table_one(problem: "Problem", overrun_samples: int = OVERRUN_SAMPLES) -> list[TableOneRow]:
     """Table I from `problem` (its groups: prismatic, revolute; its ratios: the table's k)."""
+    import numpy as np
+
+    from ..analysis.streaming import verify
+    from ..kinematics import workspace
+
     ratios = [k for k, _, _ in TABLE_I]
     if problem.allocation.ratios != tuple(ratios):
         raise InputError("problem", f"{problem.name} does not sweep Table I's ratios {ratios}")
@@ -59,8 +66,10 @@ def table_one(problem: Problem, overrun_samples: int = OVERRUN_SAMPLES) -> list[
     return rows
 
 
-def table_two(cones: list[Problem]) -> list[TableTwoRow]:
+def table_two(cones: list["Problem"]) -> list[TableTwoRow]:
     """Table II from one pseudocone problem per printed alpha_e, in the table's order."""
+    import numpy as np
+
     rows = []
     for (alpha_e, dq_r), problem in zip(TABLE_II, cones, strict=True):
         if [e.kind for e in problem.envelopes] != ["cone"] or not np.isclose(

@@ -1,11 +1,15 @@
-"""The problems shipped with toldesign: found by name, e.g. `benhabib1987`."""
+"""The problems shipped with toldesign: found by name, e.g. `benhabib1987`, and listed.
 
-import stat
+`summaries()` (`toldesign list`) reads each one's tables, not the whole problem: no robot is
+built and nothing validated (each bundled file is validated when it is used, and by the
+tests), so listing them imports neither numpy nor pydantic."""
+
 from pathlib import Path
 
 from ..errors import InputError
+from .files import file_kind, read_problem_file
 
-__all__ = ["PROBLEMS_DIR", "bundled_problems", "file_kind", "resolve"]
+__all__ = ["PROBLEMS_DIR", "bundled_problems", "file_kind", "resolve", "summaries"]
 
 _HERE = Path(__file__).resolve().parent.parent
 # In a wheel the files are copied into the package; in a source checkout they sit beside it.
@@ -45,12 +49,38 @@ def resolve(name_or_path: str) -> Path:
                                 f"({', '.join(bundled) or 'none found'})")
 
 
-def file_kind(mode: int) -> str:
-    """'' for a regular file (`os.stat`'s st_mode), else what it is: "a folder", "a FIFO
-    (named pipe)", "a character device", ..."""
-    if stat.S_ISREG(mode):
-        return ""
-    kinds = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
-             (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-             (stat.S_ISSOCK, "a socket"))
-    return next((name for test, name in kinds if test(mode)), "an unknown kind of file")
+def summaries() -> dict:
+    """`toldesign list --json`: each bundled problem's name, joints, geometric contributors,
+    title, robot and its source, from its tables (a URDF robot's joints counted along its
+    chain, a URDF's robot name where the file gives none)."""
+    listed = []
+    for name, path in bundled_problems().items():
+        data = read_problem_file(path)
+        robot = data.get("robot", {})
+        tolerances = data.get("tolerances", {})
+        joints, robot_name = len(robot.get("joints", [])), robot.get("name")
+        if "urdf" in robot or "urdf_text" in robot:
+            joints, urdf_name = _urdf_joints(robot)
+            robot_name = robot_name or urdf_name
+        listed.append({"name": name, "joints": joints,
+                       "geometric": len(tolerances.get("geometric", [])),
+                       "title": data.get("title", ""), "robot": robot_name,
+                       "source": robot.get("source", "")})
+    return {"problems": listed}
+
+
+def _urdf_joints(robot: dict) -> tuple[int, str]:
+    """The moving joints on a bundled URDF's chain from robot.base_link up to robot.tip_link,
+    and the URDF's robot name (lxml alone: no robot is built)."""
+    from lxml import etree
+
+    text = robot.get("urdf_text") or Path(robot["urdf"]).read_bytes()
+    root = etree.fromstring(text.encode() if isinstance(text, str) else text,
+                            etree.XMLParser(resolve_entities=False, no_network=True))
+    above = {j.find("child").get("link"): j for j in root.findall("joint")}  # child -> joint
+    link, moving = robot["tip_link"], 0
+    while link != robot["base_link"]:
+        joint = above[link]
+        moving += joint.get("type") != "fixed"
+        link = joint.find("parent").get("link")
+    return moving, root.get("name", "")

@@ -1,13 +1,13 @@
 """Problem files: TOML -> `schema.ProblemFile` (validation, units) -> `Problem`.
 
 One loading pipeline for files, bundled names and plain dictionaries (e.g. an HTTP body);
-every error is an `InputError` that names the field, prefixed by the file it is in.
+every error is an `InputError` that names the field, prefixed by the file it is in. Reading a
+file's tables (`extends` followed, sizes capped) is `files`' job; `bundled.summaries` lists
+the bundled problems from their tables alone.
 """
 
 import hashlib
 import json
-import os
-import tomllib
 from collections.abc import MutableMapping
 from pathlib import Path
 
@@ -21,17 +21,15 @@ from ..kinematics.workspace import Workspace
 from ..units import to_si
 from . import bundled
 from .allocation import build_allocation
+from .bundled import summaries as bundled_summaries
 from .expectations import build_expectations
+from .files import MAX_EXTENDS, MAX_FILE_BYTES, read_problem_file, read_text_file
 from .problem import Problem
 from .schema import CHECKS, ENVELOPE_TYPES, ProblemFile, RobotSpec, WorkspaceSpec
 
 __all__ = ["MAX_EXTENDS", "MAX_FILE_BYTES", "bundled_summaries", "load_problem",
            "problem_from_dict", "self_contained",
            "read_problem_file", "read_text_file"]
-
-MAX_FILE_BYTES = 2**20  # 1 MiB: the largest problem file read (each file of an extends chain)
-MAX_EXTENDS = 16  # the most `extends` one chain may follow (17 files)
-
 
 def load_problem(path_or_name) -> Problem:
     """Read, validate and build a problem file, or a bundled problem by name.
@@ -43,106 +41,6 @@ def load_problem(path_or_name) -> Problem:
     """
     path = bundled.resolve(str(path_or_name))
     return problem_from_dict(read_problem_file(path), name=path.stem, path=path)
-
-
-def read_problem_file(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
-    """The file's tables; `extends = "other.toml"` starts from that file's, and every
-    top-level key or table this file gives replaces the parent's whole. The parent's
-    `[[expect]]` tables are never inherited: they check the parent's answers.
-
-    Each file is read as `read_text_file` does (a regular file of at most 1 MiB, UTF-8, a
-    leading byte-order mark dropped); a chain of `extends` may be at most `MAX_EXTENDS`
-    deep, and one that comes back to a file already in it is refused as a loop."""
-    try:
-        text = read_text_file(path)
-    except InputError as exc:
-        if not _chain:
-            raise
-        raise InputError(exc.field, f"{exc.message} (named by `extends` in "
-                                    f"{_chain[-1]})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), f"invalid TOML: {exc}") from None
-    except RecursionError:
-        raise InputError(str(path), "invalid TOML: arrays or tables nested too deeply "
-                                    "to read") from None
-    robot = data.get("robot")
-    if isinstance(robot, dict) and isinstance(robot.get("urdf"), str) and robot["urdf"]:
-        robot["urdf"] = str(path.parent / robot["urdf"])  # from this file's folder
-    parent = data.pop("extends", None)
-    if parent is None:
-        return data
-    where = f"{path}: extends"
-    if not isinstance(parent, str) or not parent.strip():
-        raise InputError(where, f"must name one problem file (a path), got {parent!r}")
-    chain = (*_chain, _identity(path))
-    target = path.parent / parent
-    if _identity(target) in chain:
-        loop = " -> ".join([*(str(p) for p in chain[chain.index(_identity(target)):]),
-                            str(_identity(target))])
-        raise InputError(where, f"{parent!r} makes a loop: {loop}")
-    if len(chain) > MAX_EXTENDS:
-        raise InputError(where, f"the chain of `extends` is more than {MAX_EXTENDS} deep, "
-                                "the most allowed (not a loop: every file in it differs)")
-    inherited = read_problem_file(target, chain)
-    inherited.pop("expect", None)
-    return {**inherited, **data}
-
-
-def read_text_file(path: Path, limit: int = MAX_FILE_BYTES, what: str = "problem file") -> str:
-    """The text of the regular file at `path`, UTF-8, without a leading byte-order mark.
-
-    Never blocks or reads without end: a FIFO, a device or a folder is refused before any
-    byte is read (opened without blocking, then checked), and at most `limit` bytes are
-    read. Raises `InputError` naming the path otherwise.
-    """
-    field = str(path)
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
-    try:
-        fd = os.open(path, flags)  # O_NONBLOCK: a FIFO opens at once, not when a writer does
-    except FileNotFoundError:
-        raise InputError(field, f"no such {what}") from None
-    except OSError as exc:
-        raise InputError(field, f"cannot open the {what} ({exc.strerror})") from None
-    except ValueError:  # a NUL character in the path
-        raise InputError(repr(str(path)), f"is not a valid path to a {what}") from None
-    try:
-        kind = bundled.file_kind(os.fstat(fd).st_mode)
-        if kind:
-            raise InputError(field, f"is {kind}, not a regular file: give a {what}")
-        chunks, size = [], 0
-        while size <= limit:
-            chunk = os.read(fd, limit + 1 - size)
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-    except OSError as exc:
-        raise InputError(field, f"cannot read the {what} ({exc.strerror})") from None
-    finally:
-        os.close(fd)
-    data = b"".join(chunks)
-    if len(data) > limit:
-        raise InputError(field, f"is larger than {_size(limit)}, the most a {what} may be")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(field, f"is not UTF-8 text (byte {data[exc.start]:#04x} at offset "
-                                f"{exc.start}); save the {what} as UTF-8") from None
-    return text.removeprefix("\ufeff")  # a byte-order mark some editors write
-
-
-def _size(limit: int) -> str:
-    return f"{limit // 2**20} MiB" if limit % 2**20 == 0 else f"{limit:,} bytes"
-
-
-def _identity(path: Path) -> Path:
-    """The file a path names, symbolic links and `..` resolved: a loop is the same file."""
-    try:
-        return path.resolve()
-    except (OSError, RuntimeError, ValueError):  # a link loop, a NUL: read_text_file says
-        return path.absolute()
 
 
 def problem_from_dict(data: dict, name: str = "problem", path: Path | None = None,
@@ -200,15 +98,6 @@ def self_contained(path: Path) -> dict:
         robot["urdf_text"] = read_text_file(Path(robot.pop("urdf")), urdf.MAX_BYTES,
                                             "URDF file")
     return data
-
-
-def bundled_summaries() -> dict:
-    """`toldesign list --json`: each bundled problem's name, joints, geometric contributors,
-    title, robot and its source."""
-    problems = [load_problem(path) for path in bundled.bundled_problems().values()]
-    return {"problems": [{"name": p.name, "joints": len(p.robot.moving),
-                          "geometric": p.robot.dof - len(p.robot.moving), "title": p.title,
-                          "robot": p.robot.name, "source": p.robot.source} for p in problems]}
 
 
 def _robot(spec: RobotSpec, files: bool, geometric=()) -> Robot:

@@ -204,7 +204,7 @@ class Problem:
                                progress, contributions)
 
     def solve(self, semantics: Semantics | str | None = None, certify: bool = False,
-              ratios=None, progress=None, spread=None):
+              ratios=None, progress=None, spread=None, cross_check: bool = False):
         """Inverse analysis: the largest tolerances the allocation admits (see `solve_problem`).
 
         Along a ray t = t0 + P k s (P: groups, k: ratios or weights) the largest s keeping
@@ -222,6 +222,9 @@ class Problem:
             ``progress(stage, done, total)`` while streaming.
         spread : callable, optional
             Run a streamed workspace's passes elsewhere (see `solve_problem`).
+        cross_check : bool, default False
+            Also solve each ray as a convex program (cvxpy), which must agree with its
+            closed form to 1e-6 (see `solve_problem`).
 
         Returns
         -------
@@ -247,7 +250,7 @@ class Problem:
 
         problem = self if ratios is None else self.with_allocation(
             self.allocation.with_ratios(ratios))
-        return solve_problem(problem, semantics, certify, progress, spread)
+        return solve_problem(problem, semantics, certify, progress, spread, cross_check)
 
     def validate(self, tolerances, uniform: int = 0, seed: int = 0):
         """Nonlinear check of `tolerances` through the exact kinematics fk(q + dq).

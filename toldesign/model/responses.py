@@ -242,8 +242,9 @@ class ResultOut(Response):
 
     ratio: float | None = None
     direction: dict[str, float] | None = None
-    scale: float | None = None
+    scale: float | None = None  # the convex program's s, where it ran (cross_checked)
     closed_form_scale: float | None = None
+    cross_checked: bool | None = None
     active: ActiveOut | None = None
     objective: Literal["min-cost", "max-volume"] | None = None
     costs: dict[str, float] | None = None

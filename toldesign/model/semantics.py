@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 import numpy as np
 
 from ..errors import InputError
+from .names import SEMANTICS
 
 if TYPE_CHECKING:
     from .envelopes import Envelope
@@ -38,7 +39,6 @@ __all__ = ["MAX_SEARCH_JOINTS", "MAX_VERTEX_JOINTS", "SEMANTICS", "AbsBound", "P
            "Semantics", "Statistical", "WorstCase", "as_semantics", "sign_vertices",
            "worst_vertex"]
 
-SEMANTICS: tuple[str, ...] = ("worst-case", "paper", "abs-bound", "statistical")
 MAX_VERTEX_JOINTS = 16  # 2**15 sign vertices per configuration is the most we enumerate
 # utilisations enumerate up to this many joints, beyond it the branch and bound is faster
 # (scripts/bench.py vertices: equal at 13, 2x-40x faster at 16, 256 configurations at once)

@@ -7,14 +7,17 @@ Euclidean limit) must keep ||U s + W|| <= 1, U = piece (P k), W = piece t0, so a
 the largest s is the smallest positive root of |U|^2 s^2 + 2 (U.W) s + |W|^2 - 1 = 0 over
 all pieces: the paper's eq. (26) "min over rows", exact for every semantics. The cvxpy
 program (solved by Clarabel) must agree with it; both are checked against the numeric
-utilisation at every configuration.
+utilisation at every configuration. The cross-check is asked for (`ray(cross_check=True)`):
+the closed form carries its own check, the utilisation at every configuration (none above
+1 + AGREEMENT, the limiting one at 1 - AGREEMENT or more: feasible, and no larger s is).
+cvxpy is imported by the programs that use it, not with this module.
 """
 
 import copy
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from ..analysis.direct import jacobians
@@ -24,7 +27,9 @@ from ..kinematics.robot import Robot
 from ..model.envelopes import ROW_NAMES, Envelope
 from ..model.groups import Groups
 from ..model.semantics import Semantics, as_semantics
-from .constraints import envelope_constraints
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 __all__ = ["AGREEMENT", "Active", "Allocator", "Ray", "RayResult", "fixed_overrun", "solve"]
 
@@ -56,7 +61,7 @@ class RayResult:
 
     direction: np.ndarray  # k per group
     ratio: float | None  # k1 / k2 for two groups
-    scale: float  # s = dq_e from the convex program
+    scale: float | None  # s = dq_e from the convex program; None: not cross-checked
     closed_form_scale: float  # the exact root, which the tolerances take
     tolerances: np.ndarray  # (N,) SI
     group_tolerances: np.ndarray  # (G,) SI
@@ -64,9 +69,12 @@ class RayResult:
     active: Active
 
     def to_dict(self, joint_names, group_names, envelopes) -> dict:
+        """scale: the convex program's s (null where it did not run: `cross_checked`
+        false); closed_form_scale: the exact root, which the tolerances take."""
         return {"ratio": self.ratio,
                 "direction": dict(zip(group_names, self.direction.tolist(), strict=True)),
                 "scale": self.scale, "closed_form_scale": self.closed_form_scale,
+                "cross_checked": self.scale is not None,
                 "active": self.active.to_dict(envelopes),
                 "tolerances": dict(zip(joint_names, self.tolerances.tolist(), strict=True)),
                 "utilisation": self.utilisation}
@@ -79,9 +87,10 @@ class Ray:
 
     k: np.ndarray
     ratio: float | None = None
+    cross_check: bool = False  # also solve the convex program, which must agree
 
     def __call__(self, allocator: "Allocator") -> RayResult:
-        return allocator.ray(self.k, ratio=self.ratio)
+        return allocator.ray(self.k, ratio=self.ratio, cross_check=self.cross_check)
 
 
 class Allocator:
@@ -138,8 +147,8 @@ class Allocator:
                                  "fixed tolerances")
         return best, self.active(*where)
 
-    def solve_program(self, objective, x: cp.Variable, T: np.ndarray, extra: list, what: str,
-                      working_set: bool = True) -> list[list[cp.Constraint]]:
+    def solve_program(self, objective, x: "cp.Variable", T: np.ndarray, extra: list, what: str,
+                      working_set: bool = True) -> list[list["cp.Constraint"]]:
         """Solve `objective` subject to every envelope at every configuration, t = t0 + T x.
 
         With `working_set`, the program holds only a few configurations per envelope: solve,
@@ -147,6 +156,10 @@ class Allocator:
         is the all-rows optimum (the rows left out are satisfied). Returns, per envelope, the
         constraints of the final program (their duals are the envelopes' shadow prices).
         """
+        import cvxpy as cp
+
+        from .constraints import envelope_constraints
+
         M = len(self.Q)
         working = [self._seeds(i, T) if working_set else np.arange(M)
                    for i in range(len(self.envelopes))]
@@ -197,8 +210,10 @@ class Allocator:
         return UnboundedError(f"joints {joints} (group {names}) move no envelope at any "
                               f"sampled configuration, so their tolerance is unbounded: {hint}")
 
-    def ray(self, k, ratio: float | None = None, working_set: bool = True) -> RayResult:
-        """Paper cases 1 and 2: maximise s with t = t0 + P k s, as a convex program."""
+    def ray(self, k, ratio: float | None = None, working_set: bool = True,
+            cross_check: bool = False) -> RayResult:
+        """Paper cases 1 and 2: maximise s with t = t0 + P k s, in closed form; with
+        `cross_check` also as a convex program, which must agree with it."""
         k = np.asarray(k, dtype=float)
         free = self.unconstrained_groups()
         if free:
@@ -206,13 +221,8 @@ class Allocator:
                                              "of allocation.groups (held at allocation.fixed)")
         closed, _ = self.closed_form_ray(k)
         direction = self.P @ k
-        # Scale so that the solver's variable is near 1: s = s_ref * sigma.
-        s_ref = 1.0 / max(float(np.abs(A @ direction).max()) for A in self.rows)
-        sigma = cp.Variable(1, nonneg=True)
-        self.solve_program(cp.Maximize(sigma[0]), sigma, (direction * s_ref)[:, None], [], "ray",
-                           working_set)
-        scale = float(sigma.value[0]) * s_ref
-        if abs(scale - closed) > AGREEMENT * closed:
+        scale = self._program_ray(direction, working_set) if cross_check else None
+        if scale is not None and abs(scale - closed) > AGREEMENT * closed:
             raise SolverError(f"the convex program gave s = {scale:.9g}, the closed form "
                               f"{closed:.9g}: relative gap above {AGREEMENT:g}")
         # the tolerances from the exact root: the interior-point optimum, which agrees with it,
@@ -222,7 +232,21 @@ class Allocator:
         if worst > 1 + AGREEMENT:
             raise SolverError(f"the solution overruns envelope {active.envelope} "
                               f"(utilisation {worst:.9g})")
+        if worst < 1 - AGREEMENT:  # the root must sit on the boundary: else a larger s fits
+            raise SolverError(f"the closed-form ray stops at utilisation {worst:.9g}, short "
+                              "of the boundary")
         return RayResult(k, ratio, scale, closed, t, k * closed, worst, active)
+
+    def _program_ray(self, direction: np.ndarray, working_set: bool) -> float:
+        """The largest s along `direction` as a convex program (cvxpy, Clarabel)."""
+        import cvxpy as cp
+
+        # Scale so that the solver's variable is near 1: s = s_ref * sigma.
+        s_ref = 1.0 / max(float(np.abs(A @ direction).max()) for A in self.rows)
+        sigma = cp.Variable(1, nonneg=True)
+        self.solve_program(cp.Maximize(sigma[0]), sigma, (direction * s_ref)[:, None], [], "ray",
+                           working_set)
+        return float(sigma.value[0]) * s_ref
 
     def with_groups(self, groups: Groups, fixed: np.ndarray) -> "Allocator":
         """The same rows (no Jacobian recomputed) allocating `groups`, the other joints held
@@ -283,8 +307,10 @@ STEP_FRACTIONS = (0.99, 0.8, 0.5)
 ACCURACY = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
 
 
-def solve(problem: cp.Problem, what: str) -> None:
+def solve(problem: "cp.Problem", what: str) -> None:
     """Solve with Clarabel, retrying with shorter steps; failure is a ToldesignError."""
+    import cvxpy as cp
+
     for step in STEP_FRACTIONS:
         with warnings.catch_warnings():  # an inaccurate solution is retried, then judged
             warnings.simplefilter("ignore", UserWarning)

@@ -19,7 +19,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..errors import InputError, SolverError
-from ..kinematics import parallel
+from ..kinematics import compiled, parallel
 from ..kinematics.robot import Robot
 from ..model.envelopes import Envelope
 from ..model.semantics import Semantics, as_semantics
@@ -122,12 +122,12 @@ def _climb(robot, envelope, t, semantics, q):
 
 def _negated(x, f, L, S, t):
     value, gradient = f(x, L, S, t)
-    return -float(value), -np.asarray(gradient).ravel()
+    return -value, -gradient
 
 
 def _jacobian(robot: Robot, frame: str, q: np.ndarray) -> np.ndarray:
-    """J(q) at one configuration, straight from CasADi (no batching overhead)."""
-    return robot.casadi_jacobian(frame)(q).full()
+    """J(q) at one configuration, from the robot's compiled kernel (a ctypes call)."""
+    return robot.jacobian(q, frame)
 
 
 def _utilisation(robot, envelope, t, semantics, q) -> float:
@@ -153,12 +153,37 @@ def _piece(robot, envelope: Envelope, t, semantics: Semantics, q):
 _OBJECTIVES: "weakref.WeakKeyDictionary[Robot, dict]" = weakref.WeakKeyDictionary()
 
 
-def _objective(robot: Robot, frame: str) -> ca.Function:
+class _Piece:
+    """(x, L, S, t) -> (value, gradient): `f` of the packed arguments [x, vec L, vec S, t]
+    at one point, compiled to C where it can be (a ctypes call, some 20x cheaper than
+    CasADi's from Python; the search makes thousands), else in CasADi's VM: the same
+    numbers either way (`compiled`: no fused multiply-adds)."""
+
+    def __init__(self, f: ca.Function):
+        self.f = f
+        library = compiled.load([f], instead="certifying in the CasADi virtual machine "
+                                             "instead (the same numbers, slower)")
+        self.batch = None if library is None else library.batches[f.name()]
+
+    def __call__(self, x, L, S, t) -> tuple[float, np.ndarray]:
+        packed = np.concatenate([x, L.ravel(order="F"), S.ravel(order="F"), t])
+        if self.batch is None:
+            out = np.asarray(self.f(packed), dtype=float).ravel()
+        else:
+            out = np.empty((1, self.batch.outputs))
+            self.batch(packed[None], out)
+            out = out[0]
+        return float(out[0]), out[1:]
+
+
+def _objective(robot: Robot, frame: str) -> _Piece:
     """||(S * (L J(q))) t||^2 and its gradient in q, built once per robot and frame."""
     built = _OBJECTIVES.setdefault(robot, {})
     if frame not in built:
         q = ca.SX.sym("q", robot.dof)
         L, S, t = ca.SX.sym("L", 3, 6), ca.SX.sym("S", 3, robot.dof), ca.SX.sym("t", robot.dof)
         value = ca.sumsqr(ca.mtimes(S * ca.mtimes(L, robot.casadi_jacobian(frame)(q)), t))
-        built[frame] = ca.Function("piece", [q, L, S, t], [value, ca.gradient(value, q)])
+        packed = ca.vertcat(q, ca.vec(L), ca.vec(S), t)
+        built[frame] = _Piece(ca.Function("piece", [packed], [
+            ca.densify(ca.vertcat(value, ca.gradient(value, q)))]))
     return built[frame]

@@ -14,15 +14,13 @@ from ..model.groups import Groups
 from ..model.semantics import Semantics, Statistical
 from ..model.tolerances import tolerance_vector
 from .allocator import Allocator, Ray, RayResult
-from .catalogue import catalogue_min_cost
-from .certify import Certified
-from .certify import certify as certify_box
-from .domain import Domain, feasible_domain
-from .objectives import OptimalResult, max_volume, min_cost
 from .scale import ScaleReport, Spread, solve_streaming
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # and imported where they run: a ray needs neither cvxpy nor scipy
     from ..model.problem import Problem
+    from .certify import Certified
+    from .domain import Domain
+    from .objectives import OptimalResult
 
 __all__ = ["DomainResult", "Solution", "allocator", "domain_allocator", "problem_domain",
            "solve_optimal", "solve_problem", "solve_rays"]
@@ -43,8 +41,8 @@ class Solution:
 
     problem: "Problem"
     semantics: Semantics
-    results: list[RayResult | OptimalResult]
-    certified: list[Certified] | None = None  # with certify: sampled beside certified
+    results: list["RayResult | OptimalResult"]
+    certified: list["Certified"] | None = None  # with certify: sampled beside certified
     scale: list[ScaleReport] | None = None  # streamed workspaces: screening and verification
     yields: list[YieldReport] | None = None  # statistical semantics: per result
 
@@ -73,7 +71,7 @@ class Solution:
 
 def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
                   certify: bool = False, progress: Progress | None = None,
-                  spread: Spread | None = None) -> Solution:
+                  spread: Spread | None = None, cross_check: bool = False) -> Solution:
     """Solve the problem's [allocation] over its workspace (what `Problem.solve` runs).
 
     The workspace is held in memory, or streamed when it is larger than
@@ -81,9 +79,10 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     under statistical semantics, each result comes with its yield.
 
     Along a ray t = t0 + P k s the answer is the largest s with every envelope piece
-    ||U s + W|| <= 1 (a closed form, which the convex program must match); min-cost
-    minimises sum_j C_j(t_j) and max-volume maximises sum_j w_j log t_j, both subject to
-    every envelope at every configuration.
+    ||U s + W|| <= 1 (a closed form, checked at every configuration: no envelope above
+    1 + 1e-6, the one that stops it at 1 - 1e-6 or more; with `cross_check`, the convex
+    program must match it too); min-cost minimises sum_j C_j(t_j) and max-volume maximises
+    sum_j w_j log t_j, both subject to every envelope at every configuration.
 
     Parameters
     ----------
@@ -97,6 +96,10 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     spread : callable, optional
         A streamed workspace's passes run elsewhere on its parts (`scale.solve_streaming`;
         `app.distributed.on_cluster` spreads them over a Dask cluster), with the same answer.
+    cross_check : bool, default False
+        Also solve each ray as a convex program (cvxpy and Clarabel), which must agree with
+        the closed form to 1e-6 (its s is then the result's ``scale``, ``cross_checked``
+        True). Off by default: importing cvxpy alone takes longer than a 500-sample ray.
 
     Returns
     -------
@@ -121,7 +124,7 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     1.2339
     """
     semantics = problem.semantics(semantics)
-    solution = _solve(problem, semantics, certify, progress, spread)
+    solution = _solve(problem, semantics, certify, progress, spread, cross_check)
     if not isinstance(semantics, Statistical):
         return solution
     # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield
@@ -133,10 +136,13 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
 
 
 def _solve(problem: "Problem", semantics: Semantics, certify: bool,
-           progress: Progress | None, spread: Spread | None = None) -> Solution:
+           progress: Progress | None, spread: Spread | None = None,
+           cross_check: bool = False) -> Solution:
     setup = problem.allocation
-    solvers = _solvers(problem)
+    solvers = _solvers(problem, cross_check)
     if certify:
+        from .certify import certify as certify_box
+
         if problem.streamed:
             raise InputError("certify", f"certify a workspace of at most "
                                         f"{workspace.IN_MEMORY:,} samples: the continuous "
@@ -165,26 +171,32 @@ def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> 
     return solve_problem(problem, semantics).results
 
 
-def solve_optimal(problem: "Problem", semantics: Semantics | str | None = None) -> OptimalResult:
+def solve_optimal(problem: "Problem", semantics: Semantics | str | None = None
+                  ) -> "OptimalResult":
     """The problem's min-cost or max-volume allocation."""
     if problem.allocation.objective == "ray":
         raise InputError("objective", "'ray' is solved by solve_rays")
     return solve_problem(problem, semantics).results[0]
 
 
-def _solvers(problem: "Problem") -> list[Callable[[Allocator], RayResult | OptimalResult]]:
+def _solvers(problem: "Problem", cross_check: bool = False
+             ) -> list[Callable[[Allocator], "RayResult | OptimalResult"]]:
     """One solve per result: each ratio's ray, the weighted ray, or the optimum."""
     setup = problem.allocation
+    if setup.objective == "ray":
+        if setup.ratios is None:
+            return [Ray(np.asarray(setup.weights, dtype=float), cross_check=cross_check)]
+        return [Ray(np.array([r, 1.0]), ratio=r, cross_check=cross_check)
+                for r in setup.ratios]
+    from .catalogue import catalogue_min_cost
+    from .objectives import max_volume, min_cost
+
     if setup.catalogues is not None:
         return [lambda a: catalogue_min_cost(a, list(setup.costs), list(setup.catalogues),
                                              setup.bounds)]
     if setup.objective == "min-cost":
         return [lambda a: min_cost(a, list(setup.costs), setup.bounds)]
-    if setup.objective == "max-volume":
-        return [lambda a: max_volume(a, setup.weights, setup.bounds)]
-    if setup.ratios is None:
-        return [Ray(np.asarray(setup.weights, dtype=float))]
-    return [Ray(np.array([r, 1.0]), ratio=r) for r in setup.ratios]
+    return [lambda a: max_volume(a, setup.weights, setup.bounds)]
 
 
 def domain_allocator(problem: "Problem", x: str, y: str, held: np.ndarray | None = None,
@@ -216,7 +228,7 @@ class DomainResult:
 
     problem: "Problem"
     allocator: Allocator
-    domain: Domain
+    domain: "Domain"
 
     @property
     def x(self) -> str:
@@ -283,5 +295,7 @@ def problem_domain(problem: "Problem", x: str, y: str, held=None,
         named = [problem.robot.joint_names.index(n) for n in held
                  if n in problem.robot.joint_names]
         t0[named] = tolerance_vector(problem.robot, held, field="held")[named]
+    from .domain import feasible_domain
+
     solver = domain_allocator(problem, x, y, t0, semantics)
     return DomainResult(problem, solver, feasible_domain(solver))

@@ -24,7 +24,7 @@ O(chunk + candidates) at any M.
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -37,7 +37,9 @@ from ..model.envelopes import Envelope
 from ..model.groups import Groups
 from ..model.semantics import Semantics
 from .allocator import Active, Allocator, Ray, RayResult, fixed_overrun
-from .objectives import OptimalResult
+
+if TYPE_CHECKING:
+    from .objectives import OptimalResult
 
 __all__ = ["ScaleReport", "Spread", "ray_pass", "run_part", "screen_pass", "solve_streaming"]
 
@@ -67,7 +69,7 @@ Spread = Callable[[str, tuple], list]
 
 def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], groups: Groups,
                     semantics: Semantics, fixed: np.ndarray,
-                    solves: list[Callable[[Allocator], RayResult | OptimalResult]],
+                    solves: list[Callable[[Allocator], "RayResult | OptimalResult"]],
                     progress: Progress | None = None, one_pass: bool = True,
                     spread: Spread | None = None):
     """Each of `solves` (a `Ray`, or e.g. `lambda a: min_cost(a, ...)`) over every
