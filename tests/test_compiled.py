@@ -158,3 +158,23 @@ def test_the_cache_is_capped_least_recently_used_first(monkeypatch, tmp_path):
     cleared = CliRunner().invoke(cli, ["cache", "--clear"])
     assert cleared.exit_code == 0 and "0 libraries" in cleared.stdout
     assert compiled.cache_state().libraries == []
+
+
+@pytest.mark.parametrize("value", ["nan", "-1", "abc", "inf"])
+def test_a_bad_cache_cap_is_refused_naming_the_variable(monkeypatch, tmp_path, value):
+    """`toldesign cache` and a solve that would load a kernel both refuse a cap that is no
+    finite number of megabytes >= 0, in one line (exit 2), rather than taking it for 0 or
+    the default."""
+    from click.testing import CliRunner
+
+    from toldesign.app.cli import cli
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setenv("TOLDESIGN_CACHE_MB", value)
+    for args in (["cache"], ["solve", "planar2r"]):
+        result = CliRunner().invoke(cli, args)
+        assert result.exit_code == 2, (args, result.output)
+        assert result.stderr.startswith("toldesign: error: TOLDESIGN_CACHE_MB: ")
+        assert repr(value) in result.stderr and result.stderr.count("\n") == 1
+    monkeypatch.setenv("TOLDESIGN_CACHE_MB", "0.5")
+    assert compiled.cache_limit() == 2**19

@@ -100,10 +100,12 @@ def _identity(address: str, timeout: float) -> dict:
     return answer["identity"]
 
 
-def connect(address: str, timeout: float = CONNECT_SECONDS):
+def connect(address: str, timeout: float | None = None):
     """A `distributed.Client` of the Dask scheduler at `address`, once the server there has
-    answered as a scheduler within `timeout` seconds. Raises `InputError` naming
-    `scheduler` otherwise: a bad address, nobody there, or a server of another kind."""
+    answered as a scheduler within `timeout` seconds (default CONNECT_SECONDS). Raises
+    `InputError` naming `scheduler` otherwise: a bad address, nobody there, or a server of
+    another kind."""
+    timeout = CONNECT_SECONDS if timeout is None else timeout
     try:
         from distributed import Client
     except ImportError as exc:

@@ -17,6 +17,7 @@ workers need toldesign installed.
 """
 
 import csv
+import hashlib
 import json
 import os
 import signal
@@ -471,6 +472,7 @@ def draw_figures(run: StudyRun, table: list[dict]) -> list[Path]:
 
     folder = run.out / "figures"
     folder.mkdir(exist_ok=True)
+    names: dict[str, tuple[str, str]] = {}  # file name -> the (output, input) drawn there
     units = next((r["group_units"] for r in run.records if r.get("group_units")), {})
     ok = [row for row in table if row["status"] == "ok"]
     written = []
@@ -511,7 +513,7 @@ def draw_figures(run: StudyRun, table: list[dict]) -> list[Path]:
             if len(lines) > 1 or any(k for k in lines):
                 plot.legend(ax, fontsize=7, ncol=2 if len(lines) > 8 else 1)
             fig.tight_layout()
-            path = folder / f"{_slug(output)}--{_slug(x)}.png"
+            path = folder / f"{_figure_name(output, x, names)}.png"
             fig.savefig(path, dpi=120)
             plt.close(fig)
             written.append(path)
@@ -557,5 +559,28 @@ def _show(value) -> str:
     return str(value)
 
 
+MAX_SLUG = 100  # characters of a file name's part made from user text
+
+
 def _slug(text: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_" else "_" for c in text).strip("_")
+    """A file-name part from user text (a group, a path): ASCII letters, digits, - and _
+    (anything else becomes _), at most MAX_SLUG characters (a longer one is cut, and ends
+    with a hash of the whole text instead)."""
+    slug = "".join(c if (c.isascii() and c.isalnum()) or c in "-_" else "_"
+                   for c in text).strip("_")
+    return slug if len(slug) <= MAX_SLUG else f"{slug[:MAX_SLUG - 13]}-{_digest(text)}"
+
+
+def _digest(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def _figure_name(output: str, x: str, names: dict[str, tuple[str, str]]) -> str:
+    """The file name (without .png) of the figure of `output` against `x`, unique among
+    `names` (those already given, kept there): two that slug alike (groups `a.b` and `a_b`)
+    are told apart by a hash of their own text."""
+    name = f"{_slug(output)}--{_slug(x)}"
+    if names.get(name, (output, x)) != (output, x):
+        name = f"{name}-{_digest(output + chr(0) + x)}"
+    names[name] = (output, x)
+    return name

@@ -24,6 +24,7 @@ likes, rather than through the symbol table; measured about twice as fast.
 import ctypes
 import functools
 import hashlib
+import math
 import os
 import shlex
 import shutil
@@ -37,7 +38,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import Note
+from ..errors import InputError, Note
 
 __all__ = ["Batch", "CacheState", "Library", "cache_dir", "cache_limit", "cache_state",
            "clear_cache", "compiler", "load"]
@@ -83,6 +84,7 @@ def load(functions: Sequence[ca.Function], source: str = "",
     None where the caller must do without (`instead`: what a note says it does then)."""
     if os.environ.get("TOLDESIGN_NO_COMPILE", "") not in ("", "0"):
         return None
+    cache_limit()  # a bad cap is refused whether or not this load builds (and evicts)
     cc = compiler()
     if cc is None:
         if os.environ.get("CC", "").strip():
@@ -146,13 +148,19 @@ def cache_dir() -> Path:
 
 
 def cache_limit() -> int:
-    """The cache's cap in bytes: $TOLDESIGN_CACHE_MB megabytes (default CACHE_MB)."""
+    """The cache's cap in bytes: $TOLDESIGN_CACHE_MB megabytes (default CACHE_MB); a value
+    that is not a finite number >= 0 is refused (`InputError` naming the variable)."""
     text = os.environ.get("TOLDESIGN_CACHE_MB", "")
+    if not text.strip():
+        return CACHE_MB * 2**20
     try:
-        megabytes = float(text) if text.strip() else CACHE_MB
+        megabytes = float(text)
     except ValueError:
-        megabytes = CACHE_MB
-    return int(max(megabytes, 0) * 2**20)
+        megabytes = math.nan
+    if not (math.isfinite(megabytes) and megabytes >= 0):
+        raise InputError("TOLDESIGN_CACHE_MB", f"must be a finite number of megabytes >= 0 "
+                                               f"(the kernel cache's cap), got {text!r}")
+    return int(megabytes * 2**20)
 
 
 @dataclass(frozen=True)
