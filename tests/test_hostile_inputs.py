@@ -280,16 +280,16 @@ def test_falling_back_to_the_vm_is_one_note(cc, tmp_path, monkeypatch, python_wa
 
 
 def test_other_warnings_are_silenced(monkeypatch, python_warnings):
-    import toldesign.app.cli as cli_module
+    import toldesign.model.loader as loader  # the command line imports it when it loads
 
-    original = cli_module.load_problem
+    original = loader.load_problem
 
     def noisy(name):
         warnings.warn("a library's notice", UserWarning, stacklevel=1)
         warnings.warn("an old API", DeprecationWarning, stacklevel=1)
         return original(name)
 
-    monkeypatch.setattr(cli_module, "load_problem", noisy)
+    monkeypatch.setattr(loader, "load_problem", noisy)
     result = run("analyze", "planar2r", "-t", "q1=1mrad")
     assert result.exit_code == 0 and result.stderr == "", result.stderr
 

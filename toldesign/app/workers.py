@@ -38,13 +38,14 @@ _progress_queue = None
 def initialize(progress_queue=None) -> None:
     """Once per worker process: the queue that progress goes to, warnings off, the kernels
     on one thread (the pool has a process per core) unless TOLDESIGN_WORKERS says otherwise,
-    and the analysis and synthesis layers imported (not at the first request)."""
+    and the analysis and synthesis layers imported, cvxpy and scipy with the programs that
+    use them (not at the first request: the command line imports them lazily)."""
     global _progress_queue
     _progress_queue = progress_queue
     warnings.simplefilter("ignore")
     os.environ.setdefault("TOLDESIGN_WORKERS", "1")
     from ..analysis import direct, validate  # noqa: F401
-    from ..synthesis import inverse  # noqa: F401
+    from ..synthesis import catalogue, certify, domain, inverse, objectives  # noqa: F401
 
 
 class _KeptRobots(OrderedDict):
