@@ -79,7 +79,9 @@ def _urdf_joints(robot: dict) -> tuple[int, str]:
                             etree.XMLParser(resolve_entities=False, no_network=True))
     above = {j.find("child").get("link"): j for j in root.findall("joint")}  # child -> joint
     link, moving = robot["tip_link"], 0
-    while link != robot["base_link"]:
+    for _ in range(len(above)):  # each joint once at most (a test holds these to the robot)
+        if link == robot["base_link"]:
+            break
         joint = above[link]
         moving += joint.get("type") != "fixed"
         link = joint.find("parent").get("link")
