@@ -15,6 +15,11 @@ number if it is meant. Nor is any that small: a nonzero value that underflows to
 mm") or below the smallest normal double (2.2e-308, where doubles keep fewer digits, e.g.
 5e-324) is refused, as a NaN or an infinity is.
 
+The units problem files use (mm, um, deg, mrad, arcsec, ...) are converted from a table of
+their factors (`FACTORS`, each pint's own, to the last bit: a test holds them to pint's
+conversions): importing pint and loading its registry costs a command 0.3 s or more. Any
+other unit, and every error, goes through pint.
+
 `read` keeps how a quantity was written, as a `Written`: its SI value and the unit the input
 used. Messages and notes echo a quantity in that unit (`Written.show`); a built problem keeps
 it per joint (`Joint.written`, its limits) and per envelope (`Envelope.written`, its limits).
@@ -29,7 +34,7 @@ from typing import Literal
 
 from .errors import InputError
 
-__all__ = ["Kind", "Written", "article", "read", "to_si"]
+__all__ = ["FACTORS", "Kind", "Written", "article", "read", "to_si"]
 
 Kind = Literal["length", "angle"]
 _SI = {"length": "meter", "angle": "radian"}
@@ -40,6 +45,21 @@ MARKS = {"'": "arcminute", "\u2032": "arcminute", '"': "arcsecond", "''": "arcse
          "\u2033": "arcsecond"}
 # a value over these, in SI, written in a unit one case-slip away from another: refused
 IMPLAUSIBLE = {"length": 1e3, "angle": 1e3}
+# SI per unit, as pint converts (value * factor); no name here starts with a capital, so no
+# case slip (above) can hide behind one
+_LENGTHS = {("m", "meter", "metre", "meters", "metres"): 1.0,
+            ("mm", "millimeter", "millimetre", "millimeters", "millimetres"): 1e-3,
+            ("cm", "centimeter", "centimetre"): 1e-2,
+            ("um", "µm", "μm", "micron", "micrometer", "micrometre", "microns"): 1e-6,
+            ("nm", "nanometer", "nanometre"): 1e-9, ("km",): 1e3, ("inch", "in"): 0.0254}
+_ANGLES = {("rad", "radian", "radians"): 1.0, ("mrad", "milliradian", "milliradians"): 1e-3,
+           ("urad", "µrad", "μrad", "microradian", "microradians"): 1e-6,
+           ("deg", "degree", "degrees"): 0.017453292519943295,
+           ("arcmin", "arcminute", "arcminutes"): 0.00029088820866572163,
+           ("arcsec", "arcsecond", "arcseconds"): 4.84813681109536e-06}
+FACTORS: dict[str, dict[str, float]] = {
+    kind: {name: factor for names, factor in table.items() for name in names}
+    for kind, table in (("length", _LENGTHS), ("angle", _ANGLES))}
 
 
 @cache
@@ -144,6 +164,9 @@ def _parse(text: str, kind: Kind) -> Written:
                              "seconds of arc, not feet and inches; write e.g. '12 inch' or "
                              "'2 ft'")
         unit = MARKS[unit]
+    if unit in FACTORS[kind]:
+        per_unit = FACTORS[kind][unit]
+        return _nonzero(text, number, number * per_unit, kind, match.group(2), per_unit)
     ureg = _registry()
     units = _units(unit, kind, ureg)
     if units is None:
@@ -152,9 +175,6 @@ def _parse(text: str, kind: Kind) -> Written:
         raise InputError("", f"{text!r} is not {article(kind)} (its unit is {unit}); "
                          f"write e.g. {_example(kind)!r}")
     value = _convert(number, units, kind, ureg)
-    if value == 0 and number != 0:
-        raise InputError("", f"{text!r} underflows to 0 {_SI_SYMBOL[kind]} in double "
-                         "precision: write 0 if zero is meant")
     if abs(value) > IMPLAUSIBLE[kind] and unit[0].isupper():
         slip = unit[0].lower() + unit[1:]
         other = _units(slip, kind, ureg)
@@ -165,7 +185,16 @@ def _parse(text: str, kind: Kind) -> Written:
                              f"differs from {slip} only by case is refused as a slip; write it "
                              f"in {instead} if it is meant)")
     per_unit = value / number if number else _convert(1.0, units, kind, ureg)
-    return Written(value, kind, match.group(2), per_unit)
+    return _nonzero(text, number, value, kind, match.group(2), per_unit)
+
+
+def _nonzero(text: str, number: float, value: float, kind: Kind, unit: str,
+             per_unit: float) -> Written:
+    """The quantity read, unless a nonzero number underflowed to 0 in SI."""
+    if value == 0 and number != 0:
+        raise InputError("", f"{text!r} underflows to 0 {_SI_SYMBOL[kind]} in double "
+                         "precision: write 0 if zero is meant")
+    return Written(value, kind, unit, per_unit)
 
 
 _SI_SYMBOL = {"length": "m", "angle": "rad"}
