@@ -176,6 +176,95 @@ def urdf_of(robot, name="twin"):
     return f'<robot name="{name}"><link name="base"/>{"".join(body)}</robot>'
 
 
+# --- the UR5e's analytic inverse (tests/test_ik.py, test_task_certify.py) ------------------
+
+# Universal Robots' UR5e DH table ("DH Parameters for calculations of kinematics and
+# dynamics", universal-robots.com), standard DH; alpha = (90, 0, 0, 90, -90, 0) deg, and the
+# 100 mm tool of problems/ur5e.toml, 20 mm off the flange axis
+UR5E = {"d1": 0.1625, "a2": -0.425, "a3": -0.3922, "d4": 0.1333, "d5": 0.0997, "d6": 0.0996}
+UR5E_TOOL = np.array([[1.0, 0, 0, 0.02], [0, 1.0, 0, 0], [0, 0, 1.0, 0.1], [0, 0, 0, 1.0]])
+
+
+def dh_link(theta, d, a, alpha):
+    """(..., 4, 4) standard DH link transforms rz(theta) tz(d) tx(a) rx(alpha)."""
+    theta = np.asarray(theta, dtype=float)
+    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+    A = np.zeros(theta.shape + (4, 4))
+    A[..., 0, :] = np.stack([ct, -st * ca, st * sa, a * ct], axis=-1)
+    A[..., 1, :] = np.stack([st, ct * ca, -ct * sa, a * st], axis=-1)
+    A[..., 2, 1], A[..., 2, 2], A[..., 2, 3], A[..., 3, 3] = sa, ca, d, 1.0
+    return A
+
+
+def ur5e_fk(Q):
+    """(M, 4, 4) tool poses of the UR5e from its DH table (the test's own, not toldesign's)."""
+    p = UR5E
+    rows = [(p["d1"], 0.0, np.pi / 2), (0.0, p["a2"], 0.0), (0.0, p["a3"], 0.0),
+            (p["d4"], 0.0, np.pi / 2), (p["d5"], 0.0, -np.pi / 2), (p["d6"], 0.0, 0.0)]
+    T = np.broadcast_to(np.eye(4), (len(Q), 4, 4))
+    for j, (d, a, alpha) in enumerate(rows):
+        T = T @ dh_link(Q[:, j], d, a, alpha)
+    return T @ UR5E_TOOL
+
+
+def ur5e_inverse(T):
+    """(M, 8, 6) every solution of the UR5e's inverse kinematics of tool poses T (M, 4, 4),
+    NaN rows where a branch does not exist; angles in [-pi, pi).
+
+    The closed form of Hawkins ("Analytic inverse kinematics for the Universal Robots UR-5/
+    UR-10 arms", 2013), from the DH table: the wrist centre p05 = T06 (0, 0, -d6) gives q1 =
+    atan2(p05y, p05x) +- acos(d4 / |p05xy|) + pi/2 (the shoulder offset d4); then q5 = +-acos
+    ((p06x s1 - p06y c1 - d4) / d6); q6 from the flange's x and y axes over sin q5; the three
+    parallel axes leave a planar 2R arm (a2, a3) to frame 4's origin in frame 1, whose
+    elbow is +-acos of the law of cosines, and q4 closes q2 + q3 + q4 to frame 4's angle."""
+    p = UR5E
+    T06 = T @ np.linalg.inv(UR5E_TOOL)
+    out = np.full((len(T), 8, 6), np.nan)
+    p05 = (T06 @ np.array([0.0, 0.0, -p["d6"], 1.0]))[:, :3]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        shoulder = np.arccos(p["d4"] / np.hypot(p05[:, 0], p05[:, 1]))
+        k = 0
+        for s1 in (1, -1):
+            q1 = np.arctan2(p05[:, 1], p05[:, 0]) + s1 * shoulder + np.pi / 2
+            c1, n1 = np.cos(q1), np.sin(q1)
+            R, p06 = T06[:, :3, :3], T06[:, :3, 3]
+            wrist = np.arccos((p06[:, 0] * n1 - p06[:, 1] * c1 - p["d4"]) / p["d6"])
+            for s5 in (1, -1):
+                q5 = s5 * wrist
+                n5 = np.sin(q5)
+                q6 = np.arctan2((-R[:, 0, 1] * n1 + R[:, 1, 1] * c1) / n5,
+                                (R[:, 0, 0] * n1 - R[:, 1, 0] * c1) / n5)
+                T14 = (np.linalg.inv(dh_link(q1, p["d1"], 0.0, np.pi / 2)) @ T06
+                       @ np.linalg.inv(dh_link(q5, p["d5"], 0.0, -np.pi / 2)
+                                       @ dh_link(q6, p["d6"], 0.0, 0.0)))
+                x, y = T14[:, 0, 3], T14[:, 1, 3]
+                elbow = np.arccos((x * x + y * y - p["a2"] ** 2 - p["a3"] ** 2)
+                                  / (2 * p["a2"] * p["a3"]))
+                # frame 4 = Rz(q2 + q3 + q4) Rx(90 deg) in frame 1
+                q234 = np.arctan2(T14[:, 1, 0], T14[:, 0, 0])
+                for s3 in (1, -1):
+                    q3 = s3 * elbow
+                    q2 = np.arctan2(y, x) - np.arctan2(p["a3"] * np.sin(q3),
+                                                       p["a2"] + p["a3"] * np.cos(q3))
+                    out[:, k] = np.stack([q1, q2, q3, q234 - q2 - q3, q5, q6], axis=1)
+                    k += 1
+    return np.remainder(out + np.pi, 2 * np.pi) - np.pi
+
+
+def same_branches(A, B, tolerance):
+    """Whether the rows of A and B (configurations of one pose) are the same set, each
+    joint compared modulo 2 pi to `tolerance`; and the largest difference of the matches."""
+    if len(A) != len(B):
+        return False, np.inf
+    if not len(A):
+        return True, 0.0
+    d = np.remainder(A[:, None, :] - B[None, :, :] + np.pi, 2 * np.pi) - np.pi
+    distance = np.abs(d).max(axis=2)  # (|A|, |B|)
+    nearest = distance.min(axis=1)
+    paired = len(set(distance.argmin(axis=1).tolist())) == len(A)
+    return bool(paired and nearest.max() <= tolerance), float(nearest.max())
+
+
 # --- the HTTP service, started for real (tests/test_service.py, test_service_fuzz.py) -------
 
 def free_port() -> int:

@@ -392,6 +392,10 @@ class Robot:
         _check_frame(frame)
         return self._evaluate(f"jacobian_{frame}", Q, (6, self.dof))
 
+    def casadi_fk(self) -> ca.Function:
+        """q -> T(q) (4 x 4) as a CasADi function, for symbolic use (e.g. inverse kinematics)."""
+        return self._functions["fk"]
+
     def casadi_jacobian(self, frame: Frame = "base") -> ca.Function:
         """q -> J(q) (6 x N) as a CasADi function, for symbolic use (e.g. exact gradients)."""
         _check_frame(frame)

@@ -19,7 +19,7 @@ from ..kinematics import urdf
 from ..kinematics.robot import MAX_JOINTS, Geometric, Joint, Robot
 from ..kinematics.workspace import Workspace
 from ..units import to_si
-from . import bundled
+from . import bundled, task_specs
 from .allocation import build_allocation
 from .expectations import build_expectations
 from .problem import Problem
@@ -70,6 +70,8 @@ def read_problem_file(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
     robot = data.get("robot")
     if isinstance(robot, dict) and isinstance(robot.get("urdf"), str) and robot["urdf"]:
         robot["urdf"] = str(path.parent / robot["urdf"])  # from this file's folder
+    for table in _csv_tables(data):  # CSV files too
+        table["file"] = str(path.parent / table["file"])
     parent = data.pop("extends", None)
     if parent is None:
         return data
@@ -159,7 +161,8 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
         raise _first_error(exc, prefix) from None
     try:
         robot = _kept(robots, spec, path is not None)
-        workspace = _workspace(spec.workspace, robot)
+        workspace = (task_specs.task_workspace(spec.workspace, path is not None, read_text_file)
+                     if spec.workspace.task else _workspace(spec.workspace, robot))
         a = spec.allocation
         allocation = build_allocation(
             robot, semantics=a.semantics, statistical=a.statistical.build(),
@@ -199,7 +202,19 @@ def self_contained(path: Path) -> dict:
     if isinstance(robot, dict) and isinstance(robot.get("urdf"), str):
         robot["urdf_text"] = read_text_file(Path(robot.pop("urdf")), urdf.MAX_BYTES,
                                             "URDF file")
+    for table in _csv_tables(data):
+        table["csv"] = read_text_file(Path(table.pop("file")), task_specs.MAX_CSV_BYTES,
+                                      "CSV file")
     return data
+
+
+def _csv_tables(data: dict) -> list[dict]:
+    """The [workspace.poses] and [workspace.trajectory] tables that name a CSV file."""
+    workspace = data.get("workspace")
+    tables = [workspace.get(k) for k in ("poses", "trajectory")] if isinstance(
+        workspace, dict) else []
+    return [t for t in tables if isinstance(t, dict) and isinstance(t.get("file"), str)
+            and t["file"]]
 
 
 def bundled_summaries() -> dict:

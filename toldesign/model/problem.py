@@ -17,6 +17,7 @@ from ..kinematics.workspace import Workspace
 from .allocation import Allocation, build_allocation
 from .envelopes import Envelope
 from .semantics import Semantics, as_semantics
+from .task_space import Bound, TaskWorkspace
 from .tolerances import tolerance_vector
 
 __all__ = ["Problem"]
@@ -33,8 +34,10 @@ class Problem:
     Parameters
     ----------
     robot : Robot
-    workspace : Workspace
-        Listed configurations need one value per joint, (M, N).
+    workspace : Workspace or TaskWorkspace
+        Listed configurations need one value per joint, (M, N). A task-space workspace
+        (cells, paths, poses, trajectories: `model.task_space`) resolves to configurations
+        by inverse kinematics when they are first asked for (`task`).
     envelopes : list of Envelope
         At least one: `prism`, `sphere`, `cone`, `pyramid`, `triangle`.
     allocation : Allocation, optional
@@ -64,7 +67,8 @@ class Problem:
     0.99772
     """
 
-    def __init__(self, robot: Robot, workspace: Workspace, envelopes: list[Envelope],
+    def __init__(self, robot: Robot, workspace: Workspace | TaskWorkspace,
+                 envelopes: list[Envelope],
                  allocation: Allocation | None = None, *, name: str = "problem",
                  title: str = "", source: str = "", path: Path | None = None,
                  expectations=(), **allocation_options):
@@ -72,9 +76,13 @@ class Problem:
             raise InputError("allocation", "give an Allocation or its options, not both")
         if not envelopes:
             raise InputError("envelopes", "give at least one envelope")
-        if workspace.configurations is not None:
+        self.task: Bound | None = None  # a task-space workspace on this robot
+        if isinstance(workspace, TaskWorkspace):
+            self.task = workspace.bind(robot)
+        elif workspace.configurations is not None:
             workspace = _joints_listed(workspace, robot)
-        workspace.check(len(robot.moving))  # e.g. a grid too small for this many joints
+        if self.task is None:
+            workspace.check(len(robot.moving))  # e.g. a grid too small for this many joints
         self.robot = robot
         self.workspace = workspace
         self.envelopes = list(envelopes)
@@ -95,11 +103,16 @@ class Problem:
 
     @property
     def sampler(self) -> workspace.Sampler:
+        """The workspace chunk by chunk (a task-space one: poses, solved chunk by chunk)."""
+        if self.task is not None:
+            return self.task.sampler()
         return self.workspace.sampler(self.robot.limits)
 
     @property
     def size(self) -> int:
-        """How many configurations the workspace has."""
+        """How many configurations the workspace has (a streamed task-space one: poses)."""
+        if self.task is not None:
+            return self.task.poses if self.task.streamed else len(self.configurations)
         if self.workspace.configurations is not None:
             return len(self.workspace.configurations)
         return self.sampler.size
@@ -107,12 +120,16 @@ class Problem:
     @property
     def streamed(self) -> bool:
         """Too many samples to hold at once: solved by screening and streaming verification."""
+        if self.task is not None:
+            return self.task.streamed
         return (self.workspace.configurations is None
                 and self.sampler.size > workspace.IN_MEMORY)
 
     @cached_property
     def configurations(self) -> np.ndarray:
         """(M, N) sampled (or listed) configurations, SI; the same on every call."""
+        if self.task is not None and not self.task.streamed:
+            return self.task.resolved.configurations
         if self.workspace.configurations is not None:
             return self.workspace.configurations
         if self.streamed:
@@ -125,7 +142,8 @@ class Problem:
         if not isinstance(count, int) or not 1 <= count <= workspace.MAX_SAMPLES:
             raise InputError("samples", f"must be between 1 and {workspace.MAX_SAMPLES:,}")
         sampled = self.workspace.with_samples(count)
-        sampled.check(len(self.robot.moving), "samples")  # the count is this call's, not the file's
+        if self.task is None:  # the count is this call's, not the file's
+            sampled.check(len(self.robot.moving), "samples")
         return self._with(workspace=sampled)
 
     def with_allocation(self, allocation: Allocation) -> "Problem":
@@ -136,12 +154,28 @@ class Problem:
         """The same problem over another workspace."""
         return self._with(workspace=workspace)
 
+    def leading(self, count: int) -> np.ndarray:
+        """The workspace's first `count` configurations (all of them if it has fewer)."""
+        if not self.streamed:
+            return self.configurations[:count]
+        if self.task is None:
+            return self.with_samples(count).configurations
+        held, sampler = [], self.sampler
+        for _, Q in sampler.chunks():
+            held.append(Q)
+            if sum(map(len, held)) >= count:
+                break
+        return np.vstack(held)[:count]
+
     def _with(self, **changes) -> "Problem":
         fields = {"robot": self.robot, "workspace": self.workspace,
                   "envelopes": self.envelopes, "allocation": self.allocation}
         fields.update(changes)
-        return Problem(**fields, name=self.name, title=self._title, source=self.source,
+        made = Problem(**fields, name=self.name, title=self._title, source=self.source,
                        path=self.path, expectations=self.expectations)
+        if made.task is not None and made.workspace is self.workspace:
+            made.task = self.task  # the same poses on the same robot: solved once
+        return made
 
     def tolerances(self, values) -> np.ndarray:
         """(N,) SI tolerances from {joint: quantity} (joints not named: 0) or an (N,) array."""
@@ -403,20 +437,33 @@ class Problem:
         >>> d["workspace"]["configurations"]  # grid of 400: floor(sqrt(400)) = 20 per joint
         400
         """
-        w = self.workspace
         return {
             "name": self.name, "title": self.title, "source": self.source,
             "robot": {"name": self.robot.name, "source": self.robot.source,
                       "chain": self.robot.ets,
                       "joints": [{"name": j.name, "type": j.type, "lower": j.lower,
                                   "upper": j.upper} for j in self.robot.joints]},
-            "workspace": {"configurations": self.size,
-                          "listed": w.configurations is not None,
-                          "method": None if w.configurations is not None else w.method,
-                          "seed": None if w.configurations is not None else w.seed},
+            "workspace": self._workspace_dict(),
             "envelopes": [e.to_dict() for e in self.envelopes],
             "allocation": self.allocation.to_dict(self.robot.joint_names),
         }
+
+
+    def _workspace_dict(self) -> dict:
+        w = self.workspace
+        if self.task is None:
+            return {"configurations": self.size, "listed": w.configurations is not None,
+                    "method": None if w.configurations is not None else w.method,
+                    "seed": None if w.configurations is not None else w.seed}
+        out = {**w.source.to_dict(), "coordinates": list(self.task.names),
+               "branches_asked": w.branches, "unreachable_asked": w.unreachable,
+               "self_motion": None if self.task.held is None else
+               {"joint": w.self_motion.joint, "range": list(self.task.held_range)}}
+        if w.kind == "cell":
+            out.update(samples=w.samples, method=w.method, seed=w.seed)
+        if self.task.streamed:
+            return {**out, "poses": self.task.poses, "configurations": None, "streamed": True}
+        return {**out, **self.task.resolved.to_dict(), "streamed": False}
 
 
 def _joints_listed(workspace: Workspace, robot: Robot) -> Workspace:

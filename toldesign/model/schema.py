@@ -136,17 +136,150 @@ class RobotSpec(Strict):
         return self
 
 
+class OrientationSpec(Strict):
+    """A cell's tool orientations (`model.task_cell`): "fixed" R = Rz(yaw) Ry(pitch) Rx(roll)
+    of `rpy`; "axis": the tool's z along `axis`, R = A Rz(roll), A the shortest rotation from
+    z to it, roll over `roll` (default a full turn); "cone": the tool's z within `angle` of
+    `axis`, R = A Rz(phi) Ry(tilt) Rz(-phi) Rz(roll); "rpy": roll, pitch and yaw each over
+    its range (default [0, 0])."""
+
+    kind: Literal["fixed", "axis", "cone", "rpy"] = "fixed"
+    rpy: tuple[Angle, Angle, Angle] | None = None
+    axis: tuple[float, float, float] | None = None
+    angle: PositiveAngle | None = None
+    roll: tuple[Any, Any] | None = None
+    pitch: tuple[Any, Any] | None = None
+    yaw: tuple[Any, Any] | None = None
+
+    @model_validator(mode="after")
+    def _keys_of_kind(self):
+        allowed = {"fixed": {"rpy"}, "axis": {"axis", "roll"},
+                   "cone": {"axis", "angle", "roll"}, "rpy": {"roll", "pitch", "yaw"}}
+        given = {k for k in ("rpy", "axis", "angle", "roll", "pitch", "yaw")
+                 if getattr(self, k) is not None}
+        extra = given - allowed[self.kind]
+        if extra:
+            raise ValueError(f"{', '.join(sorted(extra))} do not go with kind = "
+                             f"{self.kind!r} (it takes {', '.join(sorted(allowed[self.kind]))})")
+        needed = {"axis": {"axis"}, "cone": {"axis", "angle"}}.get(self.kind, set()) - given
+        if needed:
+            raise ValueError(f"kind = {self.kind!r} needs {', '.join(sorted(needed))}")
+        return self
+
+
+class CellSpec(Strict):
+    """`[workspace.cell]`: tool positions in a box (`size`: edges along the frame's x, y,
+    z), a cylinder (`radius`, `height`, about the frame's z) or a sphere (`radius`), centred
+    on `frame` (a pose relative to the base), times `orientation`."""
+
+    shape: Literal["box", "cylinder", "sphere"]
+    size: tuple[Length, Length, Length] | None = None
+    radius: PositiveLength | None = None
+    height: Length | None = None
+    frame: PoseSpec = PoseSpec()
+    orientation: OrientationSpec = OrientationSpec()
+
+    @model_validator(mode="after")
+    def _dimensions_of_shape(self):
+        needs = {"box": {"size"}, "cylinder": {"radius", "height"}, "sphere": {"radius"}}
+        given = {k for k in ("size", "radius", "height") if getattr(self, k) is not None}
+        if given != needs[self.shape]:
+            raise ValueError(f"a {self.shape} is given by {' and '.join(sorted(needs[self.shape]))}"
+                             + (f", not {', '.join(sorted(given - needs[self.shape]))}"
+                                if given - needs[self.shape] else ""))
+        return self
+
+
+class WaypointSpec(Strict):
+    xyz: tuple[Length, Length, Length]
+    rpy: tuple[Angle, Angle, Angle] = (0.0, 0.0, 0.0)
+    via: tuple[Length, Length, Length] | None = None  # the arc into this waypoint passes here
+
+
+class PathSpec(Strict):
+    """`[workspace.path]`: waypoints joined by lines (and arcs, where one has `via`), poses
+    every `step` of length and `angle_step` of turn at most, in `frame`."""
+
+    waypoints: list[WaypointSpec] = Field(min_length=2)
+    step: PositiveLength
+    angle_step: PositiveAngle = 0.0349065850398866  # 2 deg
+    frame: PoseSpec = PoseSpec()
+
+
+class TableSpec(Strict):
+    """`[workspace.poses]` or `[workspace.trajectory]`: a CSV `file` (from the problem
+    file's folder), its `csv` text, or `columns` and `rows` inline; units in the column
+    names (`x [mm]`)."""
+
+    file: str | None = Field(default=None, min_length=1)
+    csv: str | None = Field(default=None, min_length=1)
+    columns: list[str] | None = None
+    rows: list[list[Any]] | None = None
+    frame: PoseSpec | None = None  # poses only: the frame their values are in
+
+    @model_validator(mode="after")
+    def _one_form(self):
+        forms = [k for k in ("file", "csv") if getattr(self, k) is not None]
+        if (self.columns is None) != (self.rows is None):
+            raise ValueError("`columns` and `rows` go together")
+        if self.columns is not None:
+            forms.append("columns and rows")
+        if len(forms) != 1:
+            raise ValueError("give the table as one of `file`, `csv`, or `columns` and `rows`"
+                             + (f", not {' and '.join(forms)}" if forms else ""))
+        return self
+
+
+class SelfMotionSpec(Strict):
+    joint: str
+    range: tuple[Any, Any] | None = None  # default the joint's limits
+    count: int = Field(default=9, ge=1, le=1000)  # values per pose of a path or pose list
+
+
+TASK_SOURCES = ("cell", "path", "poses", "trajectory")
+
+
 class WorkspaceSpec(Strict):
     samples: int | None = Field(default=None, ge=1, le=workspace.MAX_SAMPLES)
     method: workspace.Method = "random"
     seed: int = Field(default=0, ge=0)
     configurations: list[list[Any]] | None = None
+    cell: CellSpec | None = None
+    path: PathSpec | None = None
+    poses: TableSpec | None = None
+    trajectory: TableSpec | None = None
+    branches: Literal["all", "nearest"] | None = None  # task space: default "all"
+    near: list[Any] | None = None
+    unreachable: Literal["refuse", "skip"] | None = None  # default "refuse"
+    self_motion: SelfMotionSpec | None = None
 
     @model_validator(mode="after")
     def _one_source(self):
         if self.samples is not None and self.configurations is not None:
             raise ValueError("give either `samples` or `configurations`, not both")
+        tasks = [k for k in TASK_SOURCES if getattr(self, k) is not None]
+        given = (["configurations"] if self.configurations is not None else []) + tasks
+        if len(given) > 1:
+            raise ValueError("give one of `samples` (the joint box), `configurations`, "
+                             f"`cell`, `path`, `poses` or `trajectory`, not "
+                             f"{' and '.join(given)}")
+        sampled = not tasks or tasks == ["cell"]
+        for key in ("samples", "method", "seed"):
+            if not sampled and key in self.model_fields_set:
+                raise ValueError(f"`{key}` samples a joint box or a cell, not a {tasks[0]}")
+        ik = [k for k in ("branches", "near", "unreachable", "self_motion")
+              if getattr(self, k) is not None]
+        if ik and (not tasks or tasks == ["trajectory"]):
+            raise ValueError(f"{', '.join(ik)}: inverse kinematics options, for a cell, a "
+                             "path or poses")
+        if self.trajectory is not None and self.trajectory.frame is not None:
+            raise ValueError("a trajectory lists joint values: it has no frame")
         return self
+
+    @property
+    def task(self) -> str | None:
+        """Which task-space source is given, if one is."""
+        return next((k for k in TASK_SOURCES if getattr(self, k) is not None), None)
 
 
 class PrismSpec(Strict):

@@ -1,0 +1,480 @@
+"""Inverse kinematics in batches: damped least squares (Levenberg-Marquardt) in compiled C.
+
+For a target pose T* = [[R*, p*], [0, 1]] the residual of a configuration q is
+
+    e(q) = [p* - p(q); log(R* R(q)^T)]   (m and rad, base frame),
+
+and each iteration solves the damped normal equations in the 6-dimensional task space,
+
+    dq = J^T (J J^T + lambda I)^-1 e,      J the geometric Jacobian at the tool point,
+
+accepted when it lowers |e|^2 (lambda then shrinks by 3, else grows by 10: Levenberg's
+rule, Marquardt's scaling left out since J's columns are all of the order of the arm). Near
+the solution lambda falls to 1e-12 and the step is Gauss-Newton's: quadratic convergence,
+down to |e_p|, |e_r| <= 1e-14 or to the rounding floor (a step within `TOLERANCE` that no
+longer lowers the residual). A start converges when both are <= `TOLERANCE` (1e-10 m and
+rad); a pose no start reaches is unreachable. Revolute joints are kept within pi of the
+middle of their limits while iterating (fk cannot tell q from q + 2 pi), prismatic ones
+clamped to their limits; a result outside the joint limits is no solution.
+
+Every branch: `solve_all` runs one start after another from a shared list (a scrambled
+Sobol set in the joint box), keeps each converged configuration that is new, and stops when
+`PATIENCE` starts in a row found nothing new (or after all `STARTS`). A branch whose basin
+draws a share p of the starts is then missed with probability (1 - p)^PATIENCE: 3e-6 for
+p = 1/8 (the UR5e's eight branches draw about equal shares away from singularities; near one,
+a branch's basin shrinks, and it is missed more often). A branch is counted
+modulo 2 pi on revolute joints (the kinematics cannot tell the copies apart): two results are
+the same branch when every joint differs by less than `SAME` (rad or m) modulo 2 pi, and each
+branch is reported once, its revolute joints within pi of the middle of their limits (then
+shifted by 2 pi into the limits where needed). A general 6-joint arm has at most 16 branches
+(Lee and Liang, 1988); a redundant arm has a continuum, so its self-motion is fixed first:
+`held` names one joint whose value each pose gives (`model.task_space`'s self-motion
+coordinate), and the others solve the six equations.
+
+One compiled library per robot (`compiled.load`), the loop over poses in C (the GIL
+released, poses split over the cores by `parallel.split`): per start and iteration one
+evaluation of fk and the Jacobian, a 6 x 6 Cholesky solve. Without a C compiler the same
+iteration runs in numpy over the whole batch (`_numpy_solve`): the same algorithm, slower.
+"""
+
+import ctypes
+import threading
+import warnings
+import weakref
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+from . import compiled, parallel
+from .robot import Robot
+
+__all__ = ["MAX_BRANCHES", "PATIENCE", "SAME", "STARTS", "TOLERANCE", "Branches", "Solver",
+           "manipulability", "solver", "start_set"]
+
+TOLERANCE = 1e-10  # m and rad: a start converged when both residuals are at most this
+TIGHT = 1e-14  # where the iteration stops, or where a step within TOLERANCE no longer helps
+MAX_ITERATIONS = 100
+MAX_BRANCHES = 16  # a general 6R arm's most (Lee & Liang 1988); more are refused as a singularity
+STARTS = 256  # the shared starts of `solve_all`
+PATIENCE = 96  # ...which stops after this many in a row found no new branch
+SAME = 1e-6  # rad or m: closer results (modulo 2 pi on revolute joints) are one branch
+INSTEAD = "solving inverse kinematics in numpy instead (the same iteration, slower)"
+_SOLVERS: "weakref.WeakKeyDictionary[Robot, Solver]" = weakref.WeakKeyDictionary()
+_BUILDING = threading.Lock()
+
+
+@dataclass(frozen=True)
+class Branches:
+    """Every branch found per pose: `configurations` (K, N) pose by pose, `pose` (K,) the
+    pose each reaches, `branch` (K,) its number there; `counts` (M,) branches per pose (0:
+    unreachable); `residual` (M, 2) the smallest position (m) and rotation (rad) residual
+    any start reached (above TOLERANCE where unreachable)."""
+
+    configurations: np.ndarray
+    pose: np.ndarray
+    branch: np.ndarray
+    counts: np.ndarray
+    residual: np.ndarray
+
+    @property
+    def unreachable(self) -> np.ndarray:
+        """Indices of the poses no start reached."""
+        return np.flatnonzero(self.counts == 0)
+
+
+class Solver:
+    """The batched IK of one robot: `solve_one` (a start per pose) and `solve_all` (every
+    branch from shared starts). Configurations and poses in SI; targets (M, 4, 4)."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        N = robot.dof
+        limits = robot.limits
+        self.revolute = np.array([not j.prismatic for j in robot.joints], dtype=np.int32)
+        self.lower = np.ascontiguousarray(limits[:, 0])
+        self.upper = np.ascontiguousarray(limits[:, 1])
+        self.middle = np.ascontiguousarray(limits.mean(axis=1))
+        self.geometric = np.array([j.geometric for j in robot.joints], dtype=np.int32)
+        q = ca.SX.sym("q", N)
+        T = robot.casadi_fk()(q)
+        J = robot.casadi_jacobian("base")(q)
+        self._parts = ca.Function("td_ik_parts", [q], [ca.densify(ca.vertcat(
+            ca.reshape(T[:3, :3].T, 9, 1), T[:3, 3], ca.reshape(J.T, 6 * N, 1)))])
+        library = compiled.load([self._parts], _ik_loop(self._parts, N), instead=INSTEAD)
+        self._entry = None if library is None else library.handle.td_ik
+        if self._entry is not None:
+            self._entry.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_longlong] * 3 + [
+                ctypes.c_void_p] * 5 + [ctypes.c_longlong] * 2 + [ctypes.c_void_p]
+            self._entry.restype = ctypes.c_int
+            self._library = library  # keeps the handle loaded
+
+    @property
+    def backend(self) -> str:
+        return "numpy" if self._entry is None else "compiled"
+
+    def solve_one(self, targets, seeds, held: np.ndarray | None = None):
+        """LM from `seeds` (M, N), one per pose: (configurations (M, N), converged (M,),
+        residual (M, 2)). A joint `held` (index, with its values (M,) in the seeds) stays."""
+        T, seeds = self._targets(targets), np.ascontiguousarray(seeds, dtype=float)
+        if seeds.shape != (len(T), self.robot.dof):
+            raise InputError("seeds", f"give one seed per pose, ({len(T)}, {self.robot.dof}), "
+                                      f"got {seeds.shape}")
+        Q, counts, residual = self._run(T, seeds, per_pose=True, branches=1, patience=1,
+                                        held=held)
+        return Q[:, 0], counts > 0, residual
+
+    def solve_all(self, targets, starts: np.ndarray | None = None, held_values=None,
+                  held: int | None = None, patience: int = PATIENCE) -> Branches:
+        """Every branch within the joint limits of each pose, from the shared `starts`
+        (S, N; default `start_set`); `held` a joint fixed at `held_values` (M,) per pose."""
+        T = self._targets(targets)
+        starts = start_set(self.robot) if starts is None else np.asarray(starts, dtype=float)
+        if held is not None:  # each pose's starts carry its value of the held joint
+            seeds = np.repeat(starts[None], len(T), axis=0)
+            seeds[:, :, held] = np.asarray(held_values, dtype=float)[:, None]
+            seeds, per_pose = seeds.reshape(len(T), -1), True
+        else:
+            seeds, per_pose = starts, False
+        Q, counts, residual = self._run(T, np.ascontiguousarray(seeds), per_pose,
+                                        MAX_BRANCHES, patience, held, len(starts))
+        keep = np.arange(MAX_BRANCHES)[None, :] < counts[:, None]
+        pose, branch = np.nonzero(keep)
+        return Branches(Q[keep], pose, branch, counts, residual)
+
+    def _targets(self, targets) -> np.ndarray:
+        T = np.asarray(targets, dtype=float).reshape(-1, 4, 4)
+        if not np.all(np.isfinite(T)):
+            raise InputError("poses", "a target pose is not finite")
+        packed = np.concatenate([T[:, :3, :3].reshape(-1, 9), T[:, :3, 3]], axis=1)
+        return np.ascontiguousarray(packed)
+
+    def _run(self, T, seeds, per_pose, branches, patience, held, starts=1):
+        M, N = len(T), self.robot.dof
+        Q = np.zeros((M, branches, N))
+        counts = np.zeros(M, dtype=np.int64)
+        residual = np.full((M, 2), np.inf)
+        mask = self.geometric.copy()
+        if held is not None:
+            mask[held] = 1
+        if self._entry is None:
+            _numpy_solve(self, T, seeds, per_pose, starts, branches, patience, mask, Q,
+                         counts, residual)
+            return Q, counts, residual
+        starts_per_pose = starts if per_pose and branches > 1 else (1 if per_pose else
+                                                                     len(seeds))
+
+        def run(a, b):
+            seed = seeds[a:] if per_pose else seeds
+            if self._entry(T[a:].ctypes.data, seed.ctypes.data, self.lower.ctypes.data,
+                           self.upper.ctypes.data, b - a, starts_per_pose, int(per_pose),
+                           self.middle.ctypes.data, self.revolute.ctypes.data,
+                           mask.ctypes.data, Q[a:].ctypes.data, counts[a:].ctypes.data,
+                           branches, patience, residual[a:].ctypes.data):
+                raise MemoryError("the IK kernel found no memory for its work arrays")
+
+        parallel.split(M, run)
+        return Q, counts, residual
+
+
+def solver(robot: Robot) -> Solver:
+    """The robot's IK solver, built once per robot (its library once per machine)."""
+    with _BUILDING:
+        if robot not in _SOLVERS:
+            _SOLVERS[robot] = Solver(robot)
+        return _SOLVERS[robot]
+
+
+def start_set(robot: Robot, count: int = STARTS, seed: int = 0) -> np.ndarray:
+    """`count` starts spread over the joint box (scrambled Sobol, `seed`), revolute joints
+    over one turn about the middle of their limits (every copy is the same branch); the
+    geometric contributors at 0."""
+    from scipy.stats import qmc
+
+    N = robot.dof
+    with warnings.catch_warnings():  # a count that is no power of two is fine here
+        warnings.simplefilter("ignore", UserWarning)
+        unit = qmc.Sobol(d=N, scramble=True, seed=seed).random(count)
+    lo, hi = robot.limits[:, 0].copy(), robot.limits[:, 1].copy()
+    for j, joint in enumerate(robot.joints):
+        if not joint.prismatic and hi[j] - lo[j] > 2 * np.pi:
+            middle = (lo[j] + hi[j]) / 2
+            lo[j], hi[j] = middle - np.pi, middle + np.pi
+    return lo + (hi - lo) * unit
+
+
+def manipulability(J: np.ndarray) -> np.ndarray:
+    """Yoshikawa's measure sqrt(det(J J^T)) of Jacobians (M, 6, N), N >= 6 (N < 6:
+    sqrt(det(J^T J))): zero at a singularity, the volume of the velocity ellipsoid."""
+    J = np.asarray(J, dtype=float)
+    G = J @ np.swapaxes(J, 1, 2) if J.shape[2] >= J.shape[1] else np.swapaxes(J, 1, 2) @ J
+    return np.sqrt(np.maximum(np.linalg.det(G), 0.0))
+
+
+def _numpy_solve(s: Solver, T, seeds, per_pose, starts, branches, patience, mask, Q, counts,
+                 residual):
+    """The C loop's algorithm over the whole batch in numpy (no compiler): each start in
+    turn for every pose still looking, the same acceptance, wrapping and deduplication."""
+    M, N = len(T), s.robot.dof
+    target_R, target_p = T[:, :9].reshape(M, 3, 3), T[:, 9:]
+    free = ~mask.astype(bool)
+    seeds = seeds.reshape(M, -1, N) if per_pose else np.broadcast_to(seeds, (M,) + seeds.shape)
+    since = np.zeros(M, dtype=int)
+    for k in range(seeds.shape[1] if branches > 1 or not per_pose else 1):
+        looking = since < patience if branches > 1 else counts == 0
+        if not looking.any():
+            break
+        rows = np.flatnonzero(looking)
+        q = _wrapped(s, seeds[rows, k].copy(), free)
+        e, J = _residual(s, q, target_R[rows], target_p[rows])
+        lam = np.full(len(rows), 1e-2)
+        for _ in range(MAX_ITERATIONS):
+            done = ((np.linalg.norm(e[:, :3], axis=1) <= TIGHT) & (
+                np.linalg.norm(e[:, 3:], axis=1) <= TIGHT)) | ~(lam <= 1e10)
+            if done.all():
+                break
+            damping = np.where(done, 1.0, lam)[:, None, None] * np.eye(6)
+            A = J[:, :, free] @ np.swapaxes(J[:, :, free], 1, 2) + damping
+            step = np.zeros_like(q)
+            step[:, free] = np.einsum("mij,mi->mj", J[:, :, free],
+                                      np.linalg.solve(A, e[:, :, None])[..., 0])
+            trial = _wrapped(s, q + np.where(done[:, None], 0.0, step), free)
+            e_t, J_t = _residual(s, trial, target_R[rows], target_p[rows])
+            better = (e_t ** 2).sum(1) < (e ** 2).sum(1)
+            q[better], e[better], J[better] = trial[better], e_t[better], J_t[better]
+            lam = np.where(better, np.maximum(lam / 3, 1e-12), lam * 10)
+            floor = ~better & (np.linalg.norm(e[:, :3], axis=1) <= TOLERANCE) & (
+                np.linalg.norm(e[:, 3:], axis=1) <= TOLERANCE)
+            lam[floor] = np.inf  # at the rounding floor: stays put
+            done |= floor
+        position, rotation = np.linalg.norm(e[:, :3], axis=1), np.linalg.norm(e[:, 3:], axis=1)
+        for m, i in enumerate(rows):
+            if position[m] + rotation[m] < residual[i].sum():
+                residual[i] = position[m], rotation[m]
+            inside = np.all((q[m] >= s.lower - 1e-12) & (q[m] <= s.upper + 1e-12))
+            if position[m] <= TOLERANCE and rotation[m] <= TOLERANCE and inside:
+                known = Q[i, :counts[i]]
+                d = q[m] - known
+                d = np.where(s.revolute.astype(bool), np.remainder(d + np.pi, 2 * np.pi) - np.pi,
+                             d)
+                if not (len(known) and np.any(np.all(np.abs(d) < SAME, axis=1))) and (
+                        counts[i] < branches):
+                    Q[i, counts[i]] = q[m]
+                    counts[i] += 1
+                    since[i] = 0
+                    continue
+            since[i] += 1
+
+
+def _wrapped(s: Solver, q: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Free revolute joints within pi of their limits' middle (shifted by 2 pi into the
+    limits where that helps), free prismatic ones clamped; held ones as they are."""
+    rev = s.revolute.astype(bool)
+    out = np.where(rev, s.middle + np.remainder(q - s.middle + np.pi, 2 * np.pi) - np.pi,
+                   np.clip(q, s.lower, s.upper))
+    out = np.where(rev & (out < s.lower) & (out + 2 * np.pi <= s.upper), out + 2 * np.pi, out)
+    out = np.where(rev & (out > s.upper) & (out - 2 * np.pi >= s.lower), out - 2 * np.pi, out)
+    return np.where(free, out, q)
+
+
+def _residual(s: Solver, q, target_R, target_p):
+    from .poses import rotation_log
+
+    T = s.robot.fk(q)
+    J = s.robot.jacobian(q, "base")
+    e = np.concatenate([target_p - T[:, :3, 3],
+                        rotation_log(target_R @ np.swapaxes(T[:, :3, :3], 1, 2))], axis=1)
+    return e, J
+
+
+def _ik_loop(parts: ca.Function, N: int) -> str:
+    """C of td_ik: per pose, starts in turn (LM each), the new branches kept."""
+    return f"""
+#include <math.h>
+#define TD_N {N}
+static void td_log(const double* R, double* w) {{
+  /* the rotation vector of R (row-major 3 x 3), accurate at every angle */
+  double s0 = 0.5 * (R[7] - R[5]), s1 = 0.5 * (R[2] - R[6]), s2 = 0.5 * (R[3] - R[1]);
+  double s = sqrt(s0 * s0 + s1 * s1 + s2 * s2);
+  double c = 0.5 * (R[0] + R[4] + R[8] - 1.0);
+  if (c > 1.0) c = 1.0;
+  if (c < -1.0) c = -1.0;
+  double theta = atan2(s, c);
+  if (c >= -0.5) {{
+    double f = s > 1e-300 ? theta / s : 1.0;
+    w[0] = f * s0; w[1] = f * s1; w[2] = f * s2;
+    return;
+  }}
+  /* near pi: the axis from the symmetric part B = (1 - c) a a^T */
+  double B[9];
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      B[3 * i + j] = 0.5 * (R[3 * i + j] + R[3 * j + i]) - (i == j ? c : 0.0);
+  int k = 0;
+  if (B[4] > B[0]) k = 1;
+  if (B[8] > B[4 * k]) k = 2;
+  double a0 = B[k], a1 = B[3 + k], a2 = B[6 + k];
+  double n = sqrt(a0 * a0 + a1 * a1 + a2 * a2);
+  a0 /= n; a1 /= n; a2 /= n;
+  if (a0 * s0 + a1 * s1 + a2 * s2 < 0) {{ a0 = -a0; a1 = -a1; a2 = -a2; }}
+  w[0] = a0 * theta; w[1] = a1 * theta; w[2] = a2 * theta;
+}}
+
+static double td_error(const double* out, const double* T, double* e) {{
+  /* e = [p* - p; log(R* R^T)]; returns |e|^2 */
+  const double* R = out;
+  double E[9];
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      E[3 * i + j] = T[3 * i] * R[3 * j] + T[3 * i + 1] * R[3 * j + 1]
+                     + T[3 * i + 2] * R[3 * j + 2];
+  for (int i = 0; i < 3; ++i) e[i] = T[9 + i] - out[9 + i];
+  td_log(E, e + 3);
+  double sum = 0;
+  for (int i = 0; i < 6; ++i) sum += e[i] * e[i];
+  return sum;
+}}
+
+static void td_wrap(double* q, const double* lo, const double* hi, const double* mid,
+                    const int* rev, const int* held) {{
+  const double turn = 6.283185307179586;
+  for (int j = 0; j < TD_N; ++j) {{
+    if (held[j]) continue;  /* the self-motion coordinate (or a contributor): as given */
+    if (rev[j]) {{
+      double r = fmod(q[j] - mid[j] + 0.5 * turn, turn);
+      if (r < 0) r += turn;
+      q[j] = mid[j] + r - 0.5 * turn;
+      if (q[j] < lo[j] && q[j] + turn <= hi[j]) q[j] += turn;
+      if (q[j] > hi[j] && q[j] - turn >= lo[j]) q[j] -= turn;
+    }} else {{
+      if (q[j] < lo[j]) q[j] = lo[j];
+      if (q[j] > hi[j]) q[j] = hi[j];
+    }}
+  }}
+}}
+
+static int td_cholesky_solve(double* A, double* b) {{
+  /* A (6 x 6, symmetric positive definite) = L L^T in place; b <- A^-1 b; 1 if not SPD */
+  for (int j = 0; j < 6; ++j) {{
+    double d = A[6 * j + j];
+    for (int k = 0; k < j; ++k) d -= A[6 * j + k] * A[6 * j + k];
+    if (!(d > 0)) return 1;
+    d = sqrt(d);
+    A[6 * j + j] = d;
+    for (int i = j + 1; i < 6; ++i) {{
+      double v = A[6 * i + j];
+      for (int k = 0; k < j; ++k) v -= A[6 * i + k] * A[6 * j + k];
+      A[6 * i + j] = v / d;
+    }}
+  }}
+  for (int i = 0; i < 6; ++i) {{
+    double v = b[i];
+    for (int k = 0; k < i; ++k) v -= A[6 * i + k] * b[k];
+    b[i] = v / A[6 * i + i];
+  }}
+  for (int i = 5; i >= 0; --i) {{
+    double v = b[i];
+    for (int k = i + 1; k < 6; ++k) v -= A[6 * k + i] * b[k];
+    b[i] = v / A[6 * i + i];
+  }}
+  return 0;
+}}
+
+CASADI_SYMBOL_EXPORT int td_ik(const double* targets, const double* seeds,
+                               const double* lo, const double* hi, long long count,
+                               long long starts, long long per_pose, const double* mid,
+                               const int* rev, const int* held, double* Q,
+                               long long* found, long long branches, long long patience,
+                               double* residual) {{
+{compiled.work_arrays(parts, "p")}  if (!p_w) return 1;
+  double out[12 + 6 * TD_N], trial_out[12 + 6 * TD_N];
+  double q[TD_N], trial[TD_N], e[6], e_trial[6], A[36], y[6];
+  int status = 0;
+  for (long long i = 0; i < count && !status; ++i) {{
+    const double* T = targets + 12 * i;
+    double* Qi = Q + i * branches * TD_N;
+    long long n_found = 0, since = 0;
+    double best = INFINITY;
+    residual[2 * i] = INFINITY;
+    residual[2 * i + 1] = INFINITY;
+    for (long long k = 0; k < starts && since < patience && !status; ++k) {{
+      const double* seed = per_pose ? seeds + (i * starts + k) * TD_N : seeds + k * TD_N;
+      for (int j = 0; j < TD_N; ++j) q[j] = seed[j];
+      td_wrap(q, lo, hi, mid, rev, held);
+      p_arg[0] = q; p_res[0] = out;
+      status = td_ik_parts(p_arg, p_res, p_iw, p_w, 0);
+      double E = td_error(out, T, e);
+      double lambda = 1e-2;
+      for (int it = 0; it < {MAX_ITERATIONS} && !status; ++it) {{
+        double ep = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+        double er = sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
+        if (ep <= {TIGHT!r} && er <= {TIGHT!r}) break;
+        if (lambda > 1e10) break;  /* no step lowers the residual: a local minimum */
+        const double* J = out + 12;
+        for (int a = 0; a < 6; ++a)
+          for (int b = 0; b <= a; ++b) {{
+            double v = 0;
+            for (int j = 0; j < TD_N; ++j) if (!held[j]) v += J[a * TD_N + j] * J[b * TD_N + j];
+            A[6 * a + b] = A[6 * b + a] = v + (a == b ? lambda : 0.0);
+          }}
+        for (int a = 0; a < 6; ++a) y[a] = e[a];
+        if (td_cholesky_solve(A, y)) {{ lambda *= 10; continue; }}
+        for (int j = 0; j < TD_N; ++j) {{
+          double v = 0;
+          if (!held[j]) for (int a = 0; a < 6; ++a) v += J[a * TD_N + j] * y[a];
+          trial[j] = q[j] + v;
+        }}
+        td_wrap(trial, lo, hi, mid, rev, held);
+        p_arg[0] = trial; p_res[0] = trial_out;
+        status = td_ik_parts(p_arg, p_res, p_iw, p_w, 0);
+        double E_trial = td_error(trial_out, T, e_trial);
+        if (E_trial < E) {{
+          for (int j = 0; j < TD_N; ++j) q[j] = trial[j];
+          for (int a = 0; a < 12 + 6 * TD_N; ++a) out[a] = trial_out[a];
+          for (int a = 0; a < 6; ++a) e[a] = e_trial[a];
+          E = E_trial;
+          lambda = lambda / 3 > 1e-12 ? lambda / 3 : 1e-12;
+        }} else {{
+          double tp = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+          double tr = sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
+          if (tp <= {TOLERANCE!r} && tr <= {TOLERANCE!r}) break;  /* at the rounding floor */
+          lambda *= 10;
+        }}
+      }}
+      double ep = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+      double er = sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
+      if (ep + er < best) {{ best = ep + er; residual[2 * i] = ep; residual[2 * i + 1] = er; }}
+      int inside = 1;
+      for (int j = 0; j < TD_N; ++j) if (q[j] < lo[j] - 1e-12 || q[j] > hi[j] + 1e-12) inside = 0;
+      int fresh = 0;
+      if (ep <= {TOLERANCE!r} && er <= {TOLERANCE!r} && inside && n_found < branches) {{
+        fresh = 1;
+        for (long long b = 0; b < n_found && fresh; ++b) {{
+          int same = 1;
+          for (int j = 0; j < TD_N && same; ++j) {{
+            double d = q[j] - Qi[b * TD_N + j];
+            if (rev[j]) {{  /* modulo 2 pi, into [-pi, pi] */
+              d = fmod(d, 6.283185307179586);
+              if (d > 3.141592653589793) d -= 6.283185307179586;
+              if (d < -3.141592653589793) d += 6.283185307179586;
+            }}
+            if (fabs(d) >= {SAME!r}) same = 0;
+          }}
+          if (same) fresh = 0;
+        }}
+      }}
+      if (fresh) {{
+        for (int j = 0; j < TD_N; ++j) Qi[n_found * TD_N + j] = q[j];
+        ++n_found;
+        since = 0;
+      }} else {{
+        ++since;
+      }}
+    }}
+    found[i] = n_found;
+  }}
+  free(p_w);
+  return status;
+}}
+"""
