@@ -21,7 +21,7 @@ from ..kinematics.robot import Robot
 from ..model.envelopes import Envelope
 from ..model.semantics import Semantics, as_semantics
 
-__all__ = ["Certified", "WorstFound", "certify", "worst_in_box"]
+__all__ = ["Certified", "WorstFound", "certify", "worst_at_samples", "worst_in_box"]
 
 TOLERANCE = 1e-6  # a found configuration above 1 + this is a counterexample
 STARTS = 8  # worst samples per envelope to start from, and as many random starts
@@ -54,8 +54,14 @@ class Certified:
 
 
 def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: Semantics,
-            solve: Callable[[np.ndarray], object], seed: int = 0) -> Certified:
-    """Solve on Q, then on Q plus every counterexample the search finds, until none is."""
+            solve: Callable[[np.ndarray], object], seed: int = 0,
+            search: Callable | None = None) -> Certified:
+    """Solve on Q, then on Q plus every counterexample the search finds, until none is.
+
+    `search(robot, Q, envelope, index, t, semantics, rng) -> WorstFound` looks for the
+    worst configuration of the workspace: by default `worst_in_box`, the joint box; a task
+    workspace's is `certify_task.TaskSearch`, its cell through IK."""
+    search = search or worst_in_box
     semantics = as_semantics(semantics)
     if not semantics.certifiable:
         raise InputError("semantics", f"certification supports worst-case, paper and "
@@ -65,7 +71,7 @@ def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: S
     sampled_overrun = None
     added = []
     for round_ in range(1, MAX_ROUNDS + 1):
-        found = [worst_in_box(robot, Q, envelope, i, result.tolerances, semantics, rng)
+        found = [search(robot, Q, envelope, i, result.tolerances, semantics, rng)
                  for i, envelope in enumerate(envelopes)]
         if sampled_overrun is None:
             sampled_overrun = found
@@ -77,6 +83,16 @@ def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: S
         Q = np.vstack([Q, new])
         result = solve(Q)
     raise SolverError(f"certification did not settle in {MAX_ROUNDS} rounds")
+
+
+def worst_at_samples(robot: Robot, Q: np.ndarray, envelope: Envelope, index: int,
+                     t: np.ndarray, semantics: Semantics, rng=None) -> WorstFound:
+    """The largest utilisation at the configurations Q themselves: the search of a
+    workspace that is nothing but them (listed poses)."""
+    A = envelope.scaled_rows(robot.jacobian(Q, envelope.frame))
+    values = envelope.utilisation(A, t, as_semantics(semantics))[0]
+    m = int(np.argmax(values))
+    return WorstFound(index, float(values[m]), Q[m])
 
 
 def worst_in_box(robot: Robot, Q: np.ndarray, envelope: Envelope, index: int, t: np.ndarray,

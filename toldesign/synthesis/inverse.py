@@ -15,7 +15,7 @@ from ..model.semantics import Semantics, Statistical
 from ..model.tolerances import tolerance_vector
 from .allocator import Allocator, Ray, RayResult
 from .catalogue import catalogue_min_cost
-from .certify import Certified
+from .certify import Certified, worst_at_samples
 from .certify import certify as certify_box
 from .domain import Domain, feasible_domain
 from .objectives import OptimalResult, max_volume, min_cost
@@ -141,9 +141,10 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
             raise InputError("certify", f"certify a workspace of at most "
                                         f"{workspace.IN_MEMORY:,} samples: the continuous "
                                         "search makes more samples unnecessary")
+        search = _search(problem)
         runs = [certify_box(problem.robot, problem.configurations, problem.envelopes,
-                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)))
-                for f in solvers]
+                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)),
+                            search=search) for f in solvers]
         return Solution(problem, semantics, [c.certified for c in runs], certified=runs)
     if problem.streamed:
         if setup.catalogues is not None:
@@ -155,6 +156,18 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
         return Solution(problem, semantics, [r for r, _ in runs], scale=[s for _, s in runs])
     solver = allocator(problem, semantics)
     return Solution(problem, semantics, [f(solver) for f in solvers])
+
+
+def _search(problem: "Problem"):
+    """What certification searches: the joint box, or a task workspace's own coordinates
+    (its cell, path or trajectory through IK; listed poses are all there is)."""
+    if problem.task is None:
+        return None
+    if problem.task.continuous is None:
+        return worst_at_samples
+    from .certify_task import TaskSearch
+
+    return TaskSearch(problem.task)
 
 
 def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> list[RayResult]:
