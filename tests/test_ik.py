@@ -28,8 +28,11 @@ from toldesign.kinematics.poses import rotation_log
 POSES = 1000
 
 
-@pytest.fixture(scope="module")
-def ur5e():
+@pytest.fixture(scope="module", params=["numeric", "closed form"])
+def ur5e(request):
+    """The poses, the test's analytic inverse of them, and the branches toldesign finds:
+    by the multi-start LM (`numeric`), and by its own closed form for UR arms, polished and
+    checked by LM (`kinematics.ik_analytic`)."""
     robot = load_problem("ur5e").robot
     rng = np.random.default_rng(2026)
     largest = ik.manipulability(robot.jacobian(rng.uniform(-np.pi, np.pi, (20000, 6)))).max()
@@ -44,7 +47,9 @@ def ur5e():
             keep.append(m)
     keep = keep[:POSES]
     assert len(keep) == POSES
-    found = ik.solver(robot).solve_all(T[keep])
+    solver = ik.solver(robot)
+    assert solver.closed_form is not None  # the UR5e's chain is recognised
+    found = solver.solve_all(T[keep], numeric=request.param == "numeric")
     return robot, T[keep], analytic[keep], found
 
 
@@ -123,16 +128,36 @@ def test_an_unreachable_pose_has_no_branch():
     assert found.residual[0, 0] > 0.9  # the closest any start came, in m
 
 
+def test_only_a_ur_chain_has_the_closed_form():
+    """The Panda, the PUMA (a spherical wrist, not UR's) and a UR5e whose wrist 2 twist is
+    +90 deg instead of -90 deg are solved by the multi-start alone."""
+    from toldesign.kinematics.ik_analytic import ur_arm
+
+    assert ur_arm(load_problem("ur5e").robot) is not None
+    assert ur_arm(load_problem("ur5e-tolerances").robot) is None  # geometric contributors
+    for name in ("panda", "puma560", "irb120"):
+        assert ur_arm(load_problem(name).robot) is None
+    import tomllib
+
+    from helpers import problem_text
+
+    from toldesign.model.loader import problem_from_dict
+
+    data = tomllib.loads(problem_text("ur5e"))
+    data["robot"]["joints"][4]["alpha"] = "90 deg"
+    assert ur_arm(problem_from_dict(data).robot) is None
+
+
 def test_the_numpy_iteration_agrees_with_the_compiled_one(monkeypatch):
     """Without a C compiler the same algorithm runs in numpy: the same branches."""
     robot = load_problem("ur5e").robot
     Q0 = np.random.default_rng(4).uniform(-np.pi, np.pi, (5, 6))
     T = ur5e_fk(Q0)
-    compiled = ik.solver(robot).solve_all(T)
+    compiled = ik.solver(robot).solve_all(T, numeric=True)
     monkeypatch.setenv("TOLDESIGN_NO_COMPILE", "1")
     numpy = ik.Solver(robot)
     assert numpy.backend == "numpy"
-    plain = numpy.solve_all(T)
+    plain = numpy.solve_all(T, numeric=True)
     for m in range(len(T)):
         assert same_branches(plain.configurations[plain.pose == m],
                              compiled.configurations[compiled.pose == m], 1e-9)[0]

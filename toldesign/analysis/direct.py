@@ -81,7 +81,15 @@ class Analysis:
         return {"problem": p.name, "semantics": str(self.semantics), "configurations": p.size,
                 "tolerances": dict(zip(p.robot.joint_names, self.tolerances.tolist(),
                                        strict=True)),
-                "envelopes": [e.to_dict() for e in self.envelopes]}
+                "envelopes": [_located(p, e.to_dict(), e.configuration_index)
+                              for e in self.envelopes]}
+
+
+def _located(problem, entry: dict, index: int) -> dict:
+    """A task workspace's entry with the worst configuration's pose, branch and task
+    coordinates (`Problem.locate`)."""
+    where = problem.locate(index)
+    return entry if where is None else {**entry, "worst_pose": where}
 
 
 def jacobians(robot: Robot, Q: np.ndarray, envelopes: list[Envelope]) -> dict[str, np.ndarray]:

@@ -29,7 +29,7 @@ __all__ = ["ADD", "VIOLATION", "Envelopewise", "Progress", "direct_streaming",
 
 ADD = 64  # violated configurations added per chunk and envelope in a verification pass
 VIOLATION = 1e-9  # relative: a configuration over 1 + this is violated
-Progress = Callable[[str, int, int], None]  # (stage, configurations done, of how many)
+Progress = Callable[[str, int, int], None]  # (stage, done, of how many: `Sampler.unit`)
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ def each_chunk(sampler: Sampler, work, progress: Progress | None = None, stage: 
     def run(start, Q=None):
         with parallel.one_thread():
             Q = sampler.chunk_at(start) if Q is None else Q
-            return work(start, Q), len(Q)
+            return work(start, Q), sampler.weight(start)
 
     workers = parallel.workers()
     with ThreadPoolExecutor(workers) as pool:

@@ -54,21 +54,25 @@ class UtilisationMap:
     seed: int
     per_envelope: np.ndarray  # (E, ny, nx) each envelope's worst in each cell
     configurations: np.ndarray  # (ny, nx, K, N) SI: every configuration of every cell
+    # the axes' and held coordinates' SI units, for a map over a cell's task coordinates
+    # (`task_map`), whose unreachable cells are NaN; None: joints
+    units: dict[str, str] | None = None
 
     @property
     def values(self) -> np.ndarray:
-        """(ny, nx) the worst utilisation over envelopes in each cell."""
+        """(ny, nx) the worst utilisation over envelopes in each cell (NaN: unreachable)."""
         return self.per_envelope.max(axis=0)
 
     @property
     def envelope(self) -> np.ndarray:
         """(ny, nx) which envelope is worst in each cell (the first of equals)."""
-        return self.per_envelope.argmax(axis=0)
+        return np.nan_to_num(self.per_envelope, nan=-np.inf).argmax(axis=0)
 
     @property
     def worst_cell(self) -> tuple[int, int]:
         """(row j along y, column i along x) of the largest value (the first of equals)."""
-        j, i = np.unravel_index(int(np.argmax(self.values)), self.values.shape)
+        values = np.nan_to_num(self.values, nan=-np.inf)
+        j, i = np.unravel_index(int(np.argmax(values)), values.shape)
         return int(j), int(i)
 
     def to_dict(self) -> dict:
@@ -82,8 +86,8 @@ class UtilisationMap:
                 "x": self.x, "y": self.y, "xs": self.xs.tolist(), "ys": self.ys.tolist(),
                 "held": self.held, "sampled": list(self.sampled),
                 "samples_per_cell": self.samples_per_cell, "seed": self.seed,
-                "values": values.tolist(), "envelope": self.envelope.tolist(),
-                "per_envelope": self.per_envelope.tolist(),
+                "values": _listed(values), "envelope": self.envelope.tolist(),
+                "per_envelope": _listed(self.per_envelope),
                 "worst": {"x": float(self.xs[i]), "y": float(self.ys[j]), "row": j,
                           "column": i, "utilisation": float(values[j, i]),
                           "envelope": int(self.envelope[j, i])},
@@ -92,12 +96,17 @@ class UtilisationMap:
     @property
     def passed(self) -> bool:
         """No cell overruns (utilisation <= 1 + PASS_SLACK, as `analyze` judges)."""
-        return bool(self.values.max() <= 1 + PASS_SLACK)
+        return not bool(np.any(self.values > 1 + PASS_SLACK))
 
     @property
     def over(self) -> np.ndarray:
         """(E, ny, nx) where each envelope overruns."""
         return self.per_envelope > 1 + PASS_SLACK
+
+
+def _listed(values: np.ndarray) -> list:
+    """An array as nested lists, NaN (an unreachable cell) as None: JSON has no NaN."""
+    return np.where(np.isnan(values), None, values).tolist()
 
 
 def utilisation_map(problem: "Problem", tolerances: np.ndarray, x: str, y: str,
@@ -113,7 +122,8 @@ def utilisation_map(problem: "Problem", tolerances: np.ndarray, x: str, y: str,
     tolerances : (N,) array, SI
         As `Problem.tolerances` gives them.
     x, y : str
-        Two different joints (not geometric contributors).
+        Two different joints (not geometric contributors), or two task coordinates of a
+        cell workspace (`task_map`: each cell the worst over its poses' branches).
     grid : int or (nx, ny), default 41
         Grid points per axis, 2 to 401; endpoints included.
     held : dict, optional
@@ -140,6 +150,12 @@ def utilisation_map(problem: "Problem", tolerances: np.ndarray, x: str, y: str,
         MAX_CONFIGURATIONS configurations in all.
     """
     robot = problem.robot
+    task = problem.task.names if problem.task is not None else ()
+    if x in task or y in task:  # a cell's task coordinates
+        from .task_map import task_map
+
+        return task_map(problem, tolerances, x, y, grid, held, samples_per_cell, seed,
+                        semantics, x_range, y_range)
     index = {axis: _joint(robot, name, axis) for axis, name in (("x", x), ("y", y))}
     if index["x"] == index["y"]:
         raise InputError("y", f"{y!r} is the x axis's joint too: choose another")

@@ -161,14 +161,15 @@ samples_option = click.option(
          "200,000 are streamed in bounded memory).")
 
 
-def _progress():
-    """Progress of streamed passes on a terminal's stderr (nothing when it is not one)."""
+def _progress(unit: str = "configurations"):
+    """Progress of streamed passes on a terminal's stderr (nothing when it is not one), in
+    configurations or (a task workspace's) poses."""
     if not sys.stderr.isatty():
         return None
 
     def show(stage: str, done: int, total: int) -> None:
         end = "\n" if done >= total else ""
-        click.echo(f"\r{stage}: {done:,} of {total:,} configurations ({done / total:.0%})",
+        click.echo(f"\r{stage}: {done:,} of {total:,} {unit} ({done / total:.0%})",
                    err=True, nl=False)
         if end:
             click.echo(err=True)
@@ -242,7 +243,8 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
             raise InputError("--out", "draws the contributions: add --contributions")
         plot.check_target(out)  # refused now, not after the analysis
     p = _load(problem, samples)
-    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics, _progress(),
+    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics,
+                       _progress(p.sampler.unit if p.streamed else "configurations"),
                        contributions=with_contributions)
     if out is not None:
         contributions_view.draw(result, out)
@@ -278,10 +280,12 @@ def solve(problem, semantics, certify, samples, scheduler, as_json):
         from .distributed import on_cluster
 
         with on_cluster(scheduler, problem, samples) as spread:
-            solution = p.solve(semantics, certify=certify, progress=_progress(),
-                               spread=spread)
+            solution = p.solve(semantics, certify=certify,
+                               progress=_progress(p.sampler.unit), spread=spread)
     else:
-        solution = p.solve(semantics, certify=certify, progress=_progress())
+        solution = p.solve(semantics, certify=certify,
+                           progress=_progress(p.sampler.unit if p.streamed else
+                                              "configurations"))
     if as_json:
         _print_json(solution.to_dict())
         return

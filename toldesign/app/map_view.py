@@ -21,6 +21,8 @@ def coordinate(value: float, unit: str) -> str:
 
 
 def _unit(m: UtilisationMap, name: str) -> str:
+    if m.units is not None:  # a cell's task coordinates
+        return m.units[name]
     robot = m.problem.robot
     return robot.joints[robot.joint_names.index(name)].unit
 
@@ -38,10 +40,11 @@ def text(m: UtilisationMap) -> str:
     lines = [f"{p.title}\nutilisation map over {m.x} ({coordinate(m.xs[0], ux)} to "
              f"{coordinate(m.xs[-1], ux)}) and {m.y} ({coordinate(m.ys[0], uy)} to "
              f"{coordinate(m.ys[-1], uy)}), {nx} x {ny} cells, {m.semantics} semantics",
-             "other joints: " + ("; ".join(others) or "none")]
+             ("other task coordinates: " if m.units is not None else "other joints: ")
+             + ("; ".join(others) or "none")]
     rows = []
     for e, layer in enumerate(m.per_envelope):
-        j, i = np.unravel_index(int(np.argmax(layer)), layer.shape)
+        j, i = np.unravel_index(int(np.argmax(np.nan_to_num(layer, nan=-np.inf))), layer.shape)
         rows.append([f"[{e}] {p.envelopes[e].label}", f"{layer[j, i]:.4f}",
                      coordinate(m.xs[i], ux), coordinate(m.ys[j], uy),
                      f"{int(np.sum(m.over[e]))}", f"{int(np.sum(m.envelope == e))}"])
@@ -51,6 +54,10 @@ def text(m: UtilisationMap) -> str:
     lines.append(f"worst cell: {values[j, i]:.4f} (envelope {m.envelope[j, i]}) at "
                  f"{m.x} = {coordinate(m.xs[i], ux)}, {m.y} = {coordinate(m.ys[j], uy)}; "
                  f"{int(np.sum(m.over.any(axis=0)))} of {values.size} cells over 1")
+    if m.units is not None:
+        blank = int(np.isnan(values).sum())
+        lines.append("each cell the worst over every branch of its poses"
+                     + (f"; {blank} cells unreachable (blank)" if blank else ""))
     return "\n".join(lines)
 
 
@@ -67,7 +74,7 @@ def draw(m: UtilisationMap, out: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 5.5))
     mesh = ax.pcolormesh(xs, ys, values, shading="nearest", cmap="viridis")
     fig.colorbar(mesh, ax=ax, label="worst utilisation (error / allowed)")
-    if values.min() < 1 < values.max():
+    if np.nanmin(values) < 1 < np.nanmax(values):
         ax.contour(xs, ys, values, levels=[1.0], colors="r", linewidths=1.5)
         ax.plot([], [], "-", color="r", label="utilisation 1")
     j, i = m.worst_cell

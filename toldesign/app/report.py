@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from ..analysis.direct import Analysis
 from ..analysis.validate import Validation
 from ..model.problem import Problem
+from . import task_text
 from .reproduce import Reproduction
 
 __all__ = ["analysis", "angle", "domain", "length", "limit", "percent", "problem", "quantity",
@@ -52,9 +53,12 @@ def problem(p: Problem) -> str:
                     (j.name, j.type, limit(j.lower, j.unit), limit(j.upper, j.unit))
                     for j in p.robot.joints])]
     w = p.workspace
-    where = (f"{len(w.configurations)} listed configurations" if w.configurations is not None
-             else f"{p.size:,} {w.method} samples, seed {w.seed}")
-    lines.append(f"\nworkspace: {where}\nenvelopes:")
+    if p.task is not None:
+        lines.append("\n" + task_text.workspace(p) + "\nenvelopes:")
+    else:
+        where = (f"{len(w.configurations)} listed configurations" if w.configurations
+                 is not None else f"{p.size:,} {w.method} samples, seed {w.seed}")
+        lines.append(f"\nworkspace: {where}\nenvelopes:")
     lines += [f"  [{i}] {e.label}" for i, e in enumerate(p.envelopes)]
     a = p.allocation
     groups = "; ".join(f"{name} = {', '.join(p.robot.joint_names[j] for j in joints)}"
@@ -87,10 +91,13 @@ def analysis(a: Analysis) -> str:
         rows.append(row)
     headers = ["#", "envelope", "component", "worst error", "allowed", "utilisation", "",
                "at sample"] + (["from joints", "from geometry"] if split else [])
-    return "\n".join([
-        f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} configurations",
-        _tolerance_line(p, a.tolerances),
-        table(headers, rows)])
+    lines = [f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} configurations",
+             _tolerance_line(p, a.tolerances), table(headers, rows)]
+    for r in a.envelopes:  # a task workspace: where on the cell each worst lies
+        place = task_text.located(p, r.configuration_index)
+        if place:
+            lines.append(f"[{r.index}] worst at sample {r.configuration_index}: {place}")
+    return "\n".join(lines)
 
 
 def percent(share: float) -> str:
@@ -194,17 +201,17 @@ def solution(solution) -> str:
                              solution.certified[0].sampled if solution.certified else None))
         if solution.certified:
             c = solution.certified[0]
-            lines.append(_certified_sentence(c))
+            lines.append(_certified_sentence(c, problem))
     if solution.scale:
         first, passes = solution.scale[0], [s.rounds for s in solution.scale]
         if first.method == "one-pass":
             which = "the ray" if len(solution.scale) == 1 else f"all {len(solution.scale)} rays"
-            lines.append(f"streamed {first.configurations:,} configurations in chunks, one "
+            lines.append(f"streamed {first.configurations:,} {first.unit} in chunks, one "
                          f"pass for {which}: each scale exact at every configuration; the "
                          f"programs held the {first.candidates:,} that set the scales or came "
                          "first")
         else:
-            lines.append(f"streamed {first.configurations:,} configurations in chunks: "
+            lines.append(f"streamed {first.configurations:,} {first.unit} in chunks: "
                          f"{first.candidates:,} candidates after one screening pass; every "
                          f"configuration verified at each answer ({min(passes)} to "
                          f"{max(passes)} verification passes)")
@@ -245,16 +252,28 @@ def rays(problem, solution) -> str:
     text = table(headers + ["limited by"], rows)
     if solution.certified:
         added = sum(len(c.added) for c in solution.certified)
-        text += ("\ncertified: no configuration found in the joint box overruns the certified "
-                 f"tolerances by more than 1e-6 ({added} box configurations added to the "
-                 "samples). \"worst in the box\" is how far the sampled answer overruns between "
-                 "the samples.")
+        space = _searched(problem)
+        text += (f"\ncertified: no configuration found in the {space} overruns the certified "
+                 f"tolerances by more than 1e-6 ({added} {space} configurations added to the "
+                 f"samples). \"worst in the box\" is how far the sampled answer overruns "
+                 f"between the samples{'' if space == 'joint box' else ' (in the ' + space + ')'}.")
+    for r in solution.results:  # a task workspace: where the limit lies
+        place = task_text.located(problem, r.active.configuration)
+        if place:
+            ratio = f" (k1/k2 = {r.ratio:g})" if r.ratio is not None else ""
+            text += f"\nlimited at sample {r.active.configuration}{ratio}: {place}"
     return text
 
 
-def _certified_sentence(c) -> str:
+def _searched(problem) -> str:
+    """What certification searched: the joint box, or a task workspace's kind."""
+    return "joint box" if problem.task is None else problem.workspace.kind
+
+
+def _certified_sentence(c, problem=None) -> str:
     worst = max(f.utilisation for f in c.sampled_overrun)
-    return (f"certified: {len(c.added)} configurations from the joint box added to the samples; "
+    space = "joint box" if problem is None else _searched(problem)
+    return (f"certified: {len(c.added)} configurations from the {space} added to the samples; "
             f"the sampled answer reached utilisation {worst:.6f} between the samples"
             + (f" (total cost {c.sampled.total_cost:.6g} sampled, {c.certified.total_cost:.6g}"
                " certified)" if c.sampled.total_cost is not None else ""))
@@ -276,10 +295,12 @@ def yield_sentence(y, envelopes) -> str:
 
 
 def where(problem, configuration: int) -> str:
-    """"at sample m", or "at box configuration k" for one that certification added."""
+    """"at sample m", or "at box configuration k" for one that certification added (a
+    task workspace's: "at cell configuration k")."""
     if configuration < problem.size:
         return f"at sample {configuration}"
-    return f"at box configuration {configuration - problem.size}"
+    space = "box" if problem.task is None else problem.workspace.kind
+    return f"at {space} configuration {configuration - problem.size}"
 
 
 def optimal(problem, result, sampled=None) -> str:

@@ -47,7 +47,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from . import compiled, parallel
+from . import compiled, ik_analytic, parallel
 from .robot import Robot
 
 __all__ = ["MAX_BRANCHES", "PATIENCE", "SAME", "STARTS", "TOLERANCE", "Branches", "Solver",
@@ -97,6 +97,7 @@ class Solver:
         self.upper = np.ascontiguousarray(limits[:, 1])
         self.middle = np.ascontiguousarray(limits.mean(axis=1))
         self.geometric = np.array([j.geometric for j in robot.joints], dtype=np.int32)
+        self.closed_form = ik_analytic.ur_arm(robot)  # a UR arm's branches in closed form
         q = ca.SX.sym("q", N)
         T = robot.casadi_fk()(q)
         J = robot.casadi_jacobian("base")(q)
@@ -126,9 +127,18 @@ class Solver:
         return Q[:, 0], counts > 0, residual
 
     def solve_all(self, targets, starts: np.ndarray | None = None, held_values=None,
-                  held: int | None = None, patience: int = PATIENCE) -> Branches:
+                  held: int | None = None, patience: int = PATIENCE,
+                  numeric: bool = False) -> Branches:
         """Every branch within the joint limits of each pose, from the shared `starts`
-        (S, N; default `start_set`); `held` a joint fixed at `held_values` (M,) per pose."""
+        (S, N; default `start_set`); `held` a joint fixed at `held_values` (M,) per pose.
+
+        A robot with a closed form (`ik_analytic`: a UR arm) takes its branches from it,
+        each polished by LM from itself (which must stay within `SAME` of it: the closed
+        form checked against the numeric iteration), unless `numeric` or `starts` asks for
+        the multi-start; poses where the closed form is degenerate, or a branch fails its
+        check, are solved by the multi-start."""
+        if self.closed_form is not None and held is None and starts is None and not numeric:
+            return self._closed_form(targets, patience)
         T = self._targets(targets)
         starts = start_set(self.robot) if starts is None else np.asarray(starts, dtype=float)
         if held is not None:  # each pose's starts carry its value of the held joint
@@ -142,6 +152,36 @@ class Solver:
         keep = np.arange(MAX_BRANCHES)[None, :] < counts[:, None]
         pose, branch = np.nonzero(keep)
         return Branches(Q[keep], pose, branch, counts, residual)
+
+    def _closed_form(self, targets, patience: int) -> Branches:
+        T = np.asarray(targets, dtype=float).reshape(-1, 4, 4)
+        M, N = len(T), self.robot.dof
+        self._targets(T)  # refuses a pose that is not finite
+        exact, degenerate = self.closed_form.branches(T)
+        pose, slot = np.nonzero(~np.isnan(exact).any(axis=2) & ~degenerate[:, None])
+        q0 = _wrapped(self, exact[pose, slot], np.ones(N, dtype=bool))
+        Q, ok, residual = self.solve_one(T[pose], q0)
+        d = np.where(self.revolute.astype(bool),
+                     np.remainder(Q - q0 + np.pi, 2 * np.pi) - np.pi, Q - q0)
+        checked = ok & (np.abs(d).max(axis=1) < SAME)
+        redo = degenerate.copy()
+        redo[pose[~checked & ok]] = True  # polished onto another branch: not trusted
+        inside = np.all((Q >= self.lower - 1e-12) & (Q <= self.upper + 1e-12), axis=1)
+        keep = checked & inside & ~redo[pose]
+        Q, pose, res = Q[keep], pose[keep], residual[keep]
+        best = np.full((M, 2), np.inf)
+        np.minimum.at(best, pose, res)
+        if redo.any():  # the multi-start for the degenerate poses
+            rows = np.flatnonzero(redo)
+            numeric = self.solve_all(T[rows], patience=patience, numeric=True)
+            Q = np.vstack([Q, numeric.configurations])
+            pose = np.concatenate([pose, rows[numeric.pose]])
+            best[rows] = numeric.residual
+        order = np.argsort(pose, kind="stable")
+        Q, pose = Q[order], pose[order]
+        counts = np.bincount(pose, minlength=M)
+        branch = np.arange(len(pose)) - np.repeat(np.cumsum(counts) - counts, counts)
+        return Branches(Q, pose, branch, counts, best)
 
     def _targets(self, targets) -> np.ndarray:
         T = np.asarray(targets, dtype=float).reshape(-1, 4, 4)

@@ -146,10 +146,16 @@ class Sampler:
         workspace, which is one stream."""
         return not (self.method == "random" and self.count <= IN_MEMORY)
 
+    unit = "configurations"  # what `size` and `weight` count
+
     def starts(self) -> range:
         """Where the chunks begin (of this part only)."""
         k, n = self.part
         return range(k * self.chunk, self.size, n * self.chunk)
+
+    def weight(self, start: int) -> int:
+        """How many of `size` the chunk at `start` holds (what progress counts)."""
+        return min(self.chunk, self.size - start)
 
     def chunks(self) -> Iterator[tuple[int, np.ndarray]]:
         return chunks(self.limits, self.count, self.method, self.seed, self.chunk)

@@ -154,6 +154,15 @@ class Problem:
         """The same problem over another workspace."""
         return self._with(workspace=workspace)
 
+    def locate(self, index: int) -> dict | None:
+        """A task workspace's configuration `index`: its pose, branch and task coordinates
+        (SI); None for a joint workspace, a streamed one, or a configuration beyond the
+        workspace's own (one that certification added)."""
+        if self.task is None or self.task.streamed:
+            return None
+        resolved = self.task.resolved
+        return resolved.describe(index) if 0 <= index < len(resolved.configurations) else None
+
     def leading(self, count: int) -> np.ndarray:
         """The workspace's first `count` configurations (all of them if it has fewer)."""
         if not self.streamed:

@@ -162,6 +162,14 @@ class Orientation:
         return np.stack([lo + (hi - lo) * u[:, k] for k, (lo, hi) in enumerate(self.ranges)],
                         axis=1) if self.ranges else np.zeros((len(u), 0))
 
+    def unit_of(self, k: int, values: np.ndarray) -> np.ndarray:
+        """The unit coordinate k of values of task coordinate k (`values`' inverse)."""
+        v = np.asarray(values, dtype=float)
+        if self.kind == "cone" and k < 2:
+            return ((1 - np.cos(v)) / (1 - math.cos(self.angle)) if k == 0 else v / TURN)
+        lo, hi = self.ranges[k - 2 if self.kind == "cone" else k]
+        return (v - lo) / (hi - lo) if hi > lo else np.zeros_like(v)
+
     def rotations(self, u: np.ndarray) -> np.ndarray:
         """(K, 3, 3) tool orientations in the cell's frame at unit points u (K, d)."""
         v = self.values(u)
@@ -265,6 +273,25 @@ class Cell:
             position = np.stack([R * np.cbrt(a[:, 0]), np.arccos(1 - 2 * a[:, 1]),
                                  TURN * a[:, 2]], axis=1)
         return np.concatenate([position, self.orientation.values(u[:, 3:])], axis=1)
+
+    def unit_of(self, k: int, values: np.ndarray) -> np.ndarray:
+        """The unit coordinate k of values of task coordinate k (`values`' inverse: each
+        coordinate depends on its own unit coordinate alone)."""
+        v = np.asarray(values, dtype=float)
+        if k >= 3:
+            return self.orientation.unit_of(k - 3, v)
+        if self.shape == "box":
+            size = self.dimensions[k]
+            return v / size + 0.5 if size > 0 else np.full_like(v, 0.5)
+        R = self.dimensions[0]
+        if k == 0:  # r = R u^(1/2) in a cylinder, R u^(1/3) in a sphere
+            return (v / R) ** (2 if self.shape == "cylinder" else 3)
+        if self.shape == "cylinder" and k == 2:
+            h = self.dimensions[1]
+            return v / h + 0.5 if h > 0 else np.full_like(v, 0.5)
+        if self.shape == "sphere" and k == 1:  # the polar angle
+            return (1 - np.cos(v)) / 2
+        return v / TURN  # an azimuth
 
     def positions(self, u: np.ndarray) -> np.ndarray:
         """(K, 3) tool positions in the cell's frame at unit points u."""

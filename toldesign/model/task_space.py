@@ -237,6 +237,14 @@ class Bound:
                              else ())
 
     @property
+    def units(self) -> tuple[str, ...]:
+        """Each task coordinate's SI unit ("m", "rad"; "" for an index)."""
+        own = {"cell": lambda: self.spec.source.units, "path": lambda: ("m",),
+               "poses": lambda: ("",), "trajectory": lambda: ("",)}[self.spec.kind]()
+        return tuple(own) + ((self.robot.joints[self.held].unit,) if self.held is not None
+                             else ())
+
+    @property
     def poses(self) -> int:
         """How many poses (a self-motion's values each counted) the workspace has."""
         kind = self.spec.kind

@@ -56,6 +56,8 @@ class Solution:
         for k, r in enumerate(self.results):
             entry = (r.to_dict(names, p.allocation.groups.names, envelopes)
                      if isinstance(r, RayResult) else r.to_dict(names, envelopes))
+            if isinstance(r, RayResult) and p.locate(r.active.configuration) is not None:
+                entry["active"] = {**entry["active"], "pose": p.locate(r.active.configuration)}
             if self.certified:
                 entry["certification"] = self.certified[k].to_dict(names)
             if self.yields:
@@ -125,8 +127,7 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     if not isinstance(semantics, Statistical):
         return solution
     # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield
-    Q = (problem.with_samples(workspace.IN_MEMORY).configurations if problem.streamed
-         else problem.configurations)
+    Q = problem.leading(workspace.IN_MEMORY)
     yields = [yield_report(problem.robot, Q, problem.envelopes, r.tolerances, semantics)
               for r in solution.results]
     return replace(solution, yields=yields)

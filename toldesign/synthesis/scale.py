@@ -56,9 +56,10 @@ class ScaleReport:
     candidates: int
     rounds: int
     method: Literal["one-pass", "screened"] = "screened"
+    unit: str = "configurations"  # what `configurations` counts: a task workspace's poses
 
     def to_dict(self) -> dict:
-        return {"configurations": self.configurations, "candidates": self.candidates,
+        return {self.unit: self.configurations, "candidates": self.candidates,
                 "rounds": self.rounds, "method": self.method}
 
 
@@ -218,7 +219,7 @@ def _rays(robot, sampler, envelopes, groups, semantics, fixed, rays: list[Ray], 
         result = ray(allocator)
         active = replace(result.active, configuration=int(index[result.active.configuration]))
         out.append((replace(result, active=active),
-                    ScaleReport(sampler.size, len(Q), 0, "one-pass")))
+                    ScaleReport(sampler.size, len(Q), 0, "one-pass", sampler.unit)))
     return out
 
 
@@ -246,7 +247,8 @@ def _verified(robot, sampler, envelopes, groups, semantics, fixed, solves, passe
             allocator, result = solved[i]
             if not len(extra_index):
                 out[i] = (_relabel(result, worst, allocator),
-                          ScaleReport(sampler.size, len(states[i][1]), round_))
+                          ScaleReport(sampler.size, len(states[i][1]), round_,
+                                      unit=sampler.unit))
                 continue
             Q, index = states[i]
             states[i] = (np.vstack([Q, extra_Q]), np.concatenate([index, extra_index]))
