@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import InputError
 from ..kinematics import ik
 from ..units import to_si
-from .utilisation_map import _grid, _worst_per_cell
+from .utilisation_map import _grid, _worst_per_cell, draws
 
 __all__ = ["DEFAULT_TASK_SAMPLES", "MAX_POSES", "task_map"]
 
@@ -31,7 +31,7 @@ def task_map(problem, t, x: str, y: str, grid, held, samples_per_cell, seed, sem
     """The map of `utilisation_map.utilisation_map` over task coordinates `x`, `y` of the
     problem's cell (see the module's docstring); the same `UtilisationMap`, its
     `configurations` (ny, nx, K x 16, N) padded with NaN where a pose has fewer branches."""
-    from .utilisation_map import MAX_SAMPLES_PER_CELL, UtilisationMap
+    from .utilisation_map import UtilisationMap
 
     bound = problem.task
     if bound.spec.kind != "cell":
@@ -56,15 +56,7 @@ def task_map(problem, t, x: str, y: str, grid, held, samples_per_cell, seed, sem
     fixed = _held(bound, held or {}, axes.values())
     free = [k for k in range(len(names)) if limits[k, 1] > limits[k, 0]
             and k not in fixed and k not in axes.values()]
-    if samples_per_cell is None:
-        samples_per_cell = DEFAULT_TASK_SAMPLES if free else 1
-    if (isinstance(samples_per_cell, bool) or not isinstance(samples_per_cell, int)
-            or not 1 <= samples_per_cell <= MAX_SAMPLES_PER_CELL):
-        raise InputError("samples_per_cell", f"must be an integer from 1 to "
-                                             f"{MAX_SAMPLES_PER_CELL:,}, got {samples_per_cell!r}")
-    if not free:
-        samples_per_cell = 1
-    K = samples_per_cell
+    K = draws(samples_per_cell, bool(free), DEFAULT_TASK_SAMPLES)
     if nx * ny * K > MAX_POSES:
         raise InputError("grid", f"{nx} x {ny} cells x {K} draws is {nx * ny * K:,} poses; "
                                  f"at most {MAX_POSES:,}")

@@ -165,14 +165,7 @@ def utilisation_map(problem: "Problem", tolerances: np.ndarray, x: str, y: str,
     fixed = _held(robot, held or {}, (index["x"], index["y"]))
     free = [k for k, j in enumerate(robot.joints)
             if k not in fixed and k not in index.values() and not j.geometric]
-    if samples_per_cell is None:
-        samples_per_cell = DEFAULT_SAMPLES if free else 1
-    if (isinstance(samples_per_cell, bool) or not isinstance(samples_per_cell, int)
-            or not 1 <= samples_per_cell <= MAX_SAMPLES_PER_CELL):
-        raise InputError("samples_per_cell", f"must be an integer from 1 to "
-                                             f"{MAX_SAMPLES_PER_CELL:,}, got {samples_per_cell!r}")
-    if not free:
-        samples_per_cell = 1  # every draw of a cell would be the same configuration
+    samples_per_cell = draws(samples_per_cell, bool(free), DEFAULT_SAMPLES)
     total = nx * ny * samples_per_cell
     if total > MAX_CONFIGURATIONS:
         raise InputError("grid", f"{nx} x {ny} cells x {samples_per_cell} draws is "
@@ -186,6 +179,18 @@ def utilisation_map(problem: "Problem", tolerances: np.ndarray, x: str, y: str,
                           {names[k]: float(v) for k, v in fixed.items()},
                           tuple(names[k] for k in free), samples_per_cell, seed,
                           per_envelope.reshape(-1, ny, nx, samples_per_cell).max(axis=-1), Q)
+
+
+def draws(samples_per_cell, free: bool, default: int) -> int:
+    """The draws per cell: as asked (1 to MAX_SAMPLES_PER_CELL), `default` if not, and 1
+    when nothing is free (every draw of a cell would be the same)."""
+    if samples_per_cell is None:
+        samples_per_cell = default if free else 1
+    if (isinstance(samples_per_cell, bool) or not isinstance(samples_per_cell, int)
+            or not 1 <= samples_per_cell <= MAX_SAMPLES_PER_CELL):
+        raise InputError("samples_per_cell", f"must be an integer from 1 to "
+                                             f"{MAX_SAMPLES_PER_CELL:,}, got {samples_per_cell!r}")
+    return samples_per_cell if free else 1
 
 
 def _worst_per_cell(problem, Q: np.ndarray, t: np.ndarray, semantics) -> np.ndarray:
