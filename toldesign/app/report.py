@@ -234,7 +234,8 @@ def rays(problem, solution) -> str:
         headers = (headers[:1] if ratios else []) + [
             f"{h} {kind}" for h in headers[1 if ratios else 0:] for kind in ("sampled",
                                                                              "certified")]
-        headers += ["sampled tolerances' worst in the box"]
+        headers += ["sampled tolerances' worst in the "
+                    + ("box" if problem.task is None else problem.workspace.kind)]
     rows = []
     for k, r in enumerate(solution.results):
         row = [f"{r.ratio:g}"] if r.ratio is not None else []
@@ -254,9 +255,9 @@ def rays(problem, solution) -> str:
         added = sum(len(c.added) for c in solution.certified)
         space = _searched(problem)
         text += (f"\ncertified: no configuration found in the {space} overruns the certified "
-                 f"tolerances by more than 1e-6 ({added} {space} configurations added to the "
-                 f"samples). \"worst in the box\" is how far the sampled answer overruns "
-                 f"between the samples{'' if space == 'joint box' else ' (in the ' + space + ')'}.")
+                 f"tolerances by more than 1e-6 ({added} {space.split()[-1]} configurations added to the "
+                 f"samples). \"worst in the {space.split()[-1]}\" is how far the sampled answer "
+                 "overruns between the samples.")
     for r in solution.results:  # a task workspace: where the limit lies
         place = task_text.located(problem, r.active.configuration)
         if place:

@@ -25,17 +25,16 @@ def located(p: Problem, index: int) -> str | None:
     """Configuration `index` of a task workspace: "pose 12, branch 3 (x = 10 mm, ...)";
     None for a joint workspace, or beyond the resolved configurations (added ones)."""
     task = p.task
-    if task is None or task.streamed:
-        return None
+    if task is None or task.streamed or task.spec.kind == "trajectory":
+        return None  # a trajectory's sample is all there is to say
     resolved = task.resolved
     if not 0 <= index < len(resolved.configurations):
         return None
     values = ", ".join(f"{n} = {coordinate(v, u)}" for n, v, u in
                        zip(resolved.names, resolved.coordinates[index], task.units, strict=True)
                        if n not in ("pose", "sample"))
-    branch = f", branch {resolved.branch[index]}" if task.spec.kind != "trajectory" else ""
-    kind = "sample" if task.spec.kind == "trajectory" else "pose"
-    return f"{kind} {resolved.pose[index]}{branch}" + (f" ({values})" if values else "")
+    return (f"pose {resolved.pose[index]}, branch {resolved.branch[index]}"
+            + (f" ({values})" if values else ""))
 
 
 def workspace(p: Problem) -> str:

@@ -380,6 +380,13 @@ def _names_no_file(problem: dict) -> None:
     if isinstance(robot, dict) and "urdf" in robot:
         raise InputError("robot.urdf", "a study sent to the service can name no file: give "
                                        "the URDF's XML as robot.urdf_text")
+    workspace = problem.get("workspace")
+    for kind in ("poses", "trajectory"):
+        table = workspace.get(kind) if isinstance(workspace, dict) else None
+        if isinstance(table, dict) and "file" in table:
+            raise InputError(f"workspace.{kind}.file", "a study sent to the service can name "
+                                                       "no file: give the table as csv text, "
+                                                       "or columns and rows")
 
 
 def _si(resolved: dict, path: str, given):

@@ -192,7 +192,8 @@ class Bound:
         moving = robot.moving
         names = [j.name for j in robot.joints]
         self.held = None
-        if spec.kind == "trajectory":
+        if spec.kind == "trajectory":  # checked now: its joints named, within their limits
+            self._recorded = spec.source.configurations(robot)
             return
         if len(moving) > 7:
             raise InputError("workspace", f"a pose fixes 6 coordinates: a robot of "
@@ -345,10 +346,12 @@ class Bound:
         return largest_manipulability(self.robot)
 
     def _unreachable(self, rows, coordinates, M: int, first: int) -> None:
-        listed = ", ".join(f"{first + int(p)} ({_text(self.names, coordinates[p])})"
+        listed = ", ".join(f"{first + int(p)}" + (f" ({_text(self.names, coordinates[p])})"
+                                                  if self.spec.kind != "poses" else "")
                            for p in rows[:SHOWN])
         what = (f"{len(rows):,} of {M:,} poses are unreachable within the joint limits (no "
-                f"start reaches them to {ik.TOLERANCE:g} m and rad): pose {listed}"
+                f"start reaches them to {ik.TOLERANCE:g} m and rad): "
+                f"{'pose' if len(rows) == 1 else 'poses'} {listed}"
                 + (", ..." if len(rows) > SHOWN else ""))
         if self.spec.unreachable == "refuse":
             raise InputError("workspace", what + '; set unreachable = "skip" to leave them out')
@@ -398,7 +401,7 @@ class Bound:
         return resolved
 
     def _trajectory(self) -> Resolved:
-        Q = self.spec.source.configurations(self.robot)
+        Q = self._recorded
         M = len(Q)
         J = self.robot.jacobian(Q, "base")
         w = ik.manipulability(J[:, :, [not j.geometric for j in self.robot.joints]])
