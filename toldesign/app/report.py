@@ -254,10 +254,11 @@ def rays(problem, solution) -> str:
     if solution.certified:
         added = sum(len(c.added) for c in solution.certified)
         space = _searched(problem)
+        short = space.split()[-1]  # "box", "cell", "path", ...
         text += (f"\ncertified: no configuration found in the {space} overruns the certified "
-                 f"tolerances by more than 1e-6 ({added} {space.split()[-1]} configurations added to the "
-                 f"samples). \"worst in the {space.split()[-1]}\" is how far the sampled answer "
-                 "overruns between the samples.")
+                 f"tolerances by more than 1e-6 ({added} {short} configurations added to the "
+                 f"samples). \"worst in the {short}\" is how far the sampled answer overruns "
+                 "between the samples.")
     for r in solution.results:  # a task workspace: where the limit lies
         place = task_text.located(problem, r.active.configuration)
         if place:
