@@ -376,3 +376,37 @@ def test_the_python_api_takes_a_task_workspace():
         d = task.to_dict()["workspace"]
     assert d["kind"] == "cell" and d["poses"] == 64 and d["branches"] == {"8": 64}
     assert task.solve().results[0].tolerances[0] > problem.solve().results[0].tolerances[0]
+
+
+def test_solve_versus_the_joint_box_through_the_cli():
+    """Both allocations as `solve --json` gives each, their ratio, and where the joint
+    box's is set: a pose outside the cell (the panel is 150 mm above the base, the tool
+    vertical)."""
+    import json
+
+    from click.testing import CliRunner
+
+    from toldesign.app.cli import cli
+
+    out = CliRunner().invoke(cli, ["solve", "ur5e-drilling", "--versus-joint-box", "--json"])
+    assert out.exit_code == 0, out.output
+    d = json.loads(out.stdout)
+    alone = json.loads(CliRunner().invoke(cli, ["solve", "ur5e", "--json"]).stdout)
+    box = d["joint_box"]["results"][0]["tolerances"]
+    assert box == pytest.approx(alone["results"][0]["tolerances"], rel=1e-12)  # the same box
+    cell = d["task_space"]["results"][0]["tolerances"]
+    assert d["looser"][0] == pytest.approx([cell["q1"] / box["q1"], cell["q4"] / box["q4"]])
+    assert d["looser"][0][0] > 1.5  # measured 1.585
+    limit = d["joint_box_limit"][0]
+    assert limit["in_the_cell"] is False and limit["tool_position"][2] < 0  # below the base
+    refused = CliRunner().invoke(cli, ["solve", "ur5e", "--versus-joint-box"])
+    assert refused.exit_code == 2 and "--versus-joint-box" in refused.stderr
+
+
+def test_a_report_on_a_cell_maps_its_task_coordinates():
+    from toldesign.app import html_report
+
+    built = html_report.build(load_problem("ur5e-drilling"), {}, False, 0, (None, None),
+                              (None, None), 5, 10_000, 0, "toldesign report ur5e-drilling")
+    assert (built.utilisation_map.x, built.utilisation_map.y) == ("x", "y")
+    assert "utilisation map over x (-200 mm to 200 mm)" in html_report.render(built)

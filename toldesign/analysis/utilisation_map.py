@@ -150,7 +150,8 @@ def utilisation_map(problem: "Problem", tolerances: np.ndarray, x: str, y: str,
         MAX_CONFIGURATIONS configurations in all.
     """
     robot = problem.robot
-    task = problem.task.names if problem.task is not None else ()
+    task = (problem.task.names if problem.task is not None
+            and problem.workspace.kind == "cell" else ())
     if x in task or y in task:  # a cell's task coordinates
         from .task_map import task_map
 

@@ -33,7 +33,7 @@ FLAGS = {"problem": "PROBLEM", "samples": "--samples", "certify": "--certify", "
          "relative_precision": "--relative-precision", "max_draws": "--max-draws",
          "envelope": "--envelope", "from": "--from", "to": "--to", "steps": "--steps",
          "grid": "--grid", "samples_per_cell": "--samples-per-cell", "x_range": "--x-range",
-         "y_range": "--y-range"}
+         "y_range": "--y-range", "versus_joint_box": "--versus-joint-box"}
 
 
 def _flag(exc: ToldesignError) -> ToldesignError:
@@ -267,10 +267,19 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Spread a streamed workspace's passes over the workers of the Dask "
                    "scheduler at ADDRESS, e.g. tcp://host:8786 (the studies extra).")
+@click.option("--versus-joint-box", "versus", is_flag=True,
+              help="A task-space workspace: also solve over the joint box, and print both, "
+                   "how much looser the task's allocation is, and where the box's is set.")
 @json_option
-def solve(problem, semantics, certify, samples, scheduler, as_json):
+def solve(problem, semantics, certify, samples, scheduler, versus, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
     p = _load(problem, samples)
+    if versus:
+        from . import joint_box
+
+        comparison = joint_box.compare(p, semantics, certify)
+        _print_json(comparison.to_dict()) if as_json else click.echo(joint_box.text(comparison))
+        return
     if scheduler is not None and not p.streamed:
         warnings.warn(Note(f"--scheduler spreads streamed workspaces (more than "
                            f"{IN_MEMORY:,} samples); these {p.size:,} are solved here"),

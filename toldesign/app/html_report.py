@@ -123,9 +123,13 @@ def map_joints(analysis: Analysis) -> list[str]:
 def _map(problem: Problem, analysis: Analysis, t, x: str | None, y: str | None, grid: int,
          seed: int):
     """The map over joints x and y (default: the two of largest share, in the robot's
-    order); None when the robot has fewer than two such joints and none were named."""
+    order; a cell's: its first two task coordinates); None when the robot has fewer than
+    two such joints and none were named."""
     ranked = map_joints(analysis)
-    if x is None and y is None:
+    cell = _cell_axes(problem)
+    if x is None and y is None and len(cell) >= 2:
+        x, y = cell[:2]
+    elif x is None and y is None:
         if len(ranked) < 2:
             return None
         names = problem.robot.joint_names
@@ -137,6 +141,15 @@ def _map(problem: Problem, analysis: Analysis, t, x: str | None, y: str | None, 
     return _renamed(lambda: problem.utilisation_map(t, x, y, grid=grid, seed=seed,
                                                     semantics=problem.semantics()),
                     {"x": "--map-x", "y": "--map-y", "grid": "--grid"})
+
+
+def _cell_axes(problem: Problem) -> list[str]:
+    """A cell workspace's task coordinates that move (x, y of a panel, ...); [] else."""
+    task = problem.task
+    if task is None or problem.workspace.kind != "cell":
+        return []
+    moving = task._unit_limits[:, 1] > task._unit_limits[:, 0]
+    return [n for n, m in zip(task.names, moving, strict=True) if m]
 
 
 def _renamed(call, options: dict):

@@ -170,6 +170,30 @@ class Orientation:
         lo, hi = self.ranges[k - 2 if self.kind == "cone" else k]
         return (v - lo) / (hi - lo) if hi > lo else np.zeros_like(v)
 
+    def contains(self, R: np.ndarray, tolerance: float) -> np.ndarray:
+        """Whether each orientation (M, 3, 3), in the cell's frame, is one of the set."""
+        if self.kind == "fixed":
+            return np.linalg.norm(poses.rotation_log(np.swapaxes(R, 1, 2) @ self.rotation),
+                                  axis=1) <= tolerance
+        if self.kind == "rpy":
+            rpy = poses.matrix_rpy(R)
+            return np.all([(_turned(rpy[:, k], lo) <= hi - lo + tolerance)
+                           for k, (lo, hi) in enumerate(self.ranges)], axis=0)
+        local = np.swapaxes(self.rotation, 0, 1) @ R  # A^T R: z along the axis when R's is
+        tilt = np.arccos(np.clip(local[:, 2, 2], -1, 1))
+        in_cone = tilt <= self.angle + tolerance
+        # the roll: the twist of A^T R after its swing is undone, Rz(roll) = swing^T A^T R
+        (lo, hi), = self.ranges
+        if hi - lo >= TURN - 1e-12:
+            return in_cone
+        z = local[:, :, 2]
+        axis = np.cross(np.array([0.0, 0.0, 1.0]), z)
+        size = np.linalg.norm(axis, axis=1, keepdims=True)
+        axis = np.where(size > 1e-15, axis / np.where(size > 0, size, 1), [1.0, 0.0, 0.0])
+        twist = np.swapaxes(poses.axis_angle(axis, tilt), 1, 2) @ local
+        roll = np.arctan2(twist[:, 1, 0], twist[:, 0, 0])
+        return in_cone & (_turned(roll, lo) <= hi - lo + tolerance)
+
     def rotations(self, u: np.ndarray) -> np.ndarray:
         """(K, 3, 3) tool orientations in the cell's frame at unit points u (K, d)."""
         v = self.values(u)
@@ -186,6 +210,11 @@ class Orientation:
         # Rz(phi) Ry(tilt) Rz(-phi): the z axis tilted towards azimuth phi, no twist
         direction = np.stack([-np.sin(phi), np.cos(phi), np.zeros(K)], axis=1)
         return self.rotation @ poses.axis_angle(direction, tilt) @ roll
+
+
+def _turned(angle: np.ndarray, lower: float) -> np.ndarray:
+    """How far `angle` lies past `lower`, modulo a turn, in [0, 2 pi)."""
+    return np.remainder(angle - lower, TURN)
 
 
 def _held_or_free(span: float) -> tuple[float, float]:
@@ -310,6 +339,21 @@ class Cell:
         u = np.atleast_2d(np.asarray(u, dtype=float))
         local = poses.homogeneous(self.orientation.rotations(u[:, 3:]), self.positions(u))
         return self.frame @ local
+
+    def contains(self, T: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+        """Whether each pose (M, 4, 4), in the base frame, is one of the cell's: its
+        position in the region and its orientation in the set (to `tolerance`, m and rad)."""
+        T = np.linalg.inv(self.frame) @ np.asarray(T, dtype=float).reshape(-1, 4, 4)
+        p, R = T[:, :3, 3], T[:, :3, :3]
+        if self.shape == "box":
+            inside = np.all(np.abs(p) <= np.array(self.dimensions) / 2 + tolerance, axis=1)
+        elif self.shape == "cylinder":
+            R_, h = self.dimensions
+            inside = (np.hypot(p[:, 0], p[:, 1]) <= R_ + tolerance) & (
+                np.abs(p[:, 2]) <= h / 2 + tolerance)
+        else:
+            inside = np.linalg.norm(p, axis=1) <= self.dimensions[0] + tolerance
+        return inside & self.orientation.contains(R, tolerance)
 
     def to_dict(self) -> dict:
         return {"kind": "cell", "shape": self.shape, "dimensions": list(self.dimensions),
