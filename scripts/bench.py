@@ -19,6 +19,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from bench_ik import bench_ik  # scripts/bench_ik.py
 
 import toldesign
 from toldesign.app.report import table
@@ -569,7 +570,7 @@ def bench_distributed(args):
 SECTIONS = {"kernels": bench_kernels, "peers": bench_peers, "compile": bench_compile,
             "solve": bench_solve, "pipeline": bench_pipeline, "wall": bench_wall,
             "certify": bench_certify, "redundant": bench_redundant, "vertices": bench_vertices,
-            "distributed": bench_distributed}
+            "distributed": bench_distributed, "ik": bench_ik}
 
 
 def main(argv=None) -> None:

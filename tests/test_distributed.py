@@ -173,3 +173,20 @@ def test_a_studys_streamed_points_spread_their_passes(address, tmp_path):
             expected = result["tolerances"]
             got = {j: row[f"t.{j}"] for j in expected}
             assert got == pytest.approx(expected, rel=1e-9, abs=0)
+
+
+def test_a_streamed_cell_spread_is_the_single_process_one(address):
+    """The drilling cell at 13,000 poses (streamed: x 16 possible branches): each worker
+    draws its part's pose chunks and solves their inverse kinematics itself."""
+    problem = load_problem("ur5e-drilling").with_samples(13_000)
+    assert problem.streamed
+    alone = problem.solve().results
+    passes = []
+    with on_cluster(address, "ur5e-drilling", 13_000) as spread:
+        def counted(pass_name, arguments):
+            passes.append(pass_name)
+            return spread(pass_name, arguments)
+
+        spread_out = problem.solve(spread=counted).results
+    assert passes == ["rays"]
+    np.testing.assert_allclose(spread_out[0].tolerances, alone[0].tolerances, rtol=1e-9, atol=0)

@@ -116,7 +116,7 @@ def test_one_start_per_pose_converges_from_a_nearby_seed():
     Q, ok, residual = ik.solver(robot).solve_one(ur5e_fk(Q0), seeds)
     assert ok.all() and residual.max() <= 1e-10
     back = np.abs(np.remainder(Q - Q0 + np.pi, 2 * np.pi) - np.pi).max(axis=1) < 1e-8
-    assert back.mean() >= 0.99  # measured: 499 of 500
+    assert back.mean() >= 0.99  # measured: 496 of 500
 
 
 def test_an_unreachable_pose_has_no_branch():

@@ -56,6 +56,9 @@ __all__ = ["MAX_BRANCHES", "PATIENCE", "SAME", "STARTS", "TOLERANCE", "Branches"
 TOLERANCE = 1e-10  # m and rad: a start converged when both residuals are at most this
 TIGHT = 1e-14  # where the iteration stops, or where a step within TOLERANCE no longer helps
 MAX_ITERATIONS = 100
+DAMPING = 1e-2  # lambda from a start anywhere (m^2, rad^2: J J^T's scale for a 1 m arm)
+SHRINK = 3.0  # lambda's factor down on an accepted step (up: 10 on a rejected one)
+SEEDED = (1e-3, 10.0)  # the same from a seed next to the solution: soon Gauss-Newton's steps
 MAX_BRANCHES = 16  # a general 6R arm's most (Lee & Liang 1988); more are refused as a singularity
 STARTS = 256  # the shared starts of `solve_all`
 PATIENCE = 96  # ...which stops after this many in a row found no new branch
@@ -107,7 +110,8 @@ class Solver:
         self._entry = None if library is None else library.handle.td_ik
         if self._entry is not None:
             self._entry.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_longlong] * 3 + [
-                ctypes.c_void_p] * 5 + [ctypes.c_longlong] * 2 + [ctypes.c_void_p]
+                ctypes.c_void_p] * 5 + [ctypes.c_longlong] * 2 + [ctypes.c_void_p] + [
+                ctypes.c_double] * 2
             self._entry.restype = ctypes.c_int
             self._library = library  # keeps the handle loaded
 
@@ -204,6 +208,7 @@ class Solver:
             return Q, counts, residual
         starts_per_pose = starts if per_pose and branches > 1 else (1 if per_pose else
                                                                      len(seeds))
+        damping = SEEDED if branches == 1 else (DAMPING, SHRINK)
 
         def run(a, b):
             seed = seeds[a:] if per_pose else seeds
@@ -211,10 +216,11 @@ class Solver:
                            self.upper.ctypes.data, b - a, starts_per_pose, int(per_pose),
                            self.middle.ctypes.data, self.revolute.ctypes.data,
                            mask.ctypes.data, Q[a:].ctypes.data, counts[a:].ctypes.data,
-                           branches, patience, residual[a:].ctypes.data):
+                           branches, patience, residual[a:].ctypes.data, *damping):
                 raise MemoryError("the IK kernel found no memory for its work arrays")
 
-        parallel.split(M, run)
+        # a pose costs one LM run (~10 us) or up to STARTS of them: split finer than fk
+        parallel.split(M, run, grain=256 if branches == 1 else 8)
         return Q, counts, residual
 
 
@@ -268,7 +274,8 @@ def _numpy_solve(s: Solver, T, seeds, per_pose, starts, branches, patience, mask
         rows = np.flatnonzero(looking)
         q = _wrapped(s, seeds[rows, k].copy(), free)
         e, J = _residual(s, q, target_R[rows], target_p[rows])
-        lam = np.full(len(rows), 1e-2)
+        lam0, shrink = SEEDED if branches == 1 else (DAMPING, SHRINK)
+        lam = np.full(len(rows), lam0)
         for _ in range(MAX_ITERATIONS):
             done = ((np.linalg.norm(e[:, :3], axis=1) <= TIGHT) & (
                 np.linalg.norm(e[:, 3:], axis=1) <= TIGHT)) | ~(lam <= 1e10)
@@ -283,7 +290,7 @@ def _numpy_solve(s: Solver, T, seeds, per_pose, starts, branches, patience, mask
             e_t, J_t = _residual(s, trial, target_R[rows], target_p[rows])
             better = (e_t ** 2).sum(1) < (e ** 2).sum(1)
             q[better], e[better], J[better] = trial[better], e_t[better], J_t[better]
-            lam = np.where(better, np.maximum(lam / 3, 1e-12), lam * 10)
+            lam = np.where(better, np.maximum(lam / shrink, 1e-12), lam * 10)
             floor = ~better & (np.linalg.norm(e[:, :3], axis=1) <= TOLERANCE) & (
                 np.linalg.norm(e[:, 3:], axis=1) <= TOLERANCE)
             lam[floor] = np.inf  # at the rounding floor: stays put
@@ -426,7 +433,7 @@ CASADI_SYMBOL_EXPORT int td_ik(const double* targets, const double* seeds,
                                long long starts, long long per_pose, const double* mid,
                                const int* rev, const int* held, double* Q,
                                long long* found, long long branches, long long patience,
-                               double* residual) {{
+                               double* residual, double damping, double shrink) {{
 {compiled.work_arrays(parts, "p")}  if (!p_w) return 1;
   double out[12 + 6 * TD_N], trial_out[12 + 6 * TD_N];
   double q[TD_N], trial[TD_N], e[6], e_trial[6], A[36], y[6];
@@ -445,7 +452,7 @@ CASADI_SYMBOL_EXPORT int td_ik(const double* targets, const double* seeds,
       p_arg[0] = q; p_res[0] = out;
       status = td_ik_parts(p_arg, p_res, p_iw, p_w, 0);
       double E = td_error(out, T, e);
-      double lambda = 1e-2;
+      double lambda = damping;
       for (int it = 0; it < {MAX_ITERATIONS} && !status; ++it) {{
         double ep = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
         double er = sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
@@ -474,7 +481,7 @@ CASADI_SYMBOL_EXPORT int td_ik(const double* targets, const double* seeds,
           for (int a = 0; a < 12 + 6 * TD_N; ++a) out[a] = trial_out[a];
           for (int a = 0; a < 6; ++a) e[a] = e_trial[a];
           E = E_trial;
-          lambda = lambda / 3 > 1e-12 ? lambda / 3 : 1e-12;
+          lambda = lambda / shrink > 1e-12 ? lambda / shrink : 1e-12;
         }} else {{
           double tp = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
           double tr = sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);

@@ -34,10 +34,12 @@ def workers() -> int:
     return max(len(usable) if usable else (os.cpu_count() or 1), 1)
 
 
-def split(count: int, work: Callable[[int, int], None], threads: int | None = None) -> None:
+def split(count: int, work: Callable[[int, int], None], threads: int | None = None,
+          grain: int = GRAIN) -> None:
     """work(start, stop) over [0, count) in at most `threads` (default `workers()`)
-    contiguous parts of at least GRAIN, at once; the first error is raised."""
-    threads = min(threads or workers(), max(count // GRAIN, 1))
+    contiguous parts of at least `grain` items (default GRAIN; fewer for costlier items,
+    e.g. a pose's inverse kinematics), at once; the first error is raised."""
+    threads = min(threads or workers(), max(count // grain, 1))
     if threads <= 1 or getattr(_serial, "on", False):
         work(0, count)
         return
