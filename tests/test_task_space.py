@@ -387,10 +387,12 @@ def test_solve_versus_the_joint_box_through_the_cli():
     from click.testing import CliRunner
 
     from toldesign.app.cli import cli
+    from toldesign.model.responses import ComparisonResponse
 
     out = CliRunner().invoke(cli, ["solve", "ur5e-drilling", "--versus-joint-box", "--json"])
     assert out.exit_code == 0, out.output
     d = json.loads(out.stdout)
+    ComparisonResponse.model_validate(d, strict=False)
     alone = json.loads(CliRunner().invoke(cli, ["solve", "ur5e", "--json"]).stdout)
     box = d["joint_box"]["results"][0]["tolerances"]
     assert box == pytest.approx(alone["results"][0]["tolerances"], rel=1e-12)  # the same box
@@ -410,3 +412,28 @@ def test_a_report_on_a_cell_maps_its_task_coordinates():
                               (None, None), 5, 10_000, 0, "toldesign report ur5e-drilling")
     assert (built.utilisation_map.x, built.utilisation_map.y) == ("x", "y")
     assert "utilisation map over x (-200 mm to 200 mm)" in html_report.render(built)
+
+
+def test_a_catalogue_choice_over_a_cell():
+    """The paper's robot buying its axes and encoders for a 200 mm cube of tool points, the
+    tool axis within 30 deg of z (its Z-X-Z wrist, q4 and q6 in [0, 180] deg, reaches about
+    half of those orientations: the others skipped): the cell's configurations give the same
+    choice as the same configurations listed in the joint space."""
+    data = tomllib.loads(problem_text("benhabib1987-catalogue"))
+    data.pop("extends")
+    base = tomllib.loads(problem_text("benhabib1987"))
+    data["robot"] = base["robot"]
+    data["envelopes"] = base["envelopes"]
+    data["workspace"] = {"samples": 64, "method": "sobol", "seed": 3, "unreachable": "skip",
+                         "cell": {
+        "shape": "box", "size": ["200 mm", "200 mm", "200 mm"],
+        "frame": {"xyz": ["500 mm", "500 mm", "500 mm"]},
+        "orientation": {"kind": "cone", "axis": [0, 0, 1], "angle": "30 deg"}}}
+    cell = problem_from_dict(data)
+    with pytest.warns(Note, match="of 64 poses are unreachable"):
+        chosen = cell.solve().results[0]
+    from toldesign import Workspace
+
+    listed = cell.with_workspace(Workspace.listed(cell.configurations)).solve().results[0]
+    assert chosen.tolerances.tolist() == listed.tolerances.tolist()
+    assert chosen.total_cost == listed.total_cost

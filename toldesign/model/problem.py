@@ -258,7 +258,8 @@ class Problem:
         semantics : Semantics or str, optional
             Default: the allocation's.
         certify : bool, default False
-            Also hold in the continuous joint box, not only at the samples.
+            Also hold in the continuous joint box, not only at the samples (a task
+            workspace: in its continuous cell, path or trajectory, through IK).
         ratios : sequence of float, optional
             k1/k2 to sweep instead of the allocation's (two groups, objective "ray").
         progress : callable, optional

@@ -10,7 +10,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict
 
-__all__ = ["RESPONSES", "AnalysisResponse", "CapabilityResponse", "DomainResponse",
+__all__ = ["RESPONSES", "AnalysisResponse", "CapabilityResponse", "ComparisonResponse",
+           "DomainResponse",
            "ParetoResponse", "ProblemListResponse", "ProblemResponse", "ReproductionResponse",
            "SolutionResponse", "UtilisationMapResponse", "ValidationResponse"]
 
@@ -40,6 +41,54 @@ class WorkspaceOut(Response):
     listed: bool
     method: Literal["random", "sobol", "grid"] | None
     seed: int | None
+
+
+class UnreachableOut(Response):
+    count: int
+    first: list[dict[str, float]]  # the first ten: pose index and task coordinates (SI)
+
+
+class SingularOut(Response):
+    count: int  # configurations below `threshold` of the largest manipulability
+    threshold: float
+    largest_manipulability: float
+    first: list[dict[str, float]]  # pose, branch, task coordinates, manipulability
+
+
+class TaskWorkspaceOut(Response):
+    """A task-space workspace: its source (a cell, path, poses or trajectory), and what
+    inverse kinematics made of it (poses, configurations, branches per pose, unreachable
+    and near-singular ones; `configurations` None while streamed)."""
+
+    kind: Literal["cell", "path", "poses", "trajectory"]
+    coordinates: list[str]
+    branches_asked: Literal["all", "nearest"]
+    unreachable_asked: Literal["refuse", "skip"]
+    self_motion: dict[str, str | list[float]] | None
+    streamed: bool
+    poses: int
+    configurations: int | None
+    # a cell's
+    shape: Literal["box", "cylinder", "sphere"] | None = None
+    dimensions: list[float] | None = None
+    orientation: Literal["fixed", "axis", "cone", "rpy"] | None = None
+    cone_angle: float | None = None
+    frame: list[list[float]] | None = None
+    samples: int | None = None
+    method: Literal["random", "sobol", "grid"] | None = None
+    seed: int | None = None
+    # a path's
+    waypoints: int | None = None
+    length: float | None = None
+    step: float | None = None
+    angle_step: float | None = None
+    arcs: int | None = None
+    # a trajectory's
+    rows: int | None = None
+    # once solved
+    branches: dict[str, int] | None = None  # branches per pose -> how many poses
+    unreachable: UnreachableOut | None = None
+    near_singular: SingularOut | None = None
 
 
 class EnvelopeOut(Response):
@@ -100,7 +149,7 @@ class ProblemResponse(Response):
     title: str
     source: str
     robot: RobotOut
-    workspace: WorkspaceOut
+    workspace: WorkspaceOut | TaskWorkspaceOut
     envelopes: list[EnvelopeOut]
     allocation: AllocationOut
 
@@ -145,6 +194,8 @@ class EnvelopePeak(Response):
     contributions_largest: dict[str, float] | None = None
     contributions_configurations: int | None = None
     tighten_first: str | None = None
+    # a task workspace's: the worst configuration's pose, branch and task coordinates (SI)
+    worst_pose: dict[str, float] | None = None
 
 
 class AnalysisResponse(Response):
@@ -164,6 +215,7 @@ class ActiveOut(Response):
     row: int | None
     component: str | None
     configuration: int  # beyond the samples: a configuration certification added
+    pose: dict[str, float] | None = None  # a task workspace's: its pose, branch, coordinates
 
 
 class EnvelopeShadowOut(Response):
@@ -263,7 +315,8 @@ class ResultOut(Response):
 
 
 class ScaleOut(Response):
-    configurations: int
+    configurations: int | None = None  # what the workspace holds: configurations,
+    poses: int | None = None  # ... or, a task workspace's, poses
     candidates: int
     rounds: int
     method: Literal["one-pass", "screened"]
@@ -290,6 +343,31 @@ class SolutionResponse(Response):
     yield_: YieldReportOut | None = None
 
     model_config = ResultOut.model_config
+
+
+class JointBoxLimitOut(Response):
+    """Where a joint-box allocation is set: its configuration, tool pose (base frame) and
+    manipulability, and whether the pose is one of the task's cell (None: no cell)."""
+
+    configuration: list[float]
+    tool_position: list[float]
+    tool_axis: list[float]
+    manipulability: float
+    largest_manipulability: float
+    in_the_cell: bool | None
+    envelope: int
+    component: str | None
+
+
+class ComparisonResponse(Response):
+    """`toldesign solve --versus-joint-box --json`: a task-space allocation beside the joint
+    box's, each as `solve --json` gives it; `looser[k][g]`: group g's tolerance on the task
+    over the joint box's, result k."""
+
+    task_space: SolutionResponse
+    joint_box: SolutionResponse
+    looser: list[list[float]]
+    joint_box_limit: list[JointBoxLimitOut]
 
 
 # --- validate, domain, reproduce ----------------------------------------------------------
@@ -503,9 +581,9 @@ class UtilisationMapResponse(Response):
     sampled: list[str]
     samples_per_cell: int
     seed: int
-    values: list[list[float]]
+    values: list[list[float | None]]  # None: a cell of a task map no pose of reaches
     envelope: list[list[int]]
-    per_envelope: list[list[list[float]]]
+    per_envelope: list[list[list[float | None]]]
     worst: MapWorstOut
     passed: bool
 

@@ -346,9 +346,9 @@ class Bound:
         return largest_manipulability(self.robot)
 
     def _unreachable(self, rows, coordinates, M: int, first: int) -> None:
-        listed = ", ".join(f"{first + int(p)}" + (f" ({_text(self.names, coordinates[p])})"
-                                                  if self.spec.kind != "poses" else "")
-                           for p in rows[:SHOWN])
+        where = [f" ({_text(self.names, coordinates[p], self.units)})"
+                 if self.spec.kind != "poses" else "" for p in rows[:SHOWN]]
+        listed = ", ".join(f"{first + int(p)}{w}" for p, w in zip(rows, where, strict=False))
         what = (f"{len(rows):,} of {M:,} poses are unreachable within the joint limits (no "
                 f"start reaches them to {ik.TOLERANCE:g} m and rad): "
                 f"{'pose' if len(rows) == 1 else 'poses'} {listed}"
@@ -396,7 +396,7 @@ class Bound:
                 f"{len(singular):,} of {len(resolved.configurations):,} configurations are "
                 f"near a singularity (manipulability below {SINGULAR:g} of the arm's "
                 f"largest, {resolved.largest:.4g}): the first at pose {resolved.pose[k]} "
-                f"({_text(resolved.names, resolved.coordinates[k])}), manipulability "
+                f"({_text(resolved.names, resolved.coordinates[k], self.units)}), manipulability "
                 f"{resolved.manipulability[k]:.3g}"), stacklevel=2)
         return resolved
 
@@ -476,8 +476,10 @@ def _nearest(Q, pose, near, robot):
     return Q[keep], pose[keep]
 
 
-def _text(names, values) -> str:
-    return ", ".join(f"{n} = {v:.4g}" for n, v in zip(names, values, strict=True))
+def _text(names, values, units) -> str:
+    """Task coordinates in SI with their units, e.g. "x = 0.12 m, roll = 1.5 rad"."""
+    return ", ".join(f"{n} = {v:.4g}" + (f" {u}" if u else "")
+                     for n, v, u in zip(names, values, units, strict=True))
 
 
 @dataclass(frozen=True)

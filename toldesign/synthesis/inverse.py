@@ -79,7 +79,8 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     """Solve the problem's [allocation] over its workspace (what `Problem.solve` runs).
 
     The workspace is held in memory, or streamed when it is larger than
-    workspace.IN_MEMORY; with `certify`, the answer holds over the continuous joint box;
+    workspace.IN_MEMORY; with `certify`, the answer holds over the continuous joint box (a
+    task workspace's continuous cell, path or trajectory);
     under statistical semantics, each result comes with its yield.
 
     Along a ray t = t0 + P k s the answer is the largest s with every envelope piece
@@ -93,7 +94,8 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     semantics : Semantics or str, optional
         Default: the allocation's.
     certify : bool, default False
-        Search the joint box between the samples, re-solve until nothing overruns 1 + 1e-6.
+        Search the joint box between the samples (a task workspace: its task coordinates,
+        `certify_task.TaskSearch`), re-solve until nothing overruns 1 + 1e-6.
     progress : callable, optional
         ``progress(stage, done, total)`` while streaming.
     spread : callable, optional
