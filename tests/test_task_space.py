@@ -297,6 +297,11 @@ def test_a_singular_pose_is_flagged_with_its_manipulability():
     ({"path": {"step": "5 mm", "waypoints": [{"xyz": [0, 0, 0]},
                                              {"xyz": [1, 0, 0], "via": [0.5, 0, 0]}]}},
      "workspace.path.waypoints[1].via", "no circle"),
+    ({"path": {"step": "0.01 mm", "waypoints": [{"xyz": ["400 mm", 0, "200 mm"]},
+                                                {"xyz": ["600 mm", 0, "200 mm"]}]}},
+     "workspace.path.step", "a path is held at once"),
+    ({"path": {"step": "1 nm", "waypoints": [{"xyz": [0, 0, 0]}, {"xyz": ["1 m", 0, 0]}]}},
+     "workspace.path.step", "at most 1,000,000"),
 ])
 def test_a_bad_task_workspace_is_refused_naming_its_field(workspace, field, words):
     with pytest.raises(InputError) as caught:

@@ -227,6 +227,11 @@ class Bound:
                 raise InputError("workspace.self_motion.count", "must be 1 to 1000")
             self.held_range = (lo, hi)
         self.near = None if spec.near is None else _near(spec.near, robot)
+        if spec.kind == "path" and self.poses * self._slots > workspace.IN_MEMORY:
+            raise InputError("workspace.path.step", f"{self.poses:,} poses x up to "
+                             f"{self._slots} branches each: a path is held at once, at most "
+                             f"{workspace.IN_MEMORY:,} configurations; take a longer step "
+                             '(or branches = "nearest")')
 
     # the poses ------------------------------------------------------------------------
     @property
@@ -257,11 +262,16 @@ class Bound:
         return base * (self.spec.self_motion.count if self.held is not None else 1)
 
     @property
+    def _slots(self) -> int:
+        """The configurations a pose may resolve to: 1 for the nearest, else MAX_BRANCHES."""
+        return 1 if self.spec.branches == "nearest" or self.spec.kind == "trajectory" else (
+            ik.MAX_BRANCHES)
+
+    @property
     def streamed(self) -> bool:
         """Too many configurations to hold: poses x the branches a pose may have."""
-        slots = 1 if self.spec.branches == "nearest" or self.spec.kind == "trajectory" else (
-            ik.MAX_BRANCHES)
-        return self.spec.kind in ("cell", "poses") and self.poses * slots > workspace.IN_MEMORY
+        return (self.spec.kind in ("cell", "poses")
+                and self.poses * self._slots > workspace.IN_MEMORY)
 
     @cached_property
     def _unit_limits(self) -> np.ndarray:
@@ -496,8 +506,7 @@ class TaskSampler:
 
     @property
     def per_chunk(self) -> int:
-        slots = 1 if self.bound.spec.branches == "nearest" else ik.MAX_BRANCHES
-        return workspace.CHUNK // slots
+        return workspace.CHUNK // self.bound._slots
 
     @property
     def size(self) -> int:

@@ -25,7 +25,7 @@ from ..units import to_si
 
 __all__ = ["MAX_ROWS", "PoseList", "Table", "Trajectory", "read_table"]
 
-MAX_ROWS = 10_000_000
+MAX_ROWS = 1_000_000  # a trajectory's rows are held at once (pose lists stream)
 _HEADER = re.compile(r"^\s*([A-Za-z_]\w*)\s*(?:[\[(]\s*([^\])]*?)\s*[\])])?\s*$")
 
 
