@@ -38,7 +38,7 @@ def task_map(problem, t, x: str, y: str, grid, held, samples_per_cell, seed, sem
         raise InputError("x", f"a map over task coordinates needs a cell; this workspace is a "
                               f"{bound.spec.kind}: map two joints instead")
     names, units = list(bound.names), list(bound.units)
-    limits = bound._unit_limits
+    limits = bound.unit_limits
     axes = {}
     for axis, name in (("x", x), ("y", y)):
         if name not in names:
@@ -68,13 +68,13 @@ def task_map(problem, t, x: str, y: str, grid, held, samples_per_cell, seed, sem
     if free:
         u[..., free] = np.random.default_rng(seed).random((ny, nx, K, len(free)))
     points = u.reshape(-1, len(names))
-    T, held_values, coordinates, _ = bound._of_unit(points)
+    T, held_values, coordinates, _ = bound.of_unit(points)
     found = ik.solver(problem.robot).solve_all(T, held=bound.held, held_values=held_values)
     Q, pose = found.configurations, found.pose
     if bound.spec.branches == "nearest":
-        from ..model.task_space import _nearest
+        from ..model.task_space import nearest
 
-        Q, pose = _nearest(Q, pose, bound.near, problem.robot)
+        Q, pose = nearest(Q, pose, bound.near, problem.robot)
     E = len(problem.envelopes)
     per_pose = np.full((E, len(points)), -np.inf)
     values = _worst_per_cell(problem, Q, np.asarray(t, dtype=float), semantics)  # (E, len(Q))
@@ -129,7 +129,7 @@ def _axis(bound, k: int, span, count: int, field: str) -> np.ndarray:
 
 def _values(bound, k: int, u: np.ndarray) -> np.ndarray:
     """Coordinate k's values at unit values u of it."""
-    points = np.tile(bound._unit_limits[:, 0], (len(u), 1))
+    points = np.tile(bound.unit_limits[:, 0], (len(u), 1))
     points[:, k] = u
     if k < len(bound.spec.source.names):
         return bound.spec.source.values(points[:, :len(bound.spec.source.names)])[:, k]

@@ -148,7 +148,7 @@ def _cell_axes(problem: Problem) -> list[str]:
     task = problem.task
     if task is None or problem.workspace.kind != "cell":
         return []
-    moving = task._unit_limits[:, 1] > task._unit_limits[:, 0]
+    moving = task.unit_limits[:, 1] > task.unit_limits[:, 0]
     return [n for n, m in zip(task.names, moving, strict=True) if m]
 
 

@@ -34,11 +34,13 @@ from ..kinematics import ik, workspace
 from ..kinematics.robot import Robot
 from ..units import to_si
 from .task_cell import Cell
+from .task_continuous import Continuous
 from .task_path import Path
+from .task_sampler import TaskSampler
 from .task_tables import PoseList, Trajectory
 
-__all__ = ["SINGULAR", "Bound", "Continuous", "Resolved", "SelfMotion", "TaskSampler",
-           "TaskWorkspace", "largest_manipulability"]
+__all__ = ["SINGULAR", "Bound", "Resolved", "SelfMotion", "TaskWorkspace",
+           "largest_manipulability", "nearest"]
 
 SINGULAR = 1e-3  # flagged below this fraction of the arm's largest manipulability
 SHOWN = 10  # unreachable or singular poses listed
@@ -274,7 +276,7 @@ class Bound:
                 and self.poses * self._slots > workspace.IN_MEMORY)
 
     @cached_property
-    def _unit_limits(self) -> np.ndarray:
+    def unit_limits(self) -> np.ndarray:
         cell = self.spec.source
         limits = cell.unit_limits()
         if self.held is not None:
@@ -308,12 +310,12 @@ class Bound:
     def cell_units(self, start: int, count: int) -> np.ndarray:
         """A cell's unit points [start, start + count), counter-based (`chunk_at`)."""
         first = start // workspace.CHUNK * workspace.CHUNK
-        u = np.vstack([workspace.chunk_at(self._unit_limits, self.spec.samples,
+        u = np.vstack([workspace.chunk_at(self.unit_limits, self.spec.samples,
                                           self.spec.method, self.spec.seed, s, workspace.CHUNK)
                        for s in range(first, start + count, workspace.CHUNK)])
-        return _periodic_grid(self, u[start - first:start - first + count])
+        return periodic_grid(self, u[start - first:start - first + count])
 
-    def _of_unit(self, u: np.ndarray):
+    def of_unit(self, u: np.ndarray):
         cell, d = self.spec.source, len(self.spec.source.names)
         T = cell.poses(u[:, :d])
         coordinates = cell.values(u[:, :d])
@@ -338,7 +340,7 @@ class Bound:
             found = solver.solve_all(T, held=self.held, held_values=held)
             Q, pose, branch = found.configurations, found.pose, found.branch
             if self.spec.branches == "nearest":
-                Q, pose = _nearest(Q, pose, self.near, self.robot)
+                Q, pose = nearest(Q, pose, self.near, self.robot)
                 branch = np.zeros(len(pose), dtype=int)
             reached = np.zeros(M, dtype=bool)
             reached[pose] = True
@@ -386,7 +388,7 @@ class Bound:
                                              held_values=None if held is None else held[k:k + 1])
                     if not len(found.configurations):
                         continue
-                    (q,), _ = _nearest(found.configurations, found.pose, previous, self.robot)
+                    (q,), _ = nearest(found.configurations, found.pose, previous, self.robot)
                     q = q[None]
                 Q[k], reached[k], previous = q[0], True, q[0]
         return Q[reached], reached
@@ -396,7 +398,7 @@ class Bound:
         """Every configuration, held at once (a workspace that is not `streamed`)."""
         if self.spec.kind == "trajectory":
             return self._trajectory()
-        parts = (self._of_unit(self.cell_units(0, self.poses)) if self.spec.kind == "cell"
+        parts = (self.of_unit(self.cell_units(0, self.poses)) if self.spec.kind == "cell"
                  else self.poses_at(0, self.poses))
         resolved = self.solve(*parts)
         singular = resolved.singular
@@ -420,24 +422,26 @@ class Bound:
                         self.names, (index / max(M - 1, 1))[:, None], M, np.zeros(0, int),
                         np.zeros((0, 1)), w, self._largest)
 
-    def sampler(self) -> "TaskSampler":
+    def sampler(self) -> TaskSampler:
+        """The workspace chunk by chunk, each chunk's poses solved where it is made
+        (`task_sampler.TaskSampler`)."""
         return TaskSampler(self)
 
     @property
-    def continuous(self) -> "Continuous | None":
-        """What `--certify` searches between the samples (None for listed poses: nothing
-        lies between them)."""
+    def continuous(self) -> Continuous | None:
+        """What `--certify` searches between the samples (`task_continuous.Continuous`;
+        None for listed poses: nothing lies between them)."""
         if self.spec.kind == "poses":
             return None
         return Continuous(self)
 
 
-def _periodic_grid(bound: Bound, u: np.ndarray) -> np.ndarray:
+def periodic_grid(bound: Bound, u: np.ndarray) -> np.ndarray:
     """A grid's full-circle coordinates without their last point (the first again)."""
     if bound.spec.method != "grid":
         return u
     periodic = bound.spec.source.periodic() + ([False] if bound.held is not None else [])
-    moving = bound._unit_limits[:, 1] > bound._unit_limits[:, 0]
+    moving = bound.unit_limits[:, 1] > bound.unit_limits[:, 0]
     n = round(_unit_sampler(bound).size ** (1 / max(int(moving.sum()), 1)))
     u = u.copy()
     for k, p in enumerate(periodic):
@@ -447,7 +451,7 @@ def _periodic_grid(bound: Bound, u: np.ndarray) -> np.ndarray:
 
 
 def _unit_sampler(bound: Bound) -> workspace.Sampler:
-    return workspace.Sampler(bound._unit_limits, bound.spec.samples, bound.spec.method,
+    return workspace.Sampler(bound.unit_limits, bound.spec.samples, bound.spec.method,
                              bound.spec.seed)
 
 
@@ -476,7 +480,7 @@ def _distance(Q: np.ndarray, q: np.ndarray, robot: Robot) -> np.ndarray:
     return np.linalg.norm(d, axis=1)
 
 
-def _nearest(Q, pose, near, robot):
+def nearest(Q, pose, near, robot):
     """Per pose, of its branches the one nearest `near`: (configurations, poses)."""
     distance = _distance(Q, near, robot)
     order = np.lexsort((distance, pose))
@@ -490,107 +494,3 @@ def _text(names, values, units) -> str:
     """Task coordinates in SI with their units, e.g. "x = 0.12 m, roll = 1.5 rad"."""
     return ", ".join(f"{n} = {v:.4g}" + (f" {u}" if u else "")
                      for n, v, u in zip(names, values, units, strict=True))
-
-
-@dataclass(frozen=True)
-class TaskSampler:
-    """A streamed task workspace, chunk by chunk: chunk k holds poses [k P, (k + 1) P)
-    (P = CHUNK / the branches a pose may have), drawn counter-based (`workspace.chunk_at`)
-    and solved where it is made; its configurations are numbered from k x CHUNK on, so that
-    every configuration keeps one number in every pass (`Sampler`'s protocol)."""
-
-    bound: Bound
-    part: tuple[int, int] = (0, 1)
-    unit = "poses"
-    counter_based = True
-
-    @property
-    def per_chunk(self) -> int:
-        return workspace.CHUNK // self.bound._slots
-
-    @property
-    def size(self) -> int:
-        return self.bound.poses
-
-    def starts(self) -> range:
-        k, n = self.part
-        chunks = -(-self.size // self.per_chunk)
-        return range(k * workspace.CHUNK, chunks * workspace.CHUNK, n * workspace.CHUNK)
-
-    def weight(self, start: int) -> int:
-        """The poses of the chunk at `start` (what progress counts)."""
-        first = start // workspace.CHUNK * self.per_chunk
-        return min(self.per_chunk, self.size - first)
-
-    def chunk_at(self, start: int) -> np.ndarray:
-        first = start // workspace.CHUNK * self.per_chunk
-        count = min(self.per_chunk, self.size - first)
-        b = self.bound
-        parts = (b._of_unit(b.cell_units(first, count)) if b.spec.kind == "cell"
-                 else b.poses_at(first, count))
-        return b.solve(*parts, first_pose=first).configurations
-
-    def chunks(self):
-        for start in self.starts():
-            yield start, self.chunk_at(start)
-
-    def parts(self, count: int) -> list["TaskSampler"]:
-        return [replace(self, part=(k, count)) for k in range(count)]
-
-    def sample(self) -> np.ndarray:
-        return np.vstack([Q for _, Q in self.chunks()])
-
-
-class Continuous:
-    """A task workspace's continuous coordinates, the unit cube [0, 1]^d (held ones fixed):
-    poses and the self-motion joint's value at a unit point (IK then gives the
-    configuration), or, for a trajectory, the configuration itself (linear between its
-    samples)."""
-
-    def __init__(self, bound: Bound):
-        self.bound = bound
-        kind = bound.spec.kind
-        if kind == "cell":
-            self.limits = bound._unit_limits
-        elif kind == "path":
-            self.limits = np.array([[0.0, 1.0]] + ([[0.0, 1.0]] if bound.held is not None
-                                                   else []))
-        else:
-            self.limits = np.array([[0.0, 1.0]])
-        self.kind = kind
-
-    @property
-    def dim(self) -> int:
-        return len(self.limits)
-
-    def poses(self, u: np.ndarray):
-        """(T (K, 4, 4), held values (K,) or None) at unit points u (K, d)."""
-        b = self.bound
-        if self.kind == "cell":
-            T, held, _, _ = b._of_unit(u)
-            return T, held
-        T = b.spec.source.pose_at(u[:, 0] * b.spec.source.length)
-        held = None
-        if b.held is not None:
-            lo, hi = b.held_range
-            held = lo + (hi - lo) * u[:, 1]
-        return T, held
-
-    def configurations(self, u: np.ndarray) -> np.ndarray:
-        """A trajectory's configurations at unit points u (K, 1): linear between samples."""
-        Q = self.bound.resolved.configurations
-        x = np.clip(u[:, 0], 0, 1) * (len(Q) - 1)
-        i = np.minimum(np.floor(x).astype(int), max(len(Q) - 2, 0))
-        f = (x - i)[:, None]
-        return Q[i] * (1 - f) + Q[np.minimum(i + 1, len(Q) - 1)] * f
-
-    def units_of(self, resolved: Resolved) -> np.ndarray:
-        """The unit points (K, d) of the resolved configurations."""
-        if self.kind in ("cell", "trajectory"):
-            return resolved.unit
-        s = resolved.coordinates[:, 0] / self.bound.spec.source.length
-        if self.bound.held is None:
-            return s[:, None]
-        lo, hi = self.bound.held_range
-        return np.column_stack([s, (resolved.coordinates[:, 1] - lo) / (hi - lo)
-                                if hi > lo else np.zeros(len(s))])

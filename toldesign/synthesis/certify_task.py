@@ -2,7 +2,7 @@
 through its task coordinates, branch by branch, instead of the joint box.
 
 The workspace is a map u -> q(u) from the unit cube of its task coordinates
-(`model.task_space.Continuous`): a pose T(u) (and the self-motion joint's value) solved by
+(`model.task_continuous.Continuous`): a pose T(u) (and the self-motion joint's value) solved by
 inverse kinematics on the branch being followed (LM from the configuration before: the
 continuation of that branch), or, for a recorded trajectory, the configurations themselves,
 linear between the samples. An envelope's utilisation at q(u) is searched as
