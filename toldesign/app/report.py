@@ -91,7 +91,7 @@ def analysis(a: Analysis) -> str:
         rows.append(row)
     headers = ["#", "envelope", "component", "worst error", "allowed", "utilisation", "",
                "at sample"] + (["from joints", "from geometry"] if split else [])
-    lines = [f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} configurations",
+    lines = [f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} {p.size_unit}",
              _tolerance_line(p, a.tolerances), table(headers, rows)]
     for r in a.envelopes:  # a task workspace: where on the cell each worst lies
         place = task_text.located(p, r.configuration_index)
@@ -189,7 +189,7 @@ def solution(solution) -> str:
     problem = solution.problem
     setup = problem.allocation
     lines = [problem.title, f"{setup.objective} allocation, {solution.semantics} semantics, "
-                            f"{problem.size:,} configurations"]
+                            f"{problem.size:,} {problem.size_unit}"]
     if setup.objective == "ray":
         lines.append(rays(problem, solution))
     elif setup.catalogues is not None:  # a choice of discrete options
@@ -299,6 +299,8 @@ def yield_sentence(y, envelopes) -> str:
 def where(problem, configuration: int) -> str:
     """"at sample m", or "at box configuration k" for one that certification added (a
     task workspace's: "at cell configuration k")."""
+    if problem.task is not None and problem.task.streamed:  # numbered chunk by chunk
+        return f"at configuration {configuration}"
     if configuration < problem.size:
         return f"at sample {configuration}"
     space = "box" if problem.task is None else problem.workspace.kind

@@ -8,9 +8,12 @@ and each iteration solves the damped normal equations in the 6-dimensional task 
 
     dq = J^T (J J^T + lambda I)^-1 e,      J the geometric Jacobian at the tool point,
 
-accepted when it lowers |e|^2 (lambda then shrinks by 3, else grows by 10: Levenberg's
-rule, Marquardt's scaling left out since J's columns are all of the order of the arm). Near
-the solution lambda falls to 1e-12 and the step is Gauss-Newton's: quadratic convergence,
+accepted when it lowers |e|^2 (lambda then shrinks, else grows by 10: Levenberg's rule,
+Marquardt's scaling left out since J's columns are all of the order of the arm; from a start
+anywhere lambda begins at 1e-2 and shrinks by 3, from a seed next to the solution at 1e-3,
+shrinking by 10: 7 evaluations of fk and J per pose from 0.1 rad off, where 1e-2 and 3 took
+10, and still back on the seed's branch at 496 of 500 UR5e poses). Near the solution lambda
+falls to 1e-12 and the step is Gauss-Newton's: quadratic convergence,
 down to |e_p|, |e_r| <= 1e-14 or to the rounding floor (a step within `TOLERANCE` that no
 longer lowers the residual). A start converges when both are <= `TOLERANCE` (1e-10 m and
 rad); a pose no start reaches is unreachable. Revolute joints are kept within pi of the
@@ -29,7 +32,8 @@ branch is reported once, its revolute joints within pi of the middle of their li
 shifted by 2 pi into the limits where needed). A general 6-joint arm has at most 16 branches
 (Lee and Liang, 1988); a redundant arm has a continuum, so its self-motion is fixed first:
 `held` names one joint whose value each pose gives (`model.task_space`'s self-motion
-coordinate), and the others solve the six equations.
+coordinate), and the others solve the six equations. A UR arm's branches come in closed form
+instead (`ik_analytic`), each polished and checked by LM.
 
 One compiled library per robot (`compiled.load`), the loop over poses in C (the GIL
 released, poses split over the cores by `parallel.split`): per start and iteration one
@@ -59,7 +63,7 @@ MAX_ITERATIONS = 100
 DAMPING = 1e-2  # lambda from a start anywhere (m^2, rad^2: J J^T's scale for a 1 m arm)
 SHRINK = 3.0  # lambda's factor down on an accepted step (up: 10 on a rejected one)
 SEEDED = (1e-3, 10.0)  # the same from a seed next to the solution: soon Gauss-Newton's steps
-MAX_BRANCHES = 16  # a general 6R arm's most (Lee & Liang 1988); more are refused as a singularity
+MAX_BRANCHES = 16  # a general 6R arm's most (Lee & Liang 1988); more: a singular continuum
 STARTS = 256  # the shared starts of `solve_all`
 PATIENCE = 96  # ...which stops after this many in a row found no new branch
 SAME = 1e-6  # rad or m: closer results (modulo 2 pi on revolute joints) are one branch

@@ -118,6 +118,11 @@ class Problem:
         return self.sampler.size
 
     @property
+    def size_unit(self) -> str:
+        """What `size` counts: "configurations", or a streamed task workspace's "poses"."""
+        return "poses" if self.task is not None and self.task.streamed else "configurations"
+
+    @property
     def streamed(self) -> bool:
         """Too many samples to hold at once: solved by screening and streaming verification."""
         if self.task is not None:

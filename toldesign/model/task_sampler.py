@@ -29,7 +29,7 @@ class TaskSampler:
 
     @property
     def per_chunk(self) -> int:
-        return workspace.CHUNK // self.bound._slots
+        return workspace.CHUNK // self.bound.slots
 
     @property
     def size(self) -> int:

@@ -229,9 +229,9 @@ class Bound:
                 raise InputError("workspace.self_motion.count", "must be 1 to 1000")
             self.held_range = (lo, hi)
         self.near = None if spec.near is None else _near(spec.near, robot)
-        if spec.kind == "path" and self.poses * self._slots > workspace.IN_MEMORY:
+        if spec.kind == "path" and self.poses * self.slots > workspace.IN_MEMORY:
             raise InputError("workspace.path.step", f"{self.poses:,} poses x up to "
-                             f"{self._slots} branches each: a path is held at once, at most "
+                             f"{self.slots} branches each: a path is held at once, at most "
                              f"{workspace.IN_MEMORY:,} configurations; take a longer step "
                              '(or branches = "nearest")')
 
@@ -264,7 +264,7 @@ class Bound:
         return base * (self.spec.self_motion.count if self.held is not None else 1)
 
     @property
-    def _slots(self) -> int:
+    def slots(self) -> int:
         """The configurations a pose may resolve to: 1 for the nearest, else MAX_BRANCHES."""
         return 1 if self.spec.branches == "nearest" or self.spec.kind == "trajectory" else (
             ik.MAX_BRANCHES)
@@ -273,7 +273,7 @@ class Bound:
     def streamed(self) -> bool:
         """Too many configurations to hold: poses x the branches a pose may have."""
         return (self.spec.kind in ("cell", "poses")
-                and self.poses * self._slots > workspace.IN_MEMORY)
+                and self.poses * self.slots > workspace.IN_MEMORY)
 
     @cached_property
     def unit_limits(self) -> np.ndarray:

@@ -141,9 +141,10 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
     solvers = _solvers(problem)
     if certify:
         if problem.streamed:
-            raise InputError("certify", f"certify a workspace of at most "
-                                        f"{workspace.IN_MEMORY:,} samples: the continuous "
-                                        "search makes more samples unnecessary")
+            held = (f"{workspace.IN_MEMORY:,} samples" if problem.task is None else
+                    f"{workspace.IN_MEMORY // problem.task.slots:,} poses (held at once)")
+            raise InputError("certify", f"certify a workspace of at most {held}: the "
+                                        "continuous search makes more samples unnecessary")
         search = _search(problem)
         runs = [certify_box(problem.robot, problem.configurations, problem.envelopes,
                             semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)),
