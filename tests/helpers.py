@@ -28,7 +28,18 @@ from toldesign.model.bundled import PROBLEMS_DIR, bundled_problems
 __all__ = ["ALL_TYPES", "BUNDLED", "brute_force", "fd_jacobian", "fd_twist", "problem_text",
            "random_configurations", "reference_sample"]
 
-BUNDLED = sorted(bundled_problems())
+def _joint_workspace(path) -> bool:
+    from toldesign.model.loader import read_problem_file
+
+    workspace = read_problem_file(path).get("workspace", {})
+    return not any(k in workspace for k in ("cell", "path", "poses", "trajectory"))
+
+
+# the bundled problems over joint workspaces (sampled or listed): those the robot, kernel and
+# sampling tests take; the task-space ones (ur5e-drilling, panda-seam, ur5e-pick-place) put
+# ur5e's and panda's robots and envelopes on a cell, a path, a trajectory, and
+# tests/test_task_space.py takes them
+BUNDLED = sorted(name for name, path in bundled_problems().items() if _joint_workspace(path))
 
 # One of each envelope kind, in both frames and about each axis where that matters.
 ALL_TYPES = [

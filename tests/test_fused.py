@@ -221,6 +221,7 @@ class Chunks:
     """A streamed workspace of the given chunks, in this order (a stand-in for a Sampler)."""
 
     counter_based = True
+    unit = "configurations"
 
     def __init__(self, chunks):
         self._chunks, self.chunk = chunks, 1
@@ -228,6 +229,9 @@ class Chunks:
 
     def starts(self):
         return range(self.size)
+
+    def weight(self, start):
+        return 1
 
     def chunk_at(self, start):
         return self._chunks[start]
