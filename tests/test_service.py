@@ -132,11 +132,50 @@ def test_problems_listed_and_each_one_accepted_back_as_it_is(server):
     for name in bundled_problems():
         data = bundled(client, name)
         assert "extends" not in data and "urdf" not in data["robot"]
-        response = client.post("/v1/analyze", json=data, params={"samples": 20, "name": name})
+        # a path's, a pose table's or a trajectory's poses are their own: no samples
+        fixed = any(k in data.get("workspace", {}) for k in ("path", "poses", "trajectory"))
+        response = client.post("/v1/analyze", json=data,
+                               params={"name": name, **({} if fixed else {"samples": 20})})
         assert response.status_code == 200, (name, response.text)
         assert response.json()["problem"] == name
     assert client.get("/v1/problems/nonesuch").status_code == 404
     assert client.get("/v1/problems/..%2Fpyproject.toml").status_code == 404
+
+
+def test_task_space_workspaces_inline_and_under_the_sample_cap(server):
+    """A recorded trajectory (its CSV inline: GET /v1/problems gives it so), a pose table
+    as columns and rows, a cell: the CLI's --json; a CSV file refused, and a cell counted
+    as the configurations its poses may resolve to (x 16 branches) against --max-samples."""
+    client, _, _ = server
+    recorded = bundled(client, "ur5e-pick-place")
+    assert recorded["workspace"]["trajectory"]["csv"].startswith("# a pick-and-place")
+    response = client.post("/v1/solve", json=recorded, params={"name": "ur5e-pick-place"})
+    assert response.status_code == 200, response.text
+    assert response.json() == cli_json("solve", "ur5e-pick-place")
+    cell = bundled(client, "ur5e-drilling")
+    response = client.post("/v1/analyze", json=cell, params={
+        "name": "ur5e-drilling", "samples": 40, "t": ["q1=0.3mrad", "q5=0.3mrad"]})
+    assert response.status_code == 200, response.text
+    assert response.json() == cli_json("analyze", "ur5e-drilling", "--samples", "40", "-t",
+                                       "q1=0.3mrad", "-t", "q5=0.3mrad")
+    poses = copy.deepcopy(cell)
+    poses["workspace"] = {"poses": {"columns": ["x [mm]", "y [mm]", "z [mm]", "roll [deg]",
+                                                "pitch [deg]", "yaw [deg]"],
+                                    "rows": [[500, 0, 150, 180, 0, 0], [650, 100, 150, 180, 0,
+                                                                         30]]}}
+    response = client.post("/v1/solve", json=poses)
+    assert response.status_code == 200, response.text
+    assert response.json()["configurations"] == 16  # every branch of both: eight each
+    named = copy.deepcopy(poses)
+    named["workspace"]["poses"] = {"file": "/etc/passwd"}
+    response = client.post("/v1/solve", json=named)
+    assert response.status_code == 422
+    assert response.json()["message"].startswith("workspace.poses.file: a problem sent")
+    response = client.post("/v1/solve", json=cell, params={"samples": 1_300_000})
+    message = response.json()["message"]
+    assert response.status_code == 422 and message.startswith("samples: 20,800,000 "
+                                                              "configurations (1,300,000 poses")
+    assert "more than 20,000,000, this service's cap" in message
 
 
 def test_healthz_reports_the_limits_and_the_jobs(server):

@@ -33,7 +33,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ValidationError
 
-from ..model import bundled, loader
+from ..model import bundled, loader, task_specs
 from ..model.responses import (
     AnalysisResponse,
     CapabilityResponse,
@@ -316,6 +316,13 @@ def _no_files(data: dict) -> None:
     if isinstance(robot, dict) and "urdf" in robot:
         raise _refused("robot.urdf", "a problem sent to the service can name no file: send "
                                      "the URDF's XML itself as robot.urdf_text")
+    workspace = data.get("workspace")
+    for kind in ("poses", "trajectory"):  # CSV tables: inline only
+        table = workspace.get(kind) if isinstance(workspace, dict) else None
+        if isinstance(table, dict) and "file" in table:
+            raise _refused(f"workspace.{kind}.file", "a problem sent to the service can name "
+                                                     "no file: send the table as `csv` text, "
+                                                     "or `columns` and `rows`")
 
 
 def _validated(data: dict) -> ProblemFile:
@@ -336,7 +343,15 @@ def _held_to_limits(spec: ProblemFile, settings: Settings, samples: int | None) 
             raise _refused(field, f"{count:,} {what} is more than {cap:,}, this service's cap "
                                   f"(--{flag}, TOLDESIGN_{flag.upper().replace('-', '_')})")
 
-    if samples is not None:
+    if spec.workspace.task is not None:  # poses x the branches they may resolve to
+        from ..errors import InputError
+
+        try:
+            field, count, what = task_specs.at_most(spec.workspace, samples)
+        except InputError as exc:  # a path that cannot be made: named as the loader does
+            raise _refused(exc.field, exc.message) from None
+        over(field, count, settings.max_samples, what, "max-samples")
+    elif samples is not None:
         over("samples", samples, settings.max_samples, "samples", "max-samples")
     elif spec.workspace.configurations is not None:
         over("workspace.configurations", len(spec.workspace.configurations),

@@ -92,9 +92,8 @@ class Path:
         for name, value in (("path.step", self.step), ("path.angle_step", self.angle_step)):
             if not (math.isfinite(value) and value > 0):
                 raise InputError(name, f"must be above 0, got {value!r}")
-        count = sum(_count(s, self.step, self.angle_step) for s in self._segments)
-        if count + 1 > MAX_PATH_POSES:
-            raise InputError("path.step", f"makes {count + 1:,} poses; at most "
+        if self.count > MAX_PATH_POSES:
+            raise InputError("path.step", f"makes {self.count:,} poses; at most "
                                           f"{MAX_PATH_POSES:,}: take a longer step")
 
     @classmethod
@@ -125,6 +124,11 @@ class Path:
             else:
                 out.append(_arc(a, b, turn, f"path.waypoints[{k + 1}].via"))
         return out
+
+    @property
+    def count(self) -> int:
+        """How many poses `sampled` gives: the steps of every segment, and the first pose."""
+        return 1 + sum(_count(s, self.step, self.angle_step) for s in self._segments)
 
     @property
     def length(self) -> float:

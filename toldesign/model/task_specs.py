@@ -15,7 +15,7 @@ from .task_path import Path, Waypoint
 from .task_space import SelfMotion, TaskWorkspace
 from .task_tables import PoseList, Trajectory, read_table
 
-__all__ = ["MAX_CSV_BYTES", "task_workspace"]
+__all__ = ["MAX_CSV_BYTES", "at_most", "task_workspace"]
 
 MAX_CSV_BYTES = 64 * 2**20
 
@@ -39,6 +39,35 @@ def task_workspace(spec: WorkspaceSpec, files: bool, read_text) -> TaskWorkspace
         unreachable=spec.unreachable or "refuse",
         self_motion=None if motion is None else SelfMotion(
             motion.joint, None if motion.range is None else tuple(motion.range), motion.count))
+
+
+def at_most(spec: WorkspaceSpec, samples: int | None = None) -> tuple[str, int, str]:
+    """The most configurations a task workspace may resolve to, without solving it: a
+    cell's samples (or `samples`), a path's poses or a table's rows, times the self-motion's
+    values and the branches a pose may have (`ik.MAX_BRANCHES` with every branch): the
+    field that sets it, the count, and what it counts. What a service holds to its cap."""
+    from ..kinematics.ik import MAX_BRANCHES
+
+    kind = spec.task
+    if kind == "cell":
+        field, poses = ("samples", samples) if samples is not None else (
+            "workspace.samples", spec.samples or 500)
+    elif kind == "path":
+        field, poses = "workspace.path.step", _path(spec.path).count
+    else:
+        table = getattr(spec, kind)
+        field = f"workspace.{kind}"
+        poses = (len(table.rows) if table.rows is not None else
+                 sum(1 for line in (table.csv or "").splitlines()
+                     if line.strip() and not line.lstrip().startswith("#")) - 1)
+    if kind == "trajectory":
+        return field, poses, "configurations (recorded rows)"
+    values = spec.self_motion.count if spec.self_motion is not None else 1
+    branches = 1 if spec.branches == "nearest" else MAX_BRANCHES
+    what = (f"configurations ({poses:,} poses" + (f" x {values} self-motion values"
+                                                   if values > 1 else "")
+            + (f" x up to {branches} branches each)" if branches > 1 else ")"))
+    return field, poses * values * branches, what
 
 
 def _frame(frame: PoseSpec | None):
