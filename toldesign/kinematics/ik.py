@@ -11,11 +11,11 @@ and each iteration solves the damped normal equations in the 6-dimensional task 
 accepted when it lowers |e|^2 (lambda then shrinks, else grows by 10: Levenberg's rule,
 Marquardt's scaling left out since J's columns are all of the order of the arm; from a start
 anywhere lambda begins at 1e-2 and shrinks by 3, from a seed next to the solution at 1e-3,
-shrinking by 10: 7 evaluations of fk and J per pose from 0.1 rad off, where 1e-2 and 3 took
-10, and still back on the seed's branch at 496 of 500 UR5e poses). Near the solution lambda
-falls to 1e-12 and the step is Gauss-Newton's: quadratic convergence,
-down to |e_p|, |e_r| <= 1e-14 or to the rounding floor (a step within `TOLERANCE` that no
-longer lowers the residual). A start converges when both are <= `TOLERANCE` (1e-10 m and
+shrinking by 30: 6 evaluations of fk and J per pose from 0.1 rad off, where 1e-2 and 3 took
+10, and still back on the seed's branch as often). Near the solution lambda falls to 1e-12
+and the step is Gauss-Newton's: quadratic convergence, down to |e_p|, |e_r| <= 1e-14 (from
+a seed: 1e-12) or to the rounding floor (a step within `TOLERANCE` that no longer lowers
+the residual). A start converges when both are <= `TOLERANCE` (1e-10 m and
 rad); a pose no start reaches is unreachable. Revolute joints are kept within pi of the
 middle of their limits while iterating (fk cannot tell q from q + 2 pi), prismatic ones
 clamped to their limits; a result outside the joint limits is no solution.
@@ -52,7 +52,7 @@ import numpy as np
 
 from ..errors import InputError
 from . import compiled, ik_analytic, ik_kernel, parallel
-from .robot import Robot
+from .robot import Robot, rotation
 
 __all__ = ["MAX_BRANCHES", "PATIENCE", "SAME", "STARTS", "TOLERANCE", "Branches", "Solver",
            "manipulability", "solver", "start_set"]
@@ -62,7 +62,9 @@ TIGHT = 1e-14  # where the iteration stops, or where a step within TOLERANCE no 
 MAX_ITERATIONS = 100
 DAMPING = 1e-2  # lambda from a start anywhere (m^2, rad^2: J J^T's scale for a 1 m arm)
 SHRINK = 3.0  # lambda's factor down on an accepted step (up: 10 on a rejected one)
-SEEDED = (1e-3, 10.0)  # the same from a seed next to the solution: soon Gauss-Newton's steps
+# from a seed next to the solution: soon Gauss-Newton's steps, and done at 1e-12 (the many
+# starts of `solve_all` go on to 1e-14, where the branches are told apart)
+SEEDED = (1e-3, 30.0, 1e-12)
 MAX_BRANCHES = 16  # a general 6R arm's most (Lee & Liang 1988); more: a singular continuum
 STARTS = 256  # the shared starts of `solve_all`
 PATIENCE = 96  # ...which stops after this many in a row found no new branch
@@ -105,18 +107,14 @@ class Solver:
         self.middle = np.ascontiguousarray(limits.mean(axis=1))
         self.geometric = np.array([j.geometric for j in robot.joints], dtype=np.int32)
         self.closed_form = ik_analytic.ur_arm(robot)  # a UR arm's branches in closed form
-        q = ca.SX.sym("q", N)
-        T = robot.casadi_fk()(q)
-        J = robot.casadi_jacobian("base")(q)
-        self._parts = ca.Function("td_ik_parts", [q], [ca.densify(ca.vertcat(
-            ca.reshape(T[:3, :3].T, 9, 1), T[:3, 3], ca.reshape(J.T, 6 * N, 1)))])
+        self._parts = _parts(robot)
         library = compiled.load([self._parts], ik_kernel.source(
-            self._parts, N, TOLERANCE, TIGHT, MAX_ITERATIONS, SAME), instead=INSTEAD)
+            self._parts, N, TOLERANCE, MAX_ITERATIONS, SAME), instead=INSTEAD)
         self._entry = None if library is None else library.handle.td_ik
         if self._entry is not None:
             self._entry.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_longlong] * 3 + [
                 ctypes.c_void_p] * 5 + [ctypes.c_longlong] * 2 + [ctypes.c_void_p] + [
-                ctypes.c_double] * 2
+                ctypes.c_double] * 3
             self._entry.restype = ctypes.c_int
             self._library = library  # keeps the handle loaded
 
@@ -213,7 +211,7 @@ class Solver:
             return Q, counts, residual
         starts_per_pose = starts if per_pose and branches > 1 else (1 if per_pose else
                                                                      len(seeds))
-        damping = SEEDED if branches == 1 else (DAMPING, SHRINK)
+        damping = SEEDED if branches == 1 else (DAMPING, SHRINK, TIGHT)
 
         def run(a, b):
             seed = seeds[a:] if per_pose else seeds
@@ -227,6 +225,32 @@ class Solver:
         # a pose costs one LM run (~10 us) or up to STARTS of them: split finer than fk
         parallel.split(M, run, grain=256 if branches == 1 else 8)
         return Q, counts, residual
+
+
+def _parts(robot: Robot) -> ca.Function:
+    """q -> (R row-major, p, J row-major): fk and the base-frame geometric Jacobian at the
+    tool point, built from the chain's frames (a revolute joint's column [w x (p - o); w],
+    w its axis and o a point of it; a prismatic one's [w; 0]), which needs about half the
+    operations of differentiating p (`Robot.jacobian`'s form; the same values, tested)."""
+    N = robot.dof
+    q = ca.SX.sym("q", N)
+    R, p = ca.SX.eye(3), ca.SX.zeros(3)
+    axes: list = [None] * N  # (w, o, revolute) per variable
+    for e in robot.chain:
+        value = e.offset + (q[e.joint] if e.joint is not None else 0)
+        if e.kind == "t":
+            if e.joint is not None:
+                axes[e.joint] = (ca.mtimes(R, ca.DM(e.axis)), None, False)
+            p = p + ca.mtimes(R, ca.DM(e.axis)) * value
+        else:
+            if e.joint is not None:
+                axes[e.joint] = (ca.mtimes(R, ca.DM(e.axis)), p, True)
+            R = ca.mtimes(R, rotation(e.axis, value))
+    columns = [ca.vertcat(ca.cross(w, p - o), w) if revolute else ca.vertcat(w, ca.SX.zeros(3))
+               for w, o, revolute in axes]
+    J = ca.horzcat(*columns)
+    return ca.Function("td_ik_parts", [q], [ca.densify(ca.vertcat(
+        ca.reshape(R.T, 9, 1), p, ca.reshape(J.T, 6 * N, 1)))])
 
 
 def solver(robot: Robot) -> Solver:
@@ -279,11 +303,11 @@ def _numpy_solve(s: Solver, T, seeds, per_pose, starts, branches, patience, mask
         rows = np.flatnonzero(looking)
         q = _wrapped(s, seeds[rows, k].copy(), free)
         e, J = _residual(s, q, target_R[rows], target_p[rows])
-        lam0, shrink = SEEDED if branches == 1 else (DAMPING, SHRINK)
+        lam0, shrink, tight = SEEDED if branches == 1 else (DAMPING, SHRINK, TIGHT)
         lam = np.full(len(rows), lam0)
         for _ in range(MAX_ITERATIONS):
-            done = ((np.linalg.norm(e[:, :3], axis=1) <= TIGHT) & (
-                np.linalg.norm(e[:, 3:], axis=1) <= TIGHT)) | ~(lam <= 1e10)
+            done = ((np.linalg.norm(e[:, :3], axis=1) <= tight) & (
+                np.linalg.norm(e[:, 3:], axis=1) <= tight)) | ~(lam <= 1e10)
             if done.all():
                 break
             damping = np.where(done, 1.0, lam)[:, None, None] * np.eye(6)
@@ -323,8 +347,9 @@ def _wrapped(s: Solver, q: np.ndarray, free: np.ndarray) -> np.ndarray:
     """Free revolute joints within pi of their limits' middle (shifted by 2 pi into the
     limits where that helps), free prismatic ones clamped; held ones as they are."""
     rev = s.revolute.astype(bool)
-    out = np.where(rev, s.middle + np.remainder(q - s.middle + np.pi, 2 * np.pi) - np.pi,
-                   np.clip(q, s.lower, s.upper))
+    far = np.abs(q - s.middle) > np.pi  # a turn away: back within pi of the middle
+    out = np.where(rev, np.where(far, s.middle + np.remainder(q - s.middle + np.pi, 2 * np.pi)
+                                 - np.pi, q), np.clip(q, s.lower, s.upper))
     out = np.where(rev & (out < s.lower) & (out + 2 * np.pi <= s.upper), out + 2 * np.pi, out)
     out = np.where(rev & (out > s.upper) & (out - 2 * np.pi >= s.lower), out - 2 * np.pi, out)
     return np.where(free, out, q)

@@ -1,7 +1,7 @@
 """The C of the batched inverse kinematics (`ik`): Levenberg-Marquardt per pose and start.
 
 `td_ik(targets, seeds, lower, upper, count, starts, per_pose, middle, revolute, held, Q,
-found, branches, patience, residual, damping, shrink)`: for each of `count` target poses
+found, branches, patience, residual, damping, shrink, tight)`: for each of `count` target poses
 (R row-major, then p: 12 numbers), its starts in turn (the shared `seeds`, or `starts` of
 its own with `per_pose`), each iterated as `ik`'s docstring says (the residual's rotation
 part the logarithm of R* R^T, accurate at every angle: from the skew part, near pi from the
@@ -19,7 +19,7 @@ from . import compiled
 __all__ = ["source"]
 
 
-def source(parts: ca.Function, N: int, tolerance: float, tight: float, iterations: int,
+def source(parts: ca.Function, N: int, tolerance: float, iterations: int,
            same: float) -> str:
     """C of td_ik for a robot of N variables whose fk and Jacobian `parts` computes: per
     pose, its starts in turn (LM from each), the new branches kept."""
@@ -75,9 +75,11 @@ static void td_wrap(double* q, const double* lo, const double* hi, const double*
   for (int j = 0; j < TD_N; ++j) {{
     if (held[j]) continue;  /* the self-motion coordinate (or a contributor): as given */
     if (rev[j]) {{
-      double r = fmod(q[j] - mid[j] + 0.5 * turn, turn);
-      if (r < 0) r += turn;
-      q[j] = mid[j] + r - 0.5 * turn;
+      if (fabs(q[j] - mid[j]) > 0.5 * turn) {{  /* a turn away: back within pi of the middle */
+        double r = fmod(q[j] - mid[j] + 0.5 * turn, turn);
+        if (r < 0) r += turn;
+        q[j] = mid[j] + r - 0.5 * turn;
+      }}
       if (q[j] < lo[j] && q[j] + turn <= hi[j]) q[j] += turn;
       if (q[j] > hi[j] && q[j] - turn >= lo[j]) q[j] -= turn;
     }} else {{
@@ -119,7 +121,7 @@ CASADI_SYMBOL_EXPORT int td_ik(const double* targets, const double* seeds,
                                long long starts, long long per_pose, const double* mid,
                                const int* rev, const int* held, double* Q,
                                long long* found, long long branches, long long patience,
-                               double* residual, double damping, double shrink) {{
+                               double* residual, double damping, double shrink, double tight) {{
 {compiled.work_arrays(parts, "p")}  if (!p_w) return 1;
   double out[12 + 6 * TD_N], trial_out[12 + 6 * TD_N];
   double q[TD_N], trial[TD_N], e[6], e_trial[6], A[36], y[6];
@@ -142,7 +144,7 @@ CASADI_SYMBOL_EXPORT int td_ik(const double* targets, const double* seeds,
       for (int it = 0; it < {iterations} && !status; ++it) {{
         double ep = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
         double er = sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
-        if (ep <= {tight!r} && er <= {tight!r}) break;
+        if (ep <= tight && er <= tight) break;
         if (lambda > 1e10) break;  /* no step lowers the residual: a local minimum */
         const double* J = out + 12;
         for (int a = 0; a < 6; ++a)

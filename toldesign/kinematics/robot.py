@@ -575,7 +575,7 @@ def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:
         else:
             if e.joint is not None:
                 omega[e.joint] = omega[e.joint] + ca.mtimes(R, axis)
-            R = ca.mtimes(R, _rotation(e.axis, value))
+            R = ca.mtimes(R, rotation(e.axis, value))
     T = ca.vertcat(ca.horzcat(R, p), ca.DM([[0, 0, 0, 1]]))
     J_base = ca.vertcat(ca.jacobian(p, q), ca.horzcat(*omega))
     Rt = R.T
@@ -587,7 +587,7 @@ def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:
     }
 
 
-def _rotation(axis: tuple[float, float, float], angle) -> ca.SX:
+def rotation(axis: tuple[float, float, float], angle) -> ca.SX:
     """Rodrigues' rotation about a unit axis; exact zeros stay structural for x, y, z."""
     c, s = ca.cos(angle), ca.sin(angle)
     x, y, z = axis
