@@ -161,3 +161,22 @@ def test_the_numpy_iteration_agrees_with_the_compiled_one(monkeypatch):
     for m in range(len(T)):
         assert same_branches(plain.configurations[plain.pose == m],
                              compiled.configurations[compiled.pose == m], 1e-9)[0]
+
+
+@pytest.mark.parametrize("name", ["ur5e", "panda", "benhabib1987", "ur5e-tolerances",
+                                  "stanford", "ur5-urdf", "cobra600"])
+def test_the_kernels_geometric_jacobian_is_the_robots(name):
+    """The IK kernel builds fk and J from the chain's frames ([w x (p - o); w] per revolute
+    joint, [w; 0] per prismatic one), not as Robot.jacobian differentiates p: the same
+    numbers, to rounding (1e-12), geometric contributors' columns too."""
+    from helpers import random_configurations
+
+    robot = load_problem(name).robot
+    parts = ik._parts(robot)
+    Q = random_configurations(robot, 20, seed=1)
+    Q[:, [j.geometric for j in robot.joints]] = 0.01
+    out = np.array([np.asarray(parts(q)).ravel() for q in Q])
+    np.testing.assert_allclose(out[:, :9], robot.fk(Q)[:, :3, :3].reshape(20, 9), atol=1e-12)
+    np.testing.assert_allclose(out[:, 9:12], robot.fk(Q)[:, :3, 3], atol=1e-12)
+    np.testing.assert_allclose(out[:, 12:], robot.jacobian(Q, "base").reshape(20, -1),
+                               atol=1e-12)
