@@ -6,12 +6,13 @@ One function per result: `problem`, `analysis`, `solution`, `validation`, `domai
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-from ..analysis.direct import Analysis
-from ..analysis.validate import Validation
-from ..model.problem import Problem
-from . import task_text
-from .reproduce import Reproduction
+if TYPE_CHECKING:  # annotations only: `toldesign list` prints a table without numpy
+    from ..analysis.direct import Analysis
+    from ..analysis.validate import Validation
+    from ..model.problem import Problem
+    from .reproduce import Reproduction
 
 __all__ = ["analysis", "angle", "domain", "length", "limit", "percent", "problem", "quantity",
            "reproduction", "solution", "table", "validation"]
@@ -44,7 +45,7 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     return "\n".join(lines)
 
 
-def problem(p: Problem) -> str:
+def problem(p: "Problem") -> str:
     """The robot, its joints, the workspace, envelopes and allocation (`toldesign show`)."""
     lines = [f"{p.title}\n  robot: {p.robot.name}  ({p.robot.source or 'no source given'})",
              f"  chain: {p.robot.ets}\n",
@@ -54,6 +55,8 @@ def problem(p: Problem) -> str:
                     for j in p.robot.joints])]
     w = p.workspace
     if p.task is not None:
+        from . import task_text
+
         lines.append("\n" + task_text.workspace(p) + "\nenvelopes:")
     else:
         where = (f"{len(w.configurations)} listed configurations" if w.configurations
@@ -69,12 +72,12 @@ def problem(p: Problem) -> str:
     return "\n".join(lines)
 
 
-def _tolerance_line(p: Problem, t) -> str:
+def _tolerance_line(p: "Problem", t) -> str:
     return "tolerances: " + ", ".join(f"{j.name} = {quantity(v, j.unit)}"
                                       for j, v in zip(p.robot.joints, t, strict=True))
 
 
-def analysis(a: Analysis) -> str:
+def analysis(a: "Analysis") -> str:
     """Each envelope's worst error, its limit and utilisation, pass or FAIL, and where; for a
     robot with geometric contributors, also how much of that error comes from the joints
     and how much from the geometry (so that the table of a robot without them is as it was)."""
@@ -93,6 +96,8 @@ def analysis(a: Analysis) -> str:
                "at sample"] + (["from joints", "from geometry"] if split else [])
     lines = [f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} {p.size_unit}",
              _tolerance_line(p, a.tolerances), table(headers, rows)]
+    from . import task_text
+
     for r in a.envelopes:  # a task workspace: where on the cell each worst lies
         place = task_text.located(p, r.configuration_index)
         if place:
@@ -105,7 +110,7 @@ def percent(share: float) -> str:
     return f"{share * 100:.1f} %"
 
 
-def validation(v: Validation) -> str:
+def validation(v: "Validation") -> str:
     """Each envelope's nonlinear and linearised worst utilisation, and the joint error."""
     p, t = v.problem, v.tolerances
     extra = f", {v.uniform_samples} uniform samples each" if v.uniform_samples else ""
@@ -147,7 +152,7 @@ def domain(d) -> str:
     return "\n".join(lines)
 
 
-def reproduction(r: Reproduction) -> str:
+def reproduction(r: "Reproduction") -> str:
     """Tables I and II beside the paper's printed values, with what the overrun means."""
     table_one, table_two, overrun_samples = r.table_one, r.table_two, r.overrun_samples
     one = table(
@@ -259,6 +264,8 @@ def rays(problem, solution) -> str:
                  f"tolerances by more than 1e-6 ({added} {short} configurations added to the "
                  f"samples). \"worst in the {short}\" is how far the sampled answer overruns "
                  "between the samples.")
+    from . import task_text
+
     for r in solution.results:  # a task workspace: where the limit lies
         place = task_text.located(problem, r.active.configuration)
         if place:

@@ -6,8 +6,10 @@ angles in degrees), which is what a designer can find on the cell.
 """
 
 import math
+from typing import TYPE_CHECKING
 
-from ..model.problem import Problem
+if TYPE_CHECKING:
+    from ..model.problem import Problem
 
 __all__ = ["coordinate", "located", "workspace"]
 
@@ -21,7 +23,7 @@ def coordinate(value: float, unit: str) -> str:
     return f"{value:g}"
 
 
-def located(p: Problem, index: int) -> str | None:
+def located(p: "Problem", index: int) -> str | None:
     """Configuration `index` of a task workspace: "pose 12, branch 3 (x = 10 mm, ...)";
     None for a joint workspace, or beyond the resolved configurations (added ones)."""
     task = p.task
@@ -37,7 +39,7 @@ def located(p: Problem, index: int) -> str | None:
             + (f" ({values})" if values else ""))
 
 
-def workspace(p: Problem) -> str:
+def workspace(p: "Problem") -> str:
     """One paragraph: the source, how it was sampled, and its configurations."""
     task, w = p.task, p.workspace
     source = w.source.to_dict()
