@@ -239,18 +239,24 @@ class Bound:
     @property
     def names(self) -> tuple[str, ...]:
         """The task coordinates: the source's, then the self-motion joint's."""
-        own = {"cell": lambda: self.spec.source.names, "path": lambda: ("s",),
-               "poses": lambda: ("pose",), "trajectory": lambda: ("sample",)}[self.spec.kind]()
-        return tuple(own) + ((self.robot.joints[self.held].name,) if self.held is not None
-                             else ())
+        return tuple(name for name, _ in self._coordinates)
 
     @property
     def units(self) -> tuple[str, ...]:
         """Each task coordinate's SI unit ("m", "rad"; "" for an index)."""
-        own = {"cell": lambda: self.spec.source.units, "path": lambda: ("m",),
-               "poses": lambda: ("",), "trajectory": lambda: ("",)}[self.spec.kind]()
-        return tuple(own) + ((self.robot.joints[self.held].unit,) if self.held is not None
-                             else ())
+        return tuple(unit for _, unit in self._coordinates)
+
+    @property
+    def _coordinates(self) -> list[tuple[str, str]]:
+        """(name, unit) of each task coordinate."""
+        kind = self.spec.kind
+        own = (list(zip(self.spec.source.names, self.spec.source.units, strict=True))
+               if kind == "cell" else [{"path": ("s", "m"), "poses": ("pose", ""),
+                                        "trajectory": ("sample", "")}[kind]])
+        if self.held is not None:
+            joint = self.robot.joints[self.held]
+            own.append((joint.name, joint.unit))
+        return own
 
     @property
     def poses(self) -> int:
