@@ -415,6 +415,10 @@ class Robot:
         _check_frame(frame)
         return self._evaluate(f"jacobian_{frame}", Q, (6, self.dof))
 
+    def casadi_fk(self) -> ca.Function:
+        """q -> T(q) (4 x 4) as a CasADi function, for symbolic use (e.g. inverse kinematics)."""
+        return self._functions["fk"]
+
     def casadi_jacobian(self, frame: Frame = "base") -> ca.Function:
         """q -> J(q) (6 x N) as a CasADi function, for symbolic use (e.g. exact gradients)."""
         _check_frame(frame)
@@ -596,7 +600,7 @@ def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:
         else:
             if e.joint is not None:
                 omega[e.joint] = omega[e.joint] + ca.mtimes(R, axis)
-            R = ca.mtimes(R, _rotation(e.axis, value))
+            R = ca.mtimes(R, rotation(e.axis, value))
     T = ca.vertcat(ca.horzcat(R, p), ca.DM([[0, 0, 0, 1]]))
     J_base = ca.vertcat(ca.jacobian(p, q), ca.horzcat(*omega))
     Rt = R.T
@@ -608,7 +612,7 @@ def _compile(chain: list[Elementary], dof: int) -> dict[str, ca.Function]:
     }
 
 
-def _rotation(axis: tuple[float, float, float], angle) -> ca.SX:
+def rotation(axis: tuple[float, float, float], angle) -> ca.SX:
     """Rodrigues' rotation about a unit axis; exact zeros stay structural for x, y, z."""
     c, s = ca.cos(angle), ca.sin(angle)
     x, y, z = axis

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["MAX_EXTENDS", "MAX_FILE_BYTES", "file_kind", "read_problem_file", "read_text_file"]
+__all__ = ["MAX_EXTENDS", "MAX_FILE_BYTES", "csv_tables", "file_kind", "read_problem_file",
+           "read_text_file"]
 
 MAX_FILE_BYTES = 2**20  # 1 MiB: the largest problem file read (each file of an extends chain)
 MAX_EXTENDS = 16  # the most `extends` one chain may follow (17 files)
@@ -40,6 +41,8 @@ def read_problem_file(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
     robot = data.get("robot")
     if isinstance(robot, dict) and isinstance(robot.get("urdf"), str) and robot["urdf"]:
         robot["urdf"] = str(path.parent / robot["urdf"])  # from this file's folder
+    for table in csv_tables(data):  # CSV files too
+        table["file"] = str(path.parent / table["file"])
     parent = data.pop("extends", None)
     if parent is None:
         return data
@@ -58,6 +61,15 @@ def read_problem_file(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
     inherited = read_problem_file(target, chain)
     inherited.pop("expect", None)
     return {**inherited, **data}
+
+
+def csv_tables(data: dict) -> list[dict]:
+    """The [workspace.poses] and [workspace.trajectory] tables that name a CSV file."""
+    workspace = data.get("workspace")
+    tables = [workspace.get(k) for k in ("poses", "trajectory")] if isinstance(
+        workspace, dict) else []
+    return [t for t in tables if isinstance(t, dict) and isinstance(t.get("file"), str)
+            and t["file"]]
 
 
 def read_text_file(path: Path, limit: int = MAX_FILE_BYTES, what: str = "problem file") -> str:

@@ -54,6 +54,8 @@ class Solution:
         for k, r in enumerate(self.results):
             entry = (r.to_dict(names, p.allocation.groups.names, envelopes)
                      if isinstance(r, RayResult) else r.to_dict(names, envelopes))
+            if isinstance(r, RayResult) and p.locate(r.active.configuration) is not None:
+                entry["active"] = {**entry["active"], "pose": p.locate(r.active.configuration)}
             if self.certified:
                 entry["certification"] = self.certified[k].to_dict(names)
             if self.yields:
@@ -75,7 +77,8 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     """Solve the problem's [allocation] over its workspace (what `Problem.solve` runs).
 
     The workspace is held in memory, or streamed when it is larger than
-    workspace.IN_MEMORY; with `certify`, the answer holds over the continuous joint box;
+    workspace.IN_MEMORY; with `certify`, the answer holds over the continuous joint box (a
+    task workspace's continuous cell, path or trajectory);
     under statistical semantics, each result comes with its yield.
 
     Along a ray t = t0 + P k s the answer is the largest s with every envelope piece
@@ -90,7 +93,8 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     semantics : Semantics or str, optional
         Default: the allocation's.
     certify : bool, default False
-        Search the joint box between the samples, re-solve until nothing overruns 1 + 1e-6.
+        Search the joint box between the samples (a task workspace: its task coordinates,
+        `certify_task.TaskSearch`), re-solve until nothing overruns 1 + 1e-6.
     progress : callable, optional
         ``progress(stage, done, total)`` while streaming.
     spread : callable, optional
@@ -128,8 +132,7 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     if not isinstance(semantics, Statistical):
         return solution
     # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield
-    Q = (problem.with_samples(workspace.IN_MEMORY).configurations if problem.streamed
-         else problem.configurations)
+    Q = problem.leading(workspace.IN_MEMORY)
     yields = [yield_report(problem.robot, Q, problem.envelopes, r.tolerances, semantics)
               for r in solution.results]
     return replace(solution, yields=yields)
@@ -144,12 +147,14 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
         from .certify import certify as certify_box
 
         if problem.streamed:
-            raise InputError("certify", f"certify a workspace of at most "
-                                        f"{workspace.IN_MEMORY:,} samples: the continuous "
-                                        "search makes more samples unnecessary")
+            held = (f"{workspace.IN_MEMORY:,} samples" if problem.task is None else
+                    f"{workspace.IN_MEMORY // problem.task.slots:,} poses (held at once)")
+            raise InputError("certify", f"certify a workspace of at most {held}: the "
+                                        "continuous search makes more samples unnecessary")
+        search = _search(problem)
         runs = [certify_box(problem.robot, problem.configurations, problem.envelopes,
-                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)))
-                for f in solvers]
+                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)),
+                            search=search) for f in solvers]
         return Solution(problem, semantics, [c.certified for c in runs], certified=runs)
     if problem.streamed:
         if setup.catalogues is not None:
@@ -161,6 +166,20 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
         return Solution(problem, semantics, [r for r, _ in runs], scale=[s for _, s in runs])
     solver = allocator(problem, semantics)
     return Solution(problem, semantics, [f(solver) for f in solvers])
+
+
+def _search(problem: "Problem"):
+    """What certification searches: the joint box, or a task workspace's own coordinates
+    (its cell, path or trajectory through IK; listed poses are all there is)."""
+    if problem.task is None:
+        return None
+    if problem.task.continuous is None:
+        from .certify import worst_at_samples
+
+        return worst_at_samples
+    from .certify_task import TaskSearch
+
+    return TaskSearch(problem.task)
 
 
 def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> list[RayResult]:
