@@ -16,7 +16,6 @@ import warnings
 import numpy as np
 import pytest
 from helpers import (
-    BUNDLED,
     fd_jacobian,
     problem_text,
     random_configurations,
@@ -27,7 +26,7 @@ from helpers import (
 
 from toldesign import load_problem
 from toldesign.errors import InputError, Note, strict
-from toldesign.model.bundled import PROBLEMS_DIR
+from toldesign.model.bundled import PROBLEMS_DIR, bundled_problems
 
 PLANAR = problem_text("planar2r")
 PUMA = problem_text("puma560")
@@ -121,7 +120,7 @@ def test_bare_degrees_in_a_urdf_limit_are_noted(tmp_path):
 def test_every_bundled_problem_prints_no_note_and_passes_strict():
     """Loaded, and its envelopes checked against its reach, under strict with every warning
     an error; the optima (the notes a solve can add) solved through the command line."""
-    for name in BUNDLED:
+    for name in bundled_problems():  # task-space workspaces too
         with warnings.catch_warnings(), strict():
             warnings.simplefilter("error")
             load_problem(name)._note_units()
