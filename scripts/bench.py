@@ -19,6 +19,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from bench_ik import bench_ik  # scripts/bench_ik.py
 
 import toldesign
 from toldesign.app.report import table
@@ -299,7 +300,7 @@ def _median_seconds(call, repeats: int) -> float:
 
 def bench_solve(args):
     """Solve time of one ray (k1/k2 = 0.1) against M, rows already built: the program with
-    every row, the working set, and the closed form, side by side."""
+    every row, the working set (`--cross-check`'s program), and the closed form."""
     from toldesign.kinematics.workspace import sample
     from toldesign.model.groups import Groups
     from toldesign.synthesis.allocator import Allocator
@@ -312,9 +313,9 @@ def bench_solve(args):
     for M in sizes:
         Q = sample(problem.robot.limits, M, "random", 1)
         allocator = Allocator(problem.robot, Q, problem.envelopes, groups)
-        every = (f"{_median_seconds(lambda a=allocator: a.ray(k, working_set=False), 1):.3f}"
+        every = (f"{_median_seconds(lambda a=allocator: a.ray(k, False, cross_check=True), 1):.3f}"
                  if M <= 50_000 else "-")
-        working = _median_seconds(lambda a=allocator: a.ray(k), args.repeats)
+        working = _median_seconds(lambda a=allocator: a.ray(k, cross_check=True), args.repeats)
         closed = _median_seconds(lambda a=allocator: a.closed_form_ray(k), args.repeats)
         rows.append([f"{M:.0e}", every, f"{working:.3f}", f"{closed:.4f}"])
     headers = ["M", "all rows, cvxpy + Clarabel (s)", "working set (s)", "closed form (s)"]
@@ -764,11 +765,115 @@ def bench_prove_sound(args):
     return "Proved bounds: soundness (prove-sound)", headers, rows, notes
 
 
+# a process that keeps one core busy for at most `seconds` (ended sooner by the bench)
+BUSY = "import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end:\n    pass\n"
+# the command line, and the command line as before threadpoolctl (BLAS pools at their size)
+COMMAND_LINE = """
+import sys
+from toldesign.app.cli import main
+sys.argv = ["toldesign", *sys.argv[1:]]
+main()
+"""
+UNLIMITED = """
+import contextlib
+from toldesign.kinematics import parallel
+parallel.one_blas_thread = contextlib.nullcontext
+""" + COMMAND_LINE
+
+
+def load() -> str:
+    """The 1-minute load average (uptime's first figure)."""
+    return f"{os.getloadavg()[0]:.2f}"
+
+
+def _wall(code: str, arguments: list[str], busy: bool) -> float:
+    """Wall seconds of `python -c code ARGUMENTS`, beside a busy-looping process if `busy`."""
+    loop = (subprocess.Popen([sys.executable, "-c", BUSY.format(seconds=600)])
+            if busy else None)
+    try:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code, *arguments], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return time.perf_counter() - start
+    finally:
+        if loop is not None:
+            loop.kill()
+            loop.wait()
+
+
+def bench_busy(args):
+    """`toldesign solve puma560-cost --certify` on a quiet machine and beside one
+    busy-looping process, with the BLAS pools on one thread (now) and at their own size
+    (before), the four interleaved in every repeat."""
+    command = ["solve", "puma560-cost", "--certify"]
+    variants = {("now", False): COMMAND_LINE, ("now", True): COMMAND_LINE,
+                ("before", False): UNLIMITED, ("before", True): UNLIMITED}
+    _wall(COMMAND_LINE, command, False)  # warm-up: the kernels' libraries in the cache
+    loads = [load()]
+    times = {key: [] for key in variants}
+    for _ in range(max(1, args.repeats)):
+        for (label, busy), code in variants.items():
+            times[label, busy].append(_wall(code, command, busy))
+    loads.append(load())
+    rows = []
+    for label in ("now", "before"):
+        quiet, busy = (statistics.median(times[label, b]) for b in (False, True))
+        rows.append([label, f"{quiet:.2f}", f"{busy:.2f}", f"{busy / quiet:.2f}"])
+    headers = ["BLAS pools", "quiet (s)", "beside a busy core (s)", "busy / quiet"]
+    notes = [f"toldesign solve puma560-cost --certify, a fresh process each run; medians of "
+             f"{max(1, args.repeats)}; now: one BLAS thread inside certification (threadpoolctl); "
+             f"before: OpenBLAS's own pool (a thread per core). Load average before and after: "
+             f"{' and '.join(loads)}."]
+    return "Certification beside a busy core", headers, rows, notes
+
+
+STARTUP_BEFORE = "67b2ede"  # main before issue 20's start-up work (--before overrides)
+STARTUP = [("toldesign list", ["list"]),
+           ("toldesign solve benhabib1987", ["solve", "benhabib1987"]),
+           ("toldesign check problems/", ["check", str(ROOT / "problems")])]
+
+
+def _tree(revision: str, folder: Path) -> Path:
+    """The repository's files at `revision`, unpacked into `folder` (its toldesign/ and
+    problems/ run from there, with this environment's libraries)."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", revision], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    return folder
+
+
+def bench_startup(args):
+    """What a user waits for in short commands, a fresh process each: this tree against the
+    code before the start-up work (`--before`), interleaved in every repeat."""
+    with tempfile.TemporaryDirectory(prefix="toldesign-before-") as tmp:
+        before = _tree(args.before, Path(tmp))
+        code = {"now": COMMAND_LINE,
+                "before": f"import sys\nsys.path.insert(0, {str(before)!r})\n" + COMMAND_LINE}
+        for label in code:  # warm-up: libraries cached, files in the page cache
+            for _, arguments in STARTUP:
+                _wall(code[label], arguments, False)
+        loads = [load()]
+        times = {(label, name): [] for name, _ in STARTUP for label in code}
+        for _ in range(max(1, args.repeats)):
+            for name, arguments in STARTUP:
+                for label in code:
+                    times[label, name].append(_wall(code[label], arguments, False))
+        loads.append(load())
+    rows = []
+    for name, _ in STARTUP:
+        now, old = (statistics.median(times[label, name]) for label in ("now", "before"))
+        rows.append([name, f"{old:.2f}", f"{now:.2f}", f"{old / now:.1f}x"])
+    notes = [f"Wall seconds, medians of {max(1, args.repeats)} fresh processes each, the kernels' "
+             f"libraries cached; before: the tree at {args.before}, run with this environment. "
+             f"Load average before and after: {' and '.join(loads)}."]
+    return "Start-up", ["command", "before (s)", "now (s)", "faster"], rows, notes
+
+
 SECTIONS = {"kernels": bench_kernels, "peers": bench_peers, "compile": bench_compile,
             "solve": bench_solve, "pipeline": bench_pipeline, "wall": bench_wall,
             "certify": bench_certify, "redundant": bench_redundant, "vertices": bench_vertices,
-            "distributed": bench_distributed, "prove": bench_prove,
-            "prove-sound": bench_prove_sound}
+            "distributed": bench_distributed, "busy": bench_busy, "startup": bench_startup,
+            "ik": bench_ik, "prove": bench_prove, "prove-sound": bench_prove_sound}
 
 
 def main(argv=None) -> None:
@@ -777,6 +882,8 @@ def main(argv=None) -> None:
                         help=f"any of {', '.join(SECTIONS)} (default: all)")
     parser.add_argument("--quick", action="store_true", help="smaller sizes")
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats (default 5)")
+    parser.add_argument("--before", default=STARTUP_BEFORE, metavar="REV",
+                        help=f"startup: the revision to compare with (default {STARTUP_BEFORE})")
     args = parser.parse_args(argv)
     unknown = [key for key in args.sections if key not in SECTIONS]
     if unknown:

@@ -171,6 +171,11 @@ def test_prove_refuses_the_linearised_and_statistical_semantics(semantics, why):
     assert result.exit_code == 2 and why in result.output
 
 
+def test_prove_refuses_a_task_space_workspace():
+    result = CliRunner().invoke(cli, ["prove", "ur5e-drilling", "-t", "q1=1mrad"])
+    assert result.exit_code == 2 and "task-space workspace" in result.output
+
+
 def test_check_proof_refuses_what_is_not_a_proof(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{}")

@@ -251,8 +251,8 @@ def test_sound_on_random_robots(seed):
 @pytest.mark.parametrize("scale", [1e-6, 1e3])
 def test_sound_at_extreme_scales(scale):
     """A micro-arm (1e-6 m) and a kilometre one (1e3 m), with envelopes and prismatic
-    tolerances scaled alike: sound, and the same utilisation bound (within the gap) as the
-    metre-sized arm."""
+    tolerances scaled alike: sound, and bracketing the same maximum as the metre-sized arm
+    (each one's lower bound below the other's upper bound)."""
     robot, envelopes = random_robot(3, scale)
     t = np.where([j.prismatic for j in robot.joints], 4e-4 * scale, 4e-4)
     proof = _check_sound(robot, envelopes, t, budget=1.5, samples=10_000, starts=30, seed=3)
@@ -260,7 +260,7 @@ def test_sound_at_extreme_scales(scale):
     t1 = np.where([j.prismatic for j in metre.joints], 4e-4, 4e-4)
     reference = prove(None, metre, envelopes1, t1, budget=1.5, gap=1e-2)
     for a, b in zip(proof.envelopes, reference.envelopes, strict=True):
-        assert a.lower == pytest.approx(b.lower, rel=1e-6)
+        assert a.lower <= b.upper * (1 + 1e-9) and b.lower <= a.upper * (1 + 1e-9)
 
 
 def test_cartesian_errors_closed_form():

@@ -7,7 +7,7 @@ solve per semantics, one analysis per expectation of given tolerances.
 import time
 import tomllib
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ..errors import InputError, ToldesignError
@@ -22,6 +22,7 @@ from ..model.expectations import (
 from ..model.loader import read_text_file
 from ..model.problem import Problem
 from . import report
+from .printable import printable
 
 __all__ = ["Outcome", "check_problem", "ensure_writable", "problem_files", "summary",
            "write_junit"]
@@ -89,9 +90,18 @@ def _evaluate(problem: Problem, expectation: Expectation, cache: dict) -> Outcom
 
 
 def _solution(problem: Problem, semantics, cache: dict, certify: bool = False):
+    """The problem's solution under `semantics` (certified, with `certify`), solved once per
+    problem: where the problem also holds a certified expectation under the same semantics,
+    the sampled solution is the one certification starts from (the same solve)."""
     key = (semantics, certify)
     if key not in cache:
-        cache[key] = problem.solve(semantics, certify=certify)
+        if not certify and any(isinstance(e, CertifiedWithin) and e.semantics == semantics
+                               for e in problem.expectations):
+            runs = _solution(problem, semantics, cache, certify=True).certified
+            cache[key] = replace(cache[semantics, True], results=[r.sampled for r in runs],
+                                 certified=None)
+        else:
+            cache[key] = problem.solve(semantics, certify=certify)
     return cache[key]
 
 
@@ -167,21 +177,22 @@ def ensure_writable(path: Path) -> None:
 
 
 def write_junit(outcomes: list[Outcome], path: Path) -> None:
-    """JUnit XML: one testsuite per problem file, one testcase per expectation."""
+    """JUnit XML: one testsuite per problem file, one testcase per expectation; the file's
+    text with its control characters escaped (XML 1.0 admits none but tab and line breaks)."""
     suites = ET.Element("testsuites", name="toldesign check", tests=str(len(outcomes)),
                         failures=str(sum(not o.passed for o in outcomes)))
     for problem in dict.fromkeys(o.problem for o in outcomes):
         mine = [o for o in outcomes if o.problem == problem]
-        suite = ET.SubElement(suites, "testsuite", name=problem, tests=str(len(mine)),
+        suite = ET.SubElement(suites, "testsuite", name=_xml(problem), tests=str(len(mine)),
                               failures=str(sum(not o.passed for o in mine)),
                               time=f"{sum(o.seconds for o in mine):.3f}")
         for o in mine:
-            case = ET.SubElement(suite, "testcase", classname=problem, name=o.name,
+            case = ET.SubElement(suite, "testcase", classname=_xml(problem), name=_xml(o.name),
                                  time=f"{o.seconds:.3f}")
-            detail = f"measured {o.measured}, expected {o.expected}" + (
-                f"; why: {o.why}" if o.why else "")
+            detail = _xml(f"measured {o.measured}, expected {o.expected}" + (
+                f"; why: {o.why}" if o.why else ""))
             if o.error:
-                ET.SubElement(case, "error", message=o.error).text = o.error
+                ET.SubElement(case, "error", message=_xml(o.error)).text = _xml(o.error)
             elif not o.passed:
                 ET.SubElement(case, "failure", message=detail).text = detail
             else:
@@ -192,3 +203,7 @@ def write_junit(outcomes: list[Outcome], path: Path) -> None:
         tree.write(path, encoding="utf-8", xml_declaration=True)
     except OSError as exc:
         raise InputError("junit", f"cannot write {str(path)!r} ({exc.strerror})") from None
+
+
+def _xml(text: str) -> str:
+    return printable(text, keep="\t\n")

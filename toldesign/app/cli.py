@@ -2,26 +2,29 @@
 
 Text comes from `report`, JSON from each result's `to_dict()`; the core's errors name its
 parameters (`samples`, `held`, ...), which `_flag` maps to this command line's options.
+Each command imports the layers it runs when it runs (`toldesign list` needs no numpy).
 """
 
 import contextlib
+import errno
 import json
 import os
 import sys
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ..errors import InputError, Note, ToldesignError
-from ..kinematics.workspace import IN_MEMORY
 from ..model import bundled
-from ..model.loader import bundled_summaries, load_problem
-from ..model.problem import Problem
-from ..model.semantics import SEMANTICS
-from ..model.tolerances import parse_assignments
+from ..model.names import SEMANTICS
 from . import report
 from . import reproduce as paper
+from .printable import printable
+
+if TYPE_CHECKING:
+    from ..model.problem import Problem
 
 __all__ = ["cli", "main"]
 
@@ -33,7 +36,7 @@ FLAGS = {"problem": "PROBLEM", "samples": "--samples", "certify": "--certify", "
          "relative_precision": "--relative-precision", "max_draws": "--max-draws",
          "envelope": "--envelope", "from": "--from", "to": "--to", "steps": "--steps",
          "grid": "--grid", "samples_per_cell": "--samples-per-cell", "x_range": "--x-range",
-         "y_range": "--y-range"}
+         "y_range": "--y-range", "versus_joint_box": "--versus-joint-box"}
 
 
 def _flag(exc: ToldesignError) -> ToldesignError:
@@ -55,6 +58,8 @@ Exit codes, the same for every command:
   3    an internal error (a bug: please report it, with TOLDESIGN_DEBUG=1)
   130  interrupted"""
 CHECK_FAILED, REFUSED, INTERNAL, INTERRUPTED = 1, 2, 3, 130
+# a write that fails for want of room or a device: the output cannot be written
+UNWRITABLE = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO}
 
 
 class _Group(click.Group):
@@ -89,11 +94,17 @@ class _Group(click.Group):
         try:
             return super().invoke(ctx)
         except ToldesignError as exc:
-            click.echo(f"toldesign: error: {_flag(exc)}", err=True)
+            click.echo(f"toldesign: error: {printable(str(_flag(exc)))}", err=True)
             ctx.exit(REFUSED)
         except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError,
                 KeyboardInterrupt):
             raise
+        except OSError as exc:
+            if exc.errno not in UNWRITABLE:
+                raise
+            click.echo(f"toldesign: error: output: cannot be written ({exc.strerror})",
+                       err=True)  # e.g. `toldesign list > /dev/full`
+            ctx.exit(REFUSED)
         except Exception as exc:  # a bug: say so in one line; TOLDESIGN_DEBUG=1 shows where
             if os.environ.get("TOLDESIGN_DEBUG"):
                 raise
@@ -116,7 +127,7 @@ def _notes():
             text = " ".join(str(message).split())
             if text not in shown:
                 shown.add(text)
-                click.echo(f"toldesign: note: {text}", err=True)
+                click.echo(f"toldesign: note: {printable(text)}", err=True)
         elif debug:
             python_shows(message, category, filename, lineno, file, line)
 
@@ -155,20 +166,36 @@ semantics_option = click.option(
 )
 
 
+def _strictly(ctx, param, value):
+    if value:  # for the whole command: loading, analysing, solving
+        from ..errors import strict
+
+        ctx.with_resource(strict())
+    return value
+
+
+strict_option = click.option(
+    "--strict", is_flag=True, expose_value=False, callback=_strictly,
+    help="Refuse (exit 2) what would be a note that the input is likely not what was meant: "
+         "a bare number very likely in another unit, an optimum no envelope limits (as "
+         "[options] strict = true in the file does).")
+
+
 samples_option = click.option(
     "--samples", type=click.IntRange(1), default=None,
     help="Sample this many configurations instead of [workspace].samples (more than "
          "200,000 are streamed in bounded memory).")
 
 
-def _progress():
-    """Progress of streamed passes on a terminal's stderr (nothing when it is not one)."""
+def _progress(unit: str = "configurations"):
+    """Progress of streamed passes on a terminal's stderr (nothing when it is not one), in
+    configurations or (a task workspace's) poses."""
     if not sys.stderr.isatty():
         return None
 
     def show(stage: str, done: int, total: int) -> None:
         end = "\n" if done >= total else ""
-        click.echo(f"\r{stage}: {done:,} of {total:,} configurations ({done / total:.0%})",
+        click.echo(f"\r{stage}: {done:,} of {total:,} {unit} ({done / total:.0%})",
                    err=True, nl=False)
         if end:
             click.echo(err=True)
@@ -176,9 +203,23 @@ def _progress():
     return show
 
 
-def _load(name_or_path: str, samples: int | None = None) -> Problem:
+def _load(name_or_path: str, samples: int | None = None) -> "Problem":
+    from ..model.loader import load_problem
+
     problem = load_problem(name_or_path)
     return problem if samples is None else problem.with_samples(samples)
+
+
+def _echo(text: str, err: bool = False) -> None:
+    """Text for the terminal, the problem file's control characters escaped (`printable`)."""
+    click.echo(printable(text, keep="\n"), err=err)
+
+
+def parse_assignments(values, flag: str):
+    """`model.tolerances.parse_assignments`, imported when a command uses it."""
+    from ..model.tolerances import parse_assignments as parse
+
+    return parse(values, flag)
 
 
 def _print_json(data: dict) -> None:
@@ -189,20 +230,20 @@ def _print_json(data: dict) -> None:
 @json_option
 def list_problems(as_json):
     """List the bundled problems."""
+    listed = bundled.summaries()
     if as_json:
-        _print_json(bundled_summaries())
+        _print_json(listed)
         return
-    problems = [load_problem(path) for path in bundled.bundled_problems().values()]
-    click.echo(report.table(("name", "joints", "robot", "kinematics from"),
-                            [(p.name, _joint_count(p.robot), p.robot.name,
-                              _shortened(p.robot.source)) for p in problems]))
+    _echo(report.table(("name", "joints", "robot", "kinematics from"),
+                       [(p["name"], _joint_count(p), p["robot"], _shortened(p["source"]))
+                        for p in listed["problems"]]))
     click.echo("(toldesign show NAME: the problem's title, envelopes and allocation)")
 
 
-def _joint_count(robot) -> str:
+def _joint_count(summary: dict) -> str:
     """"6", or "6 + 4 geometric" with geometric tolerance contributors."""
-    extra = robot.dof - len(robot.moving)
-    return f"{len(robot.moving)}" + (f" + {extra} geometric" if extra else "")
+    extra = summary["geometric"]
+    return f"{summary['joints']}" + (f" + {extra} geometric" if extra else "")
 
 
 def _shortened(text: str, width: int = 64) -> str:
@@ -211,6 +252,7 @@ def _shortened(text: str, width: int = 64) -> str:
 
 
 @cli.command()
+@strict_option
 @problem_argument
 @json_option
 def show(problem, as_json):
@@ -219,10 +261,11 @@ def show(problem, as_json):
     if as_json:
         _print_json(p.to_dict())
         return
-    click.echo(report.problem(p))
+    _echo(report.problem(p))
 
 
 @cli.command()
+@strict_option
 @problem_argument
 @tolerance_option
 @semantics_option
@@ -242,20 +285,22 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
             raise InputError("--out", "draws the contributions: add --contributions")
         plot.check_target(out)  # refused now, not after the analysis
     p = _load(problem, samples)
-    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics, _progress(),
+    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics,
+                       _progress(p.sampler.unit if p.streamed else "configurations"),
                        contributions=with_contributions)
     if out is not None:
         contributions_view.draw(result, out)
     if as_json:
         _print_json(result.to_dict())
     else:
-        click.echo(report.analysis(result))
+        _echo(report.analysis(result))
         if with_contributions:
-            click.echo("\n" + contributions_view.text(result))
+            _echo("\n" + contributions_view.text(result))
     _failed_if(not result.passed)
 
 
 @cli.command()
+@strict_option
 @problem_argument
 @semantics_option_override
 @click.option("--certify", is_flag=True,
@@ -265,6 +310,12 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Spread a streamed workspace's passes over the workers of the Dask "
                    "scheduler at ADDRESS, e.g. tcp://host:8786 (the studies extra).")
+@click.option("--cross-check", is_flag=True,
+              help="Also solve each ray as a convex program (cvxpy), which must agree with "
+                   "its closed form to 1e-6 (JSON: scale, cross_checked).")
+@click.option("--versus-joint-box", "versus", is_flag=True,
+              help="A task-space workspace: also solve over the joint box, and print both, "
+                   "how much looser the task's allocation is, and where the box's is set.")
 @click.option("--prove", "proved", is_flag=True,
               help="Certify, then prove each answer over the whole joint and error boxes "
                    "(as `toldesign prove`), shrinking it until proved <= 1.")
@@ -273,9 +324,18 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
 @click.option("--gap", type=click.FloatRange(0, min_open=True), default=1e-2,
               show_default=True, help="With --prove: each proof's gap.")
 @json_option
-def solve(problem, semantics, certify, samples, scheduler, proved, budget, gap, as_json):
+def solve(problem, semantics, certify, samples, scheduler, cross_check, versus, proved, budget,
+          gap, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
+    from ..kinematics.workspace import IN_MEMORY
+
     p = _load(problem, samples)
+    if versus:
+        from . import joint_box
+
+        comparison = joint_box.compare(p, semantics, certify)
+        _print_json(comparison.to_dict()) if as_json else click.echo(joint_box.text(comparison))
+        return
     if scheduler is not None and not p.streamed:
         warnings.warn(Note(f"--scheduler spreads streamed workspaces (more than "
                            f"{IN_MEMORY:,} samples); these {p.size:,} are solved here"),
@@ -285,18 +345,22 @@ def solve(problem, semantics, certify, samples, scheduler, proved, budget, gap, 
         from .distributed import on_cluster
 
         with on_cluster(scheduler, problem, samples) as spread:
-            solution = p.solve(semantics, certify=certify, progress=_progress(),
-                               spread=spread)
+            solution = p.solve(semantics, certify=certify,
+                               progress=_progress(p.sampler.unit), spread=spread,
+                               cross_check=cross_check, prove=proved, budget=budget, gap=gap)
     else:
-        solution = p.solve(semantics, certify=certify, progress=_progress(), prove=proved,
-                           budget=budget, gap=gap)
+        solution = p.solve(semantics, certify=certify,
+                           progress=_progress(p.sampler.unit if p.streamed else
+                                              "configurations"), cross_check=cross_check,
+                           prove=proved, budget=budget, gap=gap)
     if as_json:
         _print_json(solution.to_dict())
         return
-    click.echo(report.solution(solution))
+    _echo(report.solution(solution))
 
 
 @cli.command("validate")
+@strict_option
 @problem_argument
 @tolerance_option
 @click.option("--uniform", "uniform_samples", type=click.IntRange(0, 10_000), default=0,
@@ -313,9 +377,9 @@ def validate_command(problem, tolerances, uniform_samples, seed, samples, as_jso
     if as_json:
         _print_json(result.to_dict())
     else:
-        click.echo(report.validation(result))
+        _echo(report.validation(result))
     for note in result.notes:  # the ratios not given ("-", JSON null), and why
-        click.echo(f"toldesign: note: {note}", err=True)
+        click.echo(f"toldesign: note: {printable(note)}", err=True)
     _failed_if(not result.passed)
 
 
@@ -399,6 +463,7 @@ def check_proof_command(proof_file, iv_leaves, as_json):
 
 
 @cli.command("yield")
+@strict_option
 @problem_argument
 @tolerance_option
 @click.option("--precision", type=click.FloatRange(0, 0.5, min_open=True), default=1e-3,
@@ -424,9 +489,9 @@ def yield_command(problem, tolerances, precision, relative_precision, max_draws,
     if as_json:
         _print_json(result.to_dict())
     else:
-        click.echo(capability_report.capability(result))
+        _echo(capability_report.capability(result))
     for note in result.notes:  # the cap stopped the draws before the precision
-        click.echo(f"toldesign: note: {note}", err=True)
+        click.echo(f"toldesign: note: {printable(note)}", err=True)
 
 
 @cli.command("reproduce")
@@ -453,13 +518,12 @@ def reproduce_command(study, overrun_samples, figures, run_checks, as_json):
     if as_json:
         _print_json(reproduction.to_dict())
     else:
-        click.echo(report.reproduction(reproduction))
+        _echo(report.reproduction(reproduction))
     if run_checks:
         from . import check
 
-        outcomes = [o for name in paper.PROBLEMS
-                    for o in check.check_problem(load_problem(name))]
-        click.echo(check.summary(outcomes, len(paper.PROBLEMS)), err=as_json)
+        outcomes = [o for name in paper.PROBLEMS for o in check.check_problem(_load(name))]
+        _echo(check.summary(outcomes, len(paper.PROBLEMS)), err=as_json)
         _failed_if(not all(o.passed for o in outcomes))
 
 
@@ -484,6 +548,7 @@ def cache_command(clear, as_json):
 
 
 @cli.command("check")
+@strict_option
 @click.argument("targets", nargs=-1, required=True, metavar="FILE_OR_NAME...")
 @click.option("--junit", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also write the outcomes as JUnit XML (one testcase per expectation).")
@@ -495,9 +560,9 @@ def check_command(targets, junit):
     files, skipped = check.problem_files(list(targets))
     if junit is not None:  # an output that cannot be written is found before any solve
         check.ensure_writable(junit)
-    problems = [load_problem(path) for path in files]  # every file valid before any runs
+    problems = [_load(path) for path in files]  # every file valid before any runs
     outcomes = [o for problem in problems for o in check.check_problem(problem)]
-    click.echo(check.summary(outcomes, len(files), len(skipped)))
+    _echo(check.summary(outcomes, len(files), len(skipped)))
     if junit is not None:
         check.write_junit(outcomes, junit)
         click.echo(f"wrote {junit}", err=True)
@@ -505,6 +570,7 @@ def check_command(targets, junit):
 
 
 @cli.command()
+@strict_option
 @problem_argument
 @click.option("--x", "x", required=True, metavar="GROUP", help="The group on the x axis.")
 @click.option("--y", "y", required=True, metavar="GROUP", help="The group on the y axis.")
@@ -528,12 +594,13 @@ def domain(problem, x, y, held, semantics, out, as_json):
     if as_json:
         _print_json(result.to_dict())
         return
-    click.echo(report.domain(result))
+    _echo(report.domain(result))
     if out is not None:
         click.echo(f"wrote {out}", err=True)
 
 
 @cli.command("report")
+@strict_option
 @problem_argument
 @tolerance_option
 @click.option("--certify", is_flag=True, help="Certify the solve (without --tolerance).")
@@ -572,6 +639,7 @@ def report_command(problem, tolerances, certify, result, domain_x, domain_y, map
 
 
 @cli.command("pareto")
+@strict_option
 @problem_argument
 @click.option("--envelope", type=int, required=True, metavar="N",
               help="The envelope to sweep, by its index in the problem (toldesign show).")
@@ -603,12 +671,13 @@ def pareto_command(problem, envelope, start, stop, steps, log_spacing, semantics
     if as_json:
         _print_json(curve.to_dict())
     else:
-        click.echo(pareto_view.text(curve))
+        _echo(pareto_view.text(curve))
     if out is not None:
         click.echo(f"wrote {out}", err=True)
 
 
 @cli.command("map")
+@strict_option
 @problem_argument
 @tolerance_option
 @click.option("--x", "x", required=True, metavar="JOINT", help="The joint on the x axis.")
@@ -648,7 +717,7 @@ def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples
     if as_json:
         _print_json(result.to_dict())
     else:
-        click.echo(map_view.text(result))
+        _echo(map_view.text(result))
     if out is not None:
         click.echo(f"wrote {out}", err=True)
     _failed_if(not result.passed)
@@ -738,3 +807,8 @@ def main():
     except BrokenPipeError:  # e.g. `toldesign list | head -1`: the reader has gone
         os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
         raise SystemExit(0) from None
+    finally:  # output that could not be written (said above) is dropped, not retried at exit
+        try:
+            sys.stdout.flush()
+        except OSError:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), 1)

@@ -7,7 +7,7 @@ import numpy as np
 
 from ..analysis.utilisation_map import UtilisationMap
 from . import plot
-from .report import table
+from .report import fixed, table
 
 __all__ = ["draw", "text"]
 
@@ -21,6 +21,8 @@ def coordinate(value: float, unit: str) -> str:
 
 
 def _unit(m: UtilisationMap, name: str) -> str:
+    if m.units is not None:  # a cell's task coordinates
+        return m.units[name]
     robot = m.problem.robot
     return robot.joints[robot.joint_names.index(name)].unit
 
@@ -38,19 +40,24 @@ def text(m: UtilisationMap) -> str:
     lines = [f"{p.title}\nutilisation map over {m.x} ({coordinate(m.xs[0], ux)} to "
              f"{coordinate(m.xs[-1], ux)}) and {m.y} ({coordinate(m.ys[0], uy)} to "
              f"{coordinate(m.ys[-1], uy)}), {nx} x {ny} cells, {m.semantics} semantics",
-             "other joints: " + ("; ".join(others) or "none")]
+             ("other task coordinates: " if m.units is not None else "other joints: ")
+             + ("; ".join(others) or "none")]
     rows = []
     for e, layer in enumerate(m.per_envelope):
-        j, i = np.unravel_index(int(np.argmax(layer)), layer.shape)
-        rows.append([f"[{e}] {p.envelopes[e].label}", f"{layer[j, i]:.4f}",
+        j, i = np.unravel_index(int(np.argmax(np.nan_to_num(layer, nan=-np.inf))), layer.shape)
+        rows.append([f"[{e}] {p.envelopes[e].label}", fixed(layer[j, i]),
                      coordinate(m.xs[i], ux), coordinate(m.ys[j], uy),
                      f"{int(np.sum(m.over[e]))}", f"{int(np.sum(m.envelope == e))}"])
     lines.append(table(["envelope", "worst", f"at {m.x}", f"at {m.y}", "cells over 1",
                         "cells where worst"], rows))
     j, i = m.worst_cell
-    lines.append(f"worst cell: {values[j, i]:.4f} (envelope {m.envelope[j, i]}) at "
+    lines.append(f"worst cell: {fixed(values[j, i])} (envelope {m.envelope[j, i]}) at "
                  f"{m.x} = {coordinate(m.xs[i], ux)}, {m.y} = {coordinate(m.ys[j], uy)}; "
                  f"{int(np.sum(m.over.any(axis=0)))} of {values.size} cells over 1")
+    if m.units is not None:
+        blank = int(np.isnan(values).sum())
+        lines.append("each cell the worst over every branch of its poses"
+                     + (f"; {blank} cells unreachable (blank)" if blank else ""))
     return "\n".join(lines)
 
 
@@ -67,12 +74,12 @@ def draw(m: UtilisationMap, out: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 5.5))
     mesh = ax.pcolormesh(xs, ys, values, shading="nearest", cmap="viridis")
     fig.colorbar(mesh, ax=ax, label="worst utilisation (error / allowed)")
-    if values.min() < 1 < values.max():
+    if np.nanmin(values) < 1 < np.nanmax(values):
         ax.contour(xs, ys, values, levels=[1.0], colors="r", linewidths=1.5)
         ax.plot([], [], "-", color="r", label="utilisation 1")
     j, i = m.worst_cell
     ax.plot(xs[i], ys[j], "*", color="w", mec="k", ms=14,
-            label=f"worst: {values[j, i]:.4f}, envelope [{m.envelope[j, i]}]")
+            label=f"worst: {fixed(values[j, i])}, envelope [{m.envelope[j, i]}]")
     # user text (the title, joint names) drawn as typed: no "$" read as mathtext
     ax.set_xlabel(f"{m.x} ({sx})", parse_math=False)
     ax.set_ylabel(f"{m.y} ({sy})", parse_math=False)

@@ -7,7 +7,7 @@ from .report import _tolerance_line, table
 __all__ = ["check_text", "progress_line", "text"]
 
 VERDICTS = {
-    "proved": "PROVED: every envelope holds over the whole joint box and error box",
+    "proved": "PROVED: every envelope holds over the whole workspace and error box",
     "disproved": "DISPROVED: a configuration and joint error overrun an envelope (below)",
     "open": "OPEN: the budget ended between the bounds (a larger --budget or --gap closes it)",
 }
@@ -21,7 +21,7 @@ def text(proof) -> str:
         gap = "-" if math.isinf(e.gap) else f"{e.gap:.2e}"
         rows.append((e.index, e.envelope.label, e.status, f"{e.upper:.6f}", f"{e.lower:.6f}",
                      gap, f"{e.boxes:,}", f"{e.seconds:.1f} s"))
-    lines = [f"{p.title}: proved bounds over the whole joint box x the joint-error box "
+    lines = [f"{p.title}: proved bounds over {proof.domain} x the joint-error box "
              f"(through fk(q + dq); budget {proof.budget:g} s, gap {proof.gap:g})",
              _tolerance_line(p, proof.tolerances),
              table(("#", "envelope", "status", "upper", "lower", "gap", "boxes", "time"), rows)]

@@ -6,14 +6,18 @@ One function per result: `problem`, `analysis`, `solution`, `validation`, `domai
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-from ..analysis.direct import Analysis
-from ..analysis.validate import Validation
-from ..model.problem import Problem
-from .reproduce import Reproduction
+from .printable import printable
 
-__all__ = ["analysis", "angle", "domain", "length", "limit", "percent", "problem", "quantity",
-           "reproduction", "solution", "table", "validation"]
+if TYPE_CHECKING:  # annotations only: `toldesign list` prints a table without numpy
+    from ..analysis.direct import Analysis
+    from ..analysis.validate import Validation
+    from ..model.problem import Problem
+    from .reproduce import Reproduction
+
+__all__ = ["analysis", "angle", "domain", "fixed", "length", "limit", "percent", "problem",
+           "quantity", "reproduction", "solution", "table", "validation"]
 
 
 def length(value: float) -> str:
@@ -35,7 +39,10 @@ def limit(value: float, unit: str) -> str:
 
 
 def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    cells = [[str(h) for h in headers]] + [[str(c) for c in row] for row in rows]
+    """Columns aligned under a rule of dashes; each cell on one line, its control characters
+    escaped (`printable`), so that a name from the file cannot break the layout."""
+    cells = [[printable(str(h)) for h in headers]] + [[printable(str(c)) for c in row]
+                                                       for row in rows]
     widths = [max(len(row[i]) for row in cells) for i in range(len(headers))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
              for row in cells]
@@ -43,7 +50,7 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
     return "\n".join(lines)
 
 
-def problem(p: Problem) -> str:
+def problem(p: "Problem") -> str:
     """The robot, its joints, the workspace, envelopes and allocation (`toldesign show`)."""
     lines = [f"{p.title}\n  robot: {p.robot.name}  ({p.robot.source or 'no source given'})",
              f"  chain: {p.robot.ets}\n",
@@ -52,9 +59,14 @@ def problem(p: Problem) -> str:
                     (j.name, j.type, limit(j.lower, j.unit), limit(j.upper, j.unit))
                     for j in p.robot.joints])]
     w = p.workspace
-    where = (f"{len(w.configurations)} listed configurations" if w.configurations is not None
-             else f"{p.size:,} {w.method} samples, seed {w.seed}")
-    lines.append(f"\nworkspace: {where}\nenvelopes:")
+    if p.task is not None:
+        from . import task_text
+
+        lines.append("\n" + task_text.workspace(p) + "\nenvelopes:")
+    else:
+        where = (f"{len(w.configurations)} listed configurations" if w.configurations
+                 is not None else f"{p.size:,} {w.method} samples, seed {w.seed}")
+        lines.append(f"\nworkspace: {where}\nenvelopes:")
     lines += [f"  [{i}] {e.label}" for i, e in enumerate(p.envelopes)]
     a = p.allocation
     groups = "; ".join(f"{name} = {', '.join(p.robot.joint_names[j] for j in joints)}"
@@ -65,12 +77,12 @@ def problem(p: Problem) -> str:
     return "\n".join(lines)
 
 
-def _tolerance_line(p: Problem, t) -> str:
+def _tolerance_line(p: "Problem", t) -> str:
     return "tolerances: " + ", ".join(f"{j.name} = {quantity(v, j.unit)}"
                                       for j, v in zip(p.robot.joints, t, strict=True))
 
 
-def analysis(a: Analysis) -> str:
+def analysis(a: "Analysis") -> str:
     """Each envelope's worst error, its limit and utilisation, pass or FAIL, and where; for a
     robot with geometric contributors, also how much of that error comes from the joints
     and how much from the geometry (so that the table of a robot without them is as it was)."""
@@ -80,17 +92,28 @@ def analysis(a: Analysis) -> str:
     for r in a.envelopes:
         show_value = length if r.envelope.rows[0] < 3 else angle
         row = [r.index, r.envelope.label, r.row or "norm", show_value(r.error),
-               show_value(r.allowed), f"{r.utilisation:.4f}", "pass" if r.passed else "FAIL",
+               show_value(r.allowed), fixed(r.utilisation), "pass" if r.passed else "FAIL",
                r.configuration_index]
         if split:
             row += [percent(r.contributions.joints), percent(r.contributions.geometry)]
         rows.append(row)
     headers = ["#", "envelope", "component", "worst error", "allowed", "utilisation", "",
                "at sample"] + (["from joints", "from geometry"] if split else [])
-    return "\n".join([
-        f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} configurations",
-        _tolerance_line(p, a.tolerances),
-        table(headers, rows)])
+    lines = [f"{p.title}: direct analysis, {a.semantics} semantics, {p.size:,} {p.size_unit}",
+             _tolerance_line(p, a.tolerances), table(headers, rows)]
+    from . import task_text
+
+    for r in a.envelopes:  # a task workspace: where on the cell each worst lies
+        place = task_text.located(p, r.configuration_index)
+        if place:
+            lines.append(f"[{r.index}] worst at sample {r.configuration_index}: {place}")
+    return "\n".join(lines)
+
+
+def fixed(value: float, digits: int = 4) -> str:
+    """A utilisation or ratio with `digits` decimals, in scientific notation past 1e6 (a
+    1e200 m tool must not print 200 digits): 0.9956 -> "0.9956", 1e200 -> "1.0000e+200"."""
+    return f"{value:.{digits}f}" if not abs(value) >= 1e6 else f"{value:.{digits}e}"
 
 
 def percent(share: float) -> str:
@@ -98,7 +121,7 @@ def percent(share: float) -> str:
     return f"{share * 100:.1f} %"
 
 
-def validation(v: Validation) -> str:
+def validation(v: "Validation") -> str:
     """Each envelope's nonlinear and linearised worst utilisation, and the joint error."""
     p, t = v.problem, v.tolerances
     extra = f", {v.uniform_samples} uniform samples each" if v.uniform_samples else ""
@@ -108,8 +131,8 @@ def validation(v: Validation) -> str:
     rows = []
     for r in v.envelopes:
         signs = "".join("0" if x == 0 else "+" if x > 0 else "-" for x in r.dq)
-        ratio = "-" if math.isnan(r.ratio) else f"{r.ratio:.6f}"  # no error, or unresolved
-        rows.append((r.index, r.envelope.label, f"{r.nonlinear:.4f}", f"{r.linear:.4f}",
+        ratio = "-" if math.isnan(r.ratio) else fixed(r.ratio, 6)  # no error, or unresolved
+        rows.append((r.index, r.envelope.label, fixed(r.nonlinear), fixed(r.linear),
                      ratio, "pass" if r.passed else "FAIL",
                      r.configuration_index, signs if r.at_vertex else "uniform sample"))
     return "\n".join([
@@ -140,7 +163,7 @@ def domain(d) -> str:
     return "\n".join(lines)
 
 
-def reproduction(r: Reproduction) -> str:
+def reproduction(r: "Reproduction") -> str:
     """Tables I and II beside the paper's printed values, with what the overrun means."""
     table_one, table_two, overrun_samples = r.table_one, r.table_two, r.overrun_samples
     one = table(
@@ -182,7 +205,7 @@ def solution(solution) -> str:
     problem = solution.problem
     setup = problem.allocation
     lines = [problem.title, f"{setup.objective} allocation, {solution.semantics} semantics, "
-                            f"{problem.size:,} configurations"]
+                            f"{problem.size:,} {problem.size_unit}"]
     if setup.objective == "ray":
         lines.append(rays(problem, solution))
     elif setup.catalogues is not None:  # a choice of discrete options
@@ -194,17 +217,17 @@ def solution(solution) -> str:
                              solution.certified[0].sampled if solution.certified else None))
         if solution.certified:
             c = solution.certified[0]
-            lines.append(_certified_sentence(c))
+            lines.append(_certified_sentence(c, problem))
     if solution.scale:
         first, passes = solution.scale[0], [s.rounds for s in solution.scale]
         if first.method == "one-pass":
             which = "the ray" if len(solution.scale) == 1 else f"all {len(solution.scale)} rays"
-            lines.append(f"streamed {first.configurations:,} configurations in chunks, one "
+            lines.append(f"streamed {first.configurations:,} {first.unit} in chunks, one "
                          f"pass for {which}: each scale exact at every configuration; the "
                          f"programs held the {first.candidates:,} that set the scales or came "
                          "first")
         else:
-            lines.append(f"streamed {first.configurations:,} configurations in chunks: "
+            lines.append(f"streamed {first.configurations:,} {first.unit} in chunks: "
                          f"{first.candidates:,} candidates after one screening pass; every "
                          f"configuration verified at each answer ({min(passes)} to "
                          f"{max(passes)} verification passes)")
@@ -229,7 +252,8 @@ def rays(problem, solution) -> str:
         headers = (headers[:1] if ratios else []) + [
             f"{h} {kind}" for h in headers[1 if ratios else 0:] for kind in ("sampled",
                                                                              "certified")]
-        headers += ["sampled tolerances' worst in the box"]
+        headers += ["sampled tolerances' worst in the "
+                    + ("box" if problem.task is None else problem.workspace.kind)]
     rows = []
     for k, r in enumerate(solution.results):
         row = [f"{r.ratio:g}"] if r.ratio is not None else []
@@ -238,7 +262,7 @@ def rays(problem, solution) -> str:
             for sampled, certified in zip(c.sampled.group_tolerances, r.group_tolerances,
                                           strict=True):
                 row += [f"{sampled * 1e3:.6g}", f"{certified * 1e3:.6g}"]
-            row.append(f"{max(f.utilisation for f in c.sampled_overrun):.6f}")
+            row.append(fixed(max(f.utilisation for f in c.sampled_overrun), 6))
         else:
             row += [f"{v * 1e3:.6g}" for v in r.group_tolerances]
         a = r.active
@@ -247,17 +271,32 @@ def rays(problem, solution) -> str:
     text = table(headers + ["limited by"], rows)
     if solution.certified:
         added = sum(len(c.added) for c in solution.certified)
-        text += ("\ncertified: no configuration found in the joint box overruns the certified "
-                 f"tolerances by more than 1e-6 ({added} box configurations added to the "
-                 "samples). \"worst in the box\" is how far the sampled answer overruns between "
-                 "the samples.")
+        space = _searched(problem)
+        short = space.split()[-1]  # "box", "cell", "path", ...
+        text += (f"\ncertified: no configuration found in the {space} overruns the certified "
+                 f"tolerances by more than 1e-6 ({added} {short} configurations added to the "
+                 f"samples). \"worst in the {short}\" is how far the sampled answer overruns "
+                 "between the samples.")
+    from . import task_text
+
+    for r in solution.results:  # a task workspace: where the limit lies
+        place = task_text.located(problem, r.active.configuration)
+        if place:
+            ratio = f" (k1/k2 = {r.ratio:g})" if r.ratio is not None else ""
+            text += f"\nlimited at sample {r.active.configuration}{ratio}: {place}"
     return text
 
 
-def _certified_sentence(c) -> str:
+def _searched(problem) -> str:
+    """What certification searched: the joint box, or a task workspace's kind."""
+    return "joint box" if problem.task is None else problem.workspace.kind
+
+
+def _certified_sentence(c, problem=None) -> str:
     worst = max(f.utilisation for f in c.sampled_overrun)
-    return (f"certified: {len(c.added)} configurations from the joint box added to the samples; "
-            f"the sampled answer reached utilisation {worst:.6f} between the samples"
+    space = "joint box" if problem is None else _searched(problem)
+    return (f"certified: {len(c.added)} configurations from the {space} added to the samples; "
+            f"the sampled answer reached utilisation {fixed(worst, 6)} between the samples"
             + (f" (total cost {c.sampled.total_cost:.6g} sampled, {c.certified.total_cost:.6g}"
                " certified)" if c.sampled.total_cost is not None else ""))
 
@@ -299,10 +338,14 @@ def yield_sentence(y, envelopes) -> str:
 
 
 def where(problem, configuration: int) -> str:
-    """"at sample m", or "at box configuration k" for one that certification added."""
+    """"at sample m", or "at box configuration k" for one that certification added (a
+    task workspace's: "at cell configuration k")."""
+    if problem.task is not None and problem.task.streamed:  # numbered chunk by chunk
+        return f"at configuration {configuration}"
     if configuration < problem.size:
         return f"at sample {configuration}"
-    return f"at box configuration {configuration - problem.size}"
+    space = "box" if problem.task is None else problem.workspace.kind
+    return f"at {space} configuration {configuration - problem.size}"
 
 
 def optimal(problem, result, sampled=None) -> str:
@@ -338,7 +381,7 @@ def optimal(problem, result, sampled=None) -> str:
     for e in result.envelopes:
         at = f"{e.where.row or 'norm'} {where(problem, e.where.configuration)}"
         envelope_rows.append([f"[{e.envelope}] {problem.envelopes[e.envelope].label}",
-                              f"{e.utilisation:.4f}", at,
+                              fixed(e.utilisation), at,
                               "active" if e.utilisation >= 1 - 1e-6 else "slack"]
                              + ([f"{e.saving_per_percent:.4g}"] if setup.costs else []))
     lines.append(table(["envelope", "utilisation", "worst at", ""]

@@ -1,37 +1,44 @@
 """Problem files: TOML -> `schema.ProblemFile` (validation, units) -> `Problem`.
 
 One loading pipeline for files, bundled names and plain dictionaries (e.g. an HTTP body);
-every error is an `InputError` that names the field, prefixed by the file it is in.
+every error is an `InputError` that names the field, prefixed by the file it is in. Reading a
+file's tables (`extends` followed, sizes capped) is `files`' job; `bundled.summaries` lists
+the bundled problems from their tables alone.
 """
 
 import hashlib
 import json
-import os
-import tomllib
 from collections.abc import MutableMapping
 from pathlib import Path
 
 import numpy as np
 from pydantic import ValidationError
 
-from ..errors import InputError
+from ..errors import InputError, doubt, strict
 from ..kinematics import urdf
-from ..kinematics.robot import MAX_JOINTS, Geometric, Joint, Robot
+from ..kinematics.robot import MAX_JOINTS, Geometric, Robot, prismatic, revolute
 from ..kinematics.workspace import Workspace
-from ..units import to_si
-from . import bundled
+from ..units import read
+from . import bundled, task_specs
 from .allocation import build_allocation
+from .bundled import summaries as bundled_summaries
 from .expectations import build_expectations
+from .files import MAX_EXTENDS, MAX_FILE_BYTES, csv_tables, read_problem_file, read_text_file
 from .problem import Problem
-from .schema import CHECKS, ENVELOPE_TYPES, ProblemFile, RobotSpec, WorkspaceSpec
+from .schema import (
+    CHECKS,
+    ENVELOPE_TYPES,
+    LIMIT_KEYS,
+    ProblemFile,
+    RobotSpec,
+    WorkspaceSpec,
+    closest_key,
+)
+from .unit_notes import angle_notes
 
 __all__ = ["MAX_EXTENDS", "MAX_FILE_BYTES", "bundled_summaries", "load_problem",
            "problem_from_dict", "self_contained",
            "read_problem_file", "read_text_file"]
-
-MAX_FILE_BYTES = 2**20  # 1 MiB: the largest problem file read (each file of an extends chain)
-MAX_EXTENDS = 16  # the most `extends` one chain may follow (17 files)
-
 
 def load_problem(path_or_name) -> Problem:
     """Read, validate and build a problem file, or a bundled problem by name.
@@ -45,121 +52,26 @@ def load_problem(path_or_name) -> Problem:
     return problem_from_dict(read_problem_file(path), name=path.stem, path=path)
 
 
-def read_problem_file(path: Path, _chain: tuple[Path, ...] = ()) -> dict:
-    """The file's tables; `extends = "other.toml"` starts from that file's, and every
-    top-level key or table this file gives replaces the parent's whole. The parent's
-    `[[expect]]` tables are never inherited: they check the parent's answers.
-
-    Each file is read as `read_text_file` does (a regular file of at most 1 MiB, UTF-8, a
-    leading byte-order mark dropped); a chain of `extends` may be at most `MAX_EXTENDS`
-    deep, and one that comes back to a file already in it is refused as a loop."""
-    try:
-        text = read_text_file(path)
-    except InputError as exc:
-        if not _chain:
-            raise
-        raise InputError(exc.field, f"{exc.message} (named by `extends` in "
-                                    f"{_chain[-1]})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), f"invalid TOML: {exc}") from None
-    except RecursionError:
-        raise InputError(str(path), "invalid TOML: arrays or tables nested too deeply "
-                                    "to read") from None
-    robot = data.get("robot")
-    if isinstance(robot, dict) and isinstance(robot.get("urdf"), str) and robot["urdf"]:
-        robot["urdf"] = str(path.parent / robot["urdf"])  # from this file's folder
-    parent = data.pop("extends", None)
-    if parent is None:
-        return data
-    where = f"{path}: extends"
-    if not isinstance(parent, str) or not parent.strip():
-        raise InputError(where, f"must name one problem file (a path), got {parent!r}")
-    chain = (*_chain, _identity(path))
-    target = path.parent / parent
-    if _identity(target) in chain:
-        loop = " -> ".join([*(str(p) for p in chain[chain.index(_identity(target)):]),
-                            str(_identity(target))])
-        raise InputError(where, f"{parent!r} makes a loop: {loop}")
-    if len(chain) > MAX_EXTENDS:
-        raise InputError(where, f"the chain of `extends` is more than {MAX_EXTENDS} deep, "
-                                "the most allowed (not a loop: every file in it differs)")
-    inherited = read_problem_file(target, chain)
-    inherited.pop("expect", None)
-    return {**inherited, **data}
-
-
-def read_text_file(path: Path, limit: int = MAX_FILE_BYTES, what: str = "problem file") -> str:
-    """The text of the regular file at `path`, UTF-8, without a leading byte-order mark.
-
-    Never blocks or reads without end: a FIFO, a device or a folder is refused before any
-    byte is read (opened without blocking, then checked), and at most `limit` bytes are
-    read. Raises `InputError` naming the path otherwise.
-    """
-    field = str(path)
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
-    try:
-        fd = os.open(path, flags)  # O_NONBLOCK: a FIFO opens at once, not when a writer does
-    except FileNotFoundError:
-        raise InputError(field, f"no such {what}") from None
-    except OSError as exc:
-        raise InputError(field, f"cannot open the {what} ({exc.strerror})") from None
-    except ValueError:  # a NUL character in the path
-        raise InputError(repr(str(path)), f"is not a valid path to a {what}") from None
-    try:
-        kind = bundled.file_kind(os.fstat(fd).st_mode)
-        if kind:
-            raise InputError(field, f"is {kind}, not a regular file: give a {what}")
-        chunks, size = [], 0
-        while size <= limit:
-            chunk = os.read(fd, limit + 1 - size)
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-    except OSError as exc:
-        raise InputError(field, f"cannot read the {what} ({exc.strerror})") from None
-    finally:
-        os.close(fd)
-    data = b"".join(chunks)
-    if len(data) > limit:
-        raise InputError(field, f"is larger than {_size(limit)}, the most a {what} may be")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(field, f"is not UTF-8 text (byte {data[exc.start]:#04x} at offset "
-                                f"{exc.start}); save the {what} as UTF-8") from None
-    return text.removeprefix("\ufeff")  # a byte-order mark some editors write
-
-
-def _size(limit: int) -> str:
-    return f"{limit // 2**20} MiB" if limit % 2**20 == 0 else f"{limit:,} bytes"
-
-
-def _identity(path: Path) -> Path:
-    """The file a path names, symbolic links and `..` resolved: a loop is the same file."""
-    try:
-        return path.resolve()
-    except (OSError, RuntimeError, ValueError):  # a link loop, a NUL: read_text_file says
-        return path.absolute()
-
-
 def problem_from_dict(data: dict, name: str = "problem", path: Path | None = None,
                       robots: MutableMapping | None = None) -> Problem:
     """A problem from a file's tables (as `read_problem_file` gives them, or as JSON).
 
     `robots`, if given, keeps built robots by a hash of their spec (the `[robot]` table and
     the geometric contributors): a problem on a robot built before reuses it, compiled
-    kernels and all (the HTTP service's workers keep one per process)."""
+    kernels and all (the HTTP service's workers keep one per process).
+
+    Joints and envelopes keep their values as the file wrote them (`units.Written`); a bare
+    angle over a turn is noted (`unit_notes.angle_notes`), or refused under strict
+    (`[options] strict = true`, or `errors.strict()` around the call)."""
     prefix = f"{path}: " if path else ""
     try:
         spec = ProblemFile.model_validate(data)
     except ValidationError as exc:
         raise _first_error(exc, prefix) from None
     try:
-        robot = _kept(robots, spec, path is not None)
-        workspace = _workspace(spec.workspace, robot)
+        robot = _kept(robots, spec, path is not None, data["robot"])
+        workspace = (task_specs.task_workspace(spec.workspace, path is not None, read_text_file)
+                     if spec.workspace.task else _workspace(spec.workspace, robot))
         a = spec.allocation
         allocation = build_allocation(
             robot, semantics=a.semantics, statistical=a.statistical.build(),
@@ -169,25 +81,31 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
             bounds={g: b.model_dump() for g, b in a.bounds.items()},
             sigma=a.statistical.sigma, mean_shift=a.statistical.mean_shift)
         expectations = build_expectations(spec.expect, robot, allocation)
-        return Problem(robot, workspace, [e.build() for e in spec.envelopes], allocation,
-                       name=name, title=spec.title, source=spec.source, path=path,
-                       expectations=expectations)
+        envelopes = [e.build(given[LIMIT_KEYS[e.type]])  # as written: their units kept
+                     for e, given in zip(spec.envelopes, data["envelopes"], strict=True)]
+        problem = Problem(robot, workspace, envelopes, allocation, name=name,
+                          title=spec.title, source=spec.source, path=path,
+                          expectations=expectations, strict=spec.options.strict)
+        notes = angle_notes(data, spec, robot, _urdf_label(spec.robot))
     except InputError as exc:
         raise InputError(prefix + exc.field, exc.message) from None
+    with strict(problem.strict):
+        for field, message in notes:
+            doubt(prefix + field, message)
+    return problem
 
 
-def _kept(robots: MutableMapping | None, spec: ProblemFile, files: bool) -> Robot:
-    """The problem's robot: from `robots` if one with the same spec is there, else built
-    (and kept there)."""
+def _kept(robots: MutableMapping | None, spec: ProblemFile, files: bool, raw: dict) -> Robot:
+    """The problem's robot: from `robots` if one with the same tables is there (`raw`, the
+    [robot] table as written: the units its joints keep), else built (and kept there)."""
     geometric = spec.tolerances.geometric
     if robots is None:
-        return _robot(spec.robot, files, geometric)
-    key = hashlib.sha256(json.dumps([spec.robot.model_dump(mode="json"),
-                                     [g.model_dump(mode="json") for g in geometric], files],
-                                    sort_keys=True).encode()).hexdigest()
+        return _robot(spec.robot, files, geometric, raw)
+    key = hashlib.sha256(json.dumps([raw, [g.model_dump(mode="json") for g in geometric],
+                                     files], sort_keys=True, default=str).encode()).hexdigest()
     if key in robots:
         return robots[key]
-    robot = robots[key] = _robot(spec.robot, files, geometric)
+    robot = robots[key] = _robot(spec.robot, files, geometric, raw)
     return robot
 
 
@@ -199,19 +117,13 @@ def self_contained(path: Path) -> dict:
     if isinstance(robot, dict) and isinstance(robot.get("urdf"), str):
         robot["urdf_text"] = read_text_file(Path(robot.pop("urdf")), urdf.MAX_BYTES,
                                             "URDF file")
+    for table in csv_tables(data):
+        table["csv"] = read_text_file(Path(table.pop("file")), task_specs.MAX_CSV_BYTES,
+                                      "CSV file")
     return data
 
 
-def bundled_summaries() -> dict:
-    """`toldesign list --json`: each bundled problem's name, joints, geometric contributors,
-    title, robot and its source."""
-    problems = [load_problem(path) for path in bundled.bundled_problems().values()]
-    return {"problems": [{"name": p.name, "joints": len(p.robot.moving),
-                          "geometric": p.robot.dof - len(p.robot.moving), "title": p.title,
-                          "robot": p.robot.name, "source": p.robot.source} for p in problems]}
-
-
-def _robot(spec: RobotSpec, files: bool, geometric=()) -> Robot:
+def _robot(spec: RobotSpec, files: bool, geometric, raw: dict) -> Robot:
     poses = {"base": (spec.base.xyz, spec.base.rpy), "tool": (spec.tool.xyz, spec.tool.rpy)}
     contributors = _contributors(spec, geometric)
     if len(spec.joints) + len(contributors) > MAX_JOINTS:
@@ -223,7 +135,13 @@ def _robot(spec: RobotSpec, files: bool, geometric=()) -> Robot:
         for key in ("type", "limits"):
             if getattr(j, key) is None:
                 raise InputError(f"robot.joints[{k}].{key}", "required field is missing")
-    joints = [Joint(j.name, j.type, *j.limits) for j in spec.joints]
+    joints = []
+    for k, (j, written) in enumerate(zip(spec.joints, raw.get("joints", []), strict=True)):
+        try:  # from the limits as written: the joint keeps their units
+            joints.append((revolute if j.type == "revolute" else prismatic)(
+                j.name, *written["limits"]))
+        except InputError as exc:
+            raise InputError(f"robot.joints[{k}].limits", exc.message) from None
     try:
         if spec.ets is not None:
             return Robot.from_ets(spec.ets, joints, name=spec.name, source=spec.source,
@@ -238,7 +156,9 @@ def _robot(spec: RobotSpec, files: bool, geometric=()) -> Robot:
 def _robot_field(field: str) -> str:
     """A robot builder's error field as the problem file's: its contributors are
     tolerances.geometric[k], the rest robot.*."""
-    return ("tolerances." if field.startswith("geometric") else "robot.") + field
+    if field.startswith("geometric"):
+        return "tolerances." + field
+    return "robot." + field.replace("parameters[", "joints[", 1)  # a DH row is its joint's
 
 
 def _contributors(spec: RobotSpec, geometric) -> list[Geometric]:
@@ -274,9 +194,9 @@ def _urdf_robot(spec: RobotSpec, poses: dict, files: bool,
             text = read_text_file(Path(spec.urdf), urdf.MAX_BYTES, "URDF file")
         except InputError as exc:
             raise InputError(f"robot.urdf ({exc.field})", exc.message) from None
-        label = f"robot.urdf ({spec.urdf})"
     else:
-        text, label = spec.urdf_text, "robot.urdf_text"
+        text = spec.urdf_text
+    label = _urdf_label(spec)
 
     def named(exc: InputError) -> InputError:
         field = exc.field if exc.field.startswith("robot.") else _robot_field(exc.field)
@@ -301,12 +221,12 @@ def _urdf_robot(spec: RobotSpec, poses: dict, files: bool,
         if j.limits is not None:
             quantity = "length" if kinds[j.name] == "prismatic" else "angle"
             try:
-                lower, upper = (to_si(v, quantity) for v in j.limits)
+                lower, upper = (read(v, quantity) for v in j.limits)
             except InputError as exc:
                 raise InputError(f"{where}.limits", exc.message) from None
-            if not lower < upper:
-                raise InputError(f"{where}.limits", f"lower limit {lower:g} must be below "
-                                                    f"upper limit {upper:g}")
+            if not lower.si < upper.si:
+                raise InputError(f"{where}.limits", f"lower limit {lower.show()} must be "
+                                                    f"below upper limit {upper.show()}")
             limits[j.name] = (lower, upper)
     try:
         return Robot.from_urdf(text, spec.base_link, spec.tip_link, limits=limits,
@@ -314,6 +234,11 @@ def _urdf_robot(spec: RobotSpec, poses: dict, files: bool,
                                **poses)
     except InputError as exc:
         raise named(exc) from None
+
+
+def _urdf_label(spec: RobotSpec) -> str:
+    """How errors and notes name a URDF robot's description."""
+    return f"robot.urdf ({spec.urdf})" if spec.urdf is not None else "robot.urdf_text"
 
 
 def _workspace(spec: WorkspaceSpec, robot: Robot) -> Workspace:
@@ -331,18 +256,23 @@ def _workspace(spec: WorkspaceSpec, robot: Robot) -> Workspace:
         values = []
         for joint, value in zip(moving, row, strict=True):
             try:
-                values.append(to_si(value, joint.quantity))
+                written = read(value, joint.quantity)
             except InputError as exc:
                 raise InputError(f"{where} ({joint.name})", exc.message) from None
-            if not joint.lower <= values[-1] <= joint.upper:
-                raise InputError(f"{where} ({joint.name})", f"{values[-1]:g} {joint.unit} is "
-                                 f"outside the joint limits [{joint.lower:g}, {joint.upper:g}]")
+            values.append(written.si)
+            if not joint.lower <= written.si <= joint.upper:
+                raise InputError(f"{where} ({joint.name})", f"{written.show()} is outside "
+                                 f"the joint limits {joint.limits_shown}")
         rows.append(values + [0.0] * (robot.dof - len(moving)))
     return Workspace.listed(np.array(rows))
 
 
 def _first_error(exc: ValidationError, prefix: str) -> InputError:
-    error = exc.errors()[0]
+    """The error to report: an unknown key if there is one (a misspelt key also leaves the
+    right one missing, and is the likelier cause), with the key it most likely misspells;
+    else pydantic's first."""
+    errors = exc.errors()
+    error = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     tags = ENVELOPE_TYPES + CHECKS  # pydantic's union tags, not fields of the file
     loc = [p for i, p in enumerate(error["loc"])
            if not (p in tags and i > 0 and isinstance(error["loc"][i - 1], int))]
@@ -351,7 +281,10 @@ def _first_error(exc: ValidationError, prefix: str) -> InputError:
     if error["type"] == "missing":
         message = "required field is missing"
     elif error["type"] == "extra_forbidden":
-        message = "unknown key (check its spelling against the problem-file format in the README)"
+        meant = (closest_key(ProblemFile, error["loc"][:-1], str(error["loc"][-1]))
+                 if exc.title == ProblemFile.__name__ else None)
+        message = (f"unknown key; did you mean {meant}?" if meant else "unknown key (check "
+                   "its spelling against the problem-file format in the README)")
     elif error["type"] in ("union_tag_invalid", "union_tag_not_found"):
         message = _tag_message(error["loc"][0], error["type"] == "union_tag_invalid")
     elif error["type"] == "finite_number":

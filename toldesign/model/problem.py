@@ -5,21 +5,34 @@ analysis and synthesis layers when called (the one place the model reaches up, s
 loading a problem never imports cvxpy).
 """
 
+import functools
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, doubt, strict
 from ..kinematics import workspace
 from ..kinematics.robot import Robot
 from ..kinematics.workspace import Workspace
 from .allocation import Allocation, build_allocation
 from .envelopes import Envelope
 from .semantics import Semantics, as_semantics
+from .task_space import Bound, TaskWorkspace
 from .tolerances import tolerance_vector
+from .unit_notes import envelope_notes, reach
 
 __all__ = ["Problem"]
+
+
+def _checked(method):
+    """`method` under the problem's strictness, its envelopes' lengths checked first."""
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        with strict(self.strict):
+            self._note_units()
+            return method(self, *args, **kwargs)
+    return run
 
 
 class Problem:
@@ -33,8 +46,10 @@ class Problem:
     Parameters
     ----------
     robot : Robot
-    workspace : Workspace
-        Listed configurations need one value per joint, (M, N).
+    workspace : Workspace or TaskWorkspace
+        Listed configurations need one value per joint, (M, N). A task-space workspace
+        (cells, paths, poses, trajectories: `model.task_space`) resolves to configurations
+        by inverse kinematics when they are first asked for (`task`).
     envelopes : list of Envelope
         At least one: `prism`, `sphere`, `cone`, `pyramid`, `triangle`.
     allocation : Allocation, optional
@@ -44,6 +59,15 @@ class Problem:
     expectations : list of Expectation, optional
         What the answers must be (a file's ``[[expect]]``, see `model.expectations`), held
         by ``toldesign check``.
+    strict : bool, default False
+        Refuse what would be a note (`errors.doubt`) instead of noting it: a file's
+        ``[options] strict = true``. Either way, the first analysis or solve notes (or
+        refuses) a bare envelope length over a tenth of the robot's reach
+        (`unit_notes.envelope_notes`).
+
+    How the file wrote its quantities (`units.Written`: SI value and unit) is kept per
+    joint (``robot.joints[j].written``, its limits) and per envelope
+    (``envelopes[i].written``, its sizes), for messages and displays in the file's units.
 
     Raises
     ------
@@ -64,23 +88,30 @@ class Problem:
     0.99772
     """
 
-    def __init__(self, robot: Robot, workspace: Workspace, envelopes: list[Envelope],
+    def __init__(self, robot: Robot, workspace: Workspace | TaskWorkspace,
+                 envelopes: list[Envelope],
                  allocation: Allocation | None = None, *, name: str = "problem",
                  title: str = "", source: str = "", path: Path | None = None,
-                 expectations=(), **allocation_options):
+                 expectations=(), strict: bool = False, **allocation_options):
         if allocation is not None and allocation_options:
             raise InputError("allocation", "give an Allocation or its options, not both")
         if not envelopes:
             raise InputError("envelopes", "give at least one envelope")
-        if workspace.configurations is not None:
+        self.task: Bound | None = None  # a task-space workspace on this robot
+        if isinstance(workspace, TaskWorkspace):
+            self.task = workspace.bind(robot)
+        elif workspace.configurations is not None:
             workspace = _joints_listed(workspace, robot)
-        workspace.check(len(robot.moving))  # e.g. a grid too small for this many joints
+        if self.task is None:
+            workspace.check(len(robot.moving))  # e.g. a grid too small for this many joints
         self.robot = robot
         self.workspace = workspace
         self.envelopes = list(envelopes)
         self.allocation = allocation or build_allocation(robot, **allocation_options)
         self.name, self._title, self.source, self.path = name, title, source, path
         self.expectations = list(expectations)  # a file's [[expect]], see model.expectations
+        self.strict = strict
+        self._noted = False  # the envelopes' lengths checked against the reach
 
     @property
     def title(self) -> str:
@@ -95,24 +126,38 @@ class Problem:
 
     @property
     def sampler(self) -> workspace.Sampler:
+        """The workspace chunk by chunk (a task-space one: poses, solved chunk by chunk)."""
+        if self.task is not None:
+            return self.task.sampler()
         return self.workspace.sampler(self.robot.limits)
 
     @property
     def size(self) -> int:
-        """How many configurations the workspace has."""
+        """How many configurations the workspace has (a streamed task-space one: poses)."""
+        if self.task is not None:
+            return self.task.poses if self.task.streamed else len(self.configurations)
         if self.workspace.configurations is not None:
             return len(self.workspace.configurations)
         return self.sampler.size
 
     @property
+    def size_unit(self) -> str:
+        """What `size` counts: "configurations", or a streamed task workspace's "poses"."""
+        return "poses" if self.task is not None and self.task.streamed else "configurations"
+
+    @property
     def streamed(self) -> bool:
         """Too many samples to hold at once: solved by screening and streaming verification."""
+        if self.task is not None:
+            return self.task.streamed
         return (self.workspace.configurations is None
                 and self.sampler.size > workspace.IN_MEMORY)
 
     @cached_property
     def configurations(self) -> np.ndarray:
         """(M, N) sampled (or listed) configurations, SI; the same on every call."""
+        if self.task is not None and not self.task.streamed:
+            return self.task.resolved.configurations
         if self.workspace.configurations is not None:
             return self.workspace.configurations
         if self.streamed:
@@ -125,7 +170,8 @@ class Problem:
         if not isinstance(count, int) or not 1 <= count <= workspace.MAX_SAMPLES:
             raise InputError("samples", f"must be between 1 and {workspace.MAX_SAMPLES:,}")
         sampled = self.workspace.with_samples(count)
-        sampled.check(len(self.robot.moving), "samples")  # the count is this call's, not the file's
+        if self.task is None:  # the count is this call's, not the file's
+            sampled.check(len(self.robot.moving), "samples")
         return self._with(workspace=sampled)
 
     def with_allocation(self, allocation: Allocation) -> "Problem":
@@ -140,12 +186,53 @@ class Problem:
         """The same problem with other envelopes."""
         return self._with(envelopes=list(envelopes))
 
+    def locate(self, index: int) -> dict | None:
+        """A task workspace's configuration `index`: its pose, branch and task coordinates
+        (SI); None for a joint workspace, a streamed one, or a configuration beyond the
+        workspace's own (one that certification added)."""
+        if self.task is None or self.task.streamed:
+            return None
+        resolved = self.task.resolved
+        return resolved.describe(index) if 0 <= index < len(resolved.configurations) else None
+
+    def leading(self, count: int) -> np.ndarray:
+        """The workspace's first `count` configurations (all of them if it has fewer)."""
+        if not self.streamed:
+            return self.configurations[:count]
+        if self.task is None:
+            return self.with_samples(count).configurations
+        held, sampler = [], self.sampler
+        for _, Q in sampler.chunks():
+            held.append(Q)
+            if sum(map(len, held)) >= count:
+                break
+        return np.vstack(held)[:count]
+
     def _with(self, **changes) -> "Problem":
         fields = {"robot": self.robot, "workspace": self.workspace,
                   "envelopes": self.envelopes, "allocation": self.allocation}
         fields.update(changes)
-        return Problem(**fields, name=self.name, title=self._title, source=self.source,
-                       path=self.path, expectations=self.expectations)
+        made = Problem(**fields, name=self.name, title=self._title, source=self.source,
+                       path=self.path, expectations=self.expectations, strict=self.strict)
+        if made.task is not None and made.workspace is self.workspace:
+            made.task = self.task  # the same poses on the same robot: solved once
+        return made
+
+    @property
+    def reach(self) -> float:
+        """The largest distance of the tool point from the base origin over the workspace's
+        samples (m): a streamed one's first 10,000."""
+        return reach(self.robot, self.leading(10_000) if self.streamed else self.configurations)
+
+    def _note_units(self) -> None:
+        """Note (or, strict, refuse) bare envelope lengths over a tenth of the reach, once."""
+        if self._noted:
+            return
+        notes = envelope_notes(self.envelopes, self.reach)
+        self._noted = True
+        prefix = f"{self.path}: " if self.path else ""
+        for field, message in notes:
+            doubt(prefix + field, message)
 
     def tolerances(self, values) -> np.ndarray:
         """(N,) SI tolerances from {joint: quantity} (joints not named: 0) or an (N,) array."""
@@ -157,6 +244,7 @@ class Problem:
                                            f"one per joint; got {values!r}")
         return t
 
+    @_checked
     def analyze(self, tolerances, semantics: Semantics | str | None = "worst-case",
                 progress=None, contributions: bool = False):
         """Direct analysis: each envelope's worst utilisation of `tolerances` over the workspace.
@@ -207,9 +295,10 @@ class Problem:
         return analyze_problem(self, self.tolerances(tolerances), self.semantics(semantics),
                                progress, contributions)
 
+    @_checked
     def solve(self, semantics: Semantics | str | None = None, certify: bool = False,
-              ratios=None, progress=None, spread=None, prove: bool = False,
-              budget: float = 60.0, gap: float = 1e-2):
+              ratios=None, progress=None, spread=None, cross_check: bool = False,
+              prove: bool = False, budget: float = 60.0, gap: float = 1e-2):
         """Inverse analysis: the largest tolerances the allocation admits (see `solve_problem`).
 
         Along a ray t = t0 + P k s (P: groups, k: ratios or weights) the largest s keeping
@@ -220,13 +309,17 @@ class Problem:
         semantics : Semantics or str, optional
             Default: the allocation's.
         certify : bool, default False
-            Also hold in the continuous joint box, not only at the samples.
+            Also hold in the continuous joint box, not only at the samples (a task
+            workspace: in its continuous cell, path or trajectory, through IK).
         ratios : sequence of float, optional
             k1/k2 to sweep instead of the allocation's (two groups, objective "ray").
         progress : callable, optional
             ``progress(stage, done, total)`` while streaming.
         spread : callable, optional
             Run a streamed workspace's passes elsewhere (see `solve_problem`).
+        cross_check : bool, default False
+            Also solve each ray as a convex program (cvxpy), which must agree with its
+            closed form to 1e-6 (see `solve_problem`).
         prove, budget, gap : optional
             Also prove each answer (certified first), shrunk until proved: ``.proved``.
 
@@ -254,8 +347,10 @@ class Problem:
 
         problem = self if ratios is None else self.with_allocation(
             self.allocation.with_ratios(ratios))
-        return solve_problem(problem, semantics, certify, progress, spread, prove, budget, gap)
+        return solve_problem(problem, semantics, certify, progress, spread, cross_check,
+                             prove, budget, gap)
 
+    @_checked
     def validate(self, tolerances, uniform: int = 0, seed: int = 0):
         """Nonlinear check of `tolerances` through the exact kinematics fk(q + dq).
 
@@ -294,6 +389,7 @@ class Problem:
 
         return validate_problem(self, self.tolerances(tolerances), uniform, seed)
 
+    @_checked
     def prove(self, tolerances, budget: float = 60.0, gap: float = 1e-3,
               semantics: Semantics | str = "worst-case", progress=None):
         """Proved upper bounds of every envelope's utilisation over the whole joint box (a
@@ -324,8 +420,8 @@ class Problem:
         Raises
         ------
         InputError
-            Bad tolerances, budget or gap; a semantics other than worst-case; revolute
-            tolerances adding up to pi/2 or more.
+            Bad tolerances, budget or gap; a semantics other than worst-case; a task-space
+            workspace; revolute tolerances adding up to pi/2 or more.
 
         Examples
         --------
@@ -340,6 +436,7 @@ class Problem:
         return prove_problem(self, self.tolerances(tolerances), budget, gap, semantics,
                              progress)
 
+    @_checked
     def capability(self, tolerances, precision: float = 1e-3,
                    relative_precision: float | None = None, max_draws: int = 1_000_000,
                    seed: int = 0):
@@ -373,6 +470,7 @@ class Problem:
         return capability_problem(self, self.tolerances(tolerances), precision,
                                   relative_precision, max_draws, seed)
 
+    @_checked
     def domain(self, x: str, y: str, held=None, semantics: Semantics | str | None = None):
         """The exact 2-D feasible domain of groups `x` and `y`:
         {(t_x, t_y) >= 0 : every envelope holds everywhere}, as `DomainResult`. Parameters,
@@ -391,6 +489,7 @@ class Problem:
 
         return problem_domain(self, x, y, held, semantics)
 
+    @_checked
     def pareto(self, envelope: int, sizes, semantics: Semantics | str | None = None):
         """The cost trade-off: the min-cost allocation's total cost with envelope
         `envelope` at each of `sizes` (its largest limit, SI or quantities; its other limits
@@ -411,6 +510,7 @@ class Problem:
 
         return pareto_curve(self, envelope, sizes, semantics)
 
+    @_checked
     def utilisation_map(self, tolerances, x: str, y: str, grid=41, held=None,
                         samples_per_cell: int | None = None, seed: int = 0,
                         semantics: Semantics | str = "worst-case", x_range=None, y_range=None):
@@ -456,20 +556,33 @@ class Problem:
         >>> d["workspace"]["configurations"]  # grid of 400: floor(sqrt(400)) = 20 per joint
         400
         """
-        w = self.workspace
         return {
             "name": self.name, "title": self.title, "source": self.source,
             "robot": {"name": self.robot.name, "source": self.robot.source,
                       "chain": self.robot.ets,
                       "joints": [{"name": j.name, "type": j.type, "lower": j.lower,
                                   "upper": j.upper} for j in self.robot.joints]},
-            "workspace": {"configurations": self.size,
-                          "listed": w.configurations is not None,
-                          "method": None if w.configurations is not None else w.method,
-                          "seed": None if w.configurations is not None else w.seed},
+            "workspace": self._workspace_dict(),
             "envelopes": [e.to_dict() for e in self.envelopes],
             "allocation": self.allocation.to_dict(self.robot.joint_names),
         }
+
+
+    def _workspace_dict(self) -> dict:
+        w = self.workspace
+        if self.task is None:
+            return {"configurations": self.size, "listed": w.configurations is not None,
+                    "method": None if w.configurations is not None else w.method,
+                    "seed": None if w.configurations is not None else w.seed}
+        out = {**w.source.to_dict(), "coordinates": list(self.task.names),
+               "branches_asked": w.branches, "unreachable_asked": w.unreachable,
+               "self_motion": None if self.task.held is None else
+               {"joint": w.self_motion.joint, "range": list(self.task.held_range)}}
+        if w.kind == "cell":
+            out.update(samples=w.samples, method=w.method, seed=w.seed)
+        if self.task.streamed:
+            return {**out, "poses": self.task.poses, "configurations": None, "streamed": True}
+        return {**out, **self.task.resolved.to_dict(), "streamed": False}
 
 
 def _joints_listed(workspace: Workspace, robot: Robot) -> Workspace:

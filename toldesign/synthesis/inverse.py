@@ -14,15 +14,13 @@ from ..model.groups import Groups
 from ..model.semantics import Semantics, Statistical
 from ..model.tolerances import tolerance_vector
 from .allocator import Allocator, Ray, RayResult
-from .catalogue import catalogue_min_cost
-from .certify import Certified
-from .certify import certify as certify_box
-from .domain import Domain, feasible_domain
-from .objectives import OptimalResult, max_volume, min_cost
 from .scale import ScaleReport, Spread, solve_streaming
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # and imported where they run: a ray needs neither cvxpy nor scipy
     from ..model.problem import Problem
+    from .certify import Certified
+    from .domain import Domain
+    from .objectives import OptimalResult
 
 __all__ = ["DomainResult", "Solution", "allocator", "domain_allocator", "problem_domain",
            "solve_optimal", "solve_problem", "solve_rays"]
@@ -43,8 +41,8 @@ class Solution:
 
     problem: "Problem"
     semantics: Semantics
-    results: list[RayResult | OptimalResult]
-    certified: list[Certified] | None = None  # with certify: sampled beside certified
+    results: list["RayResult | OptimalResult"]
+    certified: list["Certified"] | None = None  # with certify: sampled beside certified
     proved: list | None = None  # with prove: `proved_solve.Proved` per result
     scale: list[ScaleReport] | None = None  # streamed workspaces: screening and verification
     yields: list[YieldReport] | None = None  # statistical semantics: per result
@@ -57,6 +55,8 @@ class Solution:
         for k, r in enumerate(self.results):
             entry = (r.to_dict(names, p.allocation.groups.names, envelopes)
                      if isinstance(r, RayResult) else r.to_dict(names, envelopes))
+            if isinstance(r, RayResult) and p.locate(r.active.configuration) is not None:
+                entry["active"] = {**entry["active"], "pose": p.locate(r.active.configuration)}
             if self.certified:
                 entry["certification"] = self.certified[k].to_dict(names)
             if self.proved:
@@ -76,18 +76,20 @@ class Solution:
 
 def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
                   certify: bool = False, progress: Progress | None = None,
-                  spread: Spread | None = None, prove: bool = False, budget: float = 60.0,
-                  gap: float = 1e-2) -> Solution:
+                  spread: Spread | None = None, cross_check: bool = False,
+                  prove: bool = False, budget: float = 60.0, gap: float = 1e-2) -> Solution:
     """Solve the problem's [allocation] over its workspace (what `Problem.solve` runs).
 
     The workspace is held in memory, or streamed when it is larger than
-    workspace.IN_MEMORY; with `certify`, the answer holds over the continuous joint box;
+    workspace.IN_MEMORY; with `certify`, the answer holds over the continuous joint box (a
+    task workspace's continuous cell, path or trajectory);
     under statistical semantics, each result comes with its yield.
 
     Along a ray t = t0 + P k s the answer is the largest s with every envelope piece
-    ||U s + W|| <= 1 (a closed form, which the convex program must match); min-cost
-    minimises sum_j C_j(t_j) and max-volume maximises sum_j w_j log t_j, both subject to
-    every envelope at every configuration.
+    ||U s + W|| <= 1 (a closed form, checked at every configuration: no envelope above
+    1 + 1e-6, the one that stops it at 1 - 1e-6 or more; with `cross_check`, the convex
+    program must match it too); min-cost minimises sum_j C_j(t_j) and max-volume maximises
+    sum_j w_j log t_j, both subject to every envelope at every configuration.
 
     Parameters
     ----------
@@ -95,12 +97,17 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     semantics : Semantics or str, optional
         Default: the allocation's.
     certify : bool, default False
-        Search the joint box between the samples, re-solve until nothing overruns 1 + 1e-6.
+        Search the joint box between the samples (a task workspace: its task coordinates,
+        `certify_task.TaskSearch`), re-solve until nothing overruns 1 + 1e-6.
     progress : callable, optional
         ``progress(stage, done, total)`` while streaming.
     spread : callable, optional
         A streamed workspace's passes run elsewhere on its parts (`scale.solve_streaming`;
         `app.distributed.on_cluster` spreads them over a Dask cluster), with the same answer.
+    cross_check : bool, default False
+        Also solve each ray as a convex program (cvxpy and Clarabel), which must agree with
+        the closed form to 1e-6 (its s is then the result's ``scale``, ``cross_checked``
+        True). Off by default: importing cvxpy alone takes longer than a 500-sample ray.
     prove : bool, default False
         Certify, then prove each answer over the whole joint and error boxes and shrink it
         until proved (`proved_solve`): worst-case semantics only. `budget` (seconds) and
@@ -133,35 +140,42 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
         if semantics.name != "worst-case":
             raise InputError("semantics", f"solve --prove proves worst-case allocations, not "
                                           f"{semantics}")
+        if problem.task is not None:
+            raise InputError("workspace", "solve --prove proves joint workspaces; a task-space "
+                                          "one is certified (--certify), not proved")
         from .proved_solve import prove_solution
 
-        solution = _solve(problem, semantics, True, progress, spread)
+        solution = _solve(problem, semantics, True, progress, spread, cross_check)
         proved = prove_solution(problem, solution, budget, gap,
                                 lambda p: _solve(p, semantics, True, None))
         return replace(solution, proved=proved)
-    solution = _solve(problem, semantics, certify, progress, spread)
+    solution = _solve(problem, semantics, certify, progress, spread, cross_check)
     if not isinstance(semantics, Statistical):
         return solution
     # the first IN_MEMORY configurations of a streamed workspace are plenty for a yield
-    Q = (problem.with_samples(workspace.IN_MEMORY).configurations if problem.streamed
-         else problem.configurations)
+    Q = problem.leading(workspace.IN_MEMORY)
     yields = [yield_report(problem.robot, Q, problem.envelopes, r.tolerances, semantics)
               for r in solution.results]
     return replace(solution, yields=yields)
 
 
 def _solve(problem: "Problem", semantics: Semantics, certify: bool,
-           progress: Progress | None, spread: Spread | None = None) -> Solution:
+           progress: Progress | None, spread: Spread | None = None,
+           cross_check: bool = False) -> Solution:
     setup = problem.allocation
-    solvers = _solvers(problem)
+    solvers = _solvers(problem, cross_check)
     if certify:
+        from .certify import certify as certify_box
+
         if problem.streamed:
-            raise InputError("certify", f"certify a workspace of at most "
-                                        f"{workspace.IN_MEMORY:,} samples: the continuous "
-                                        "search makes more samples unnecessary")
+            held = (f"{workspace.IN_MEMORY:,} samples" if problem.task is None else
+                    f"{workspace.IN_MEMORY // problem.task.slots:,} poses (held at once)")
+            raise InputError("certify", f"certify a workspace of at most {held}: the "
+                                        "continuous search makes more samples unnecessary")
+        search = _search(problem)
         runs = [certify_box(problem.robot, problem.configurations, problem.envelopes,
-                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)))
-                for f in solvers]
+                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)),
+                            search=search) for f in solvers]
         return Solution(problem, semantics, [c.certified for c in runs], certified=runs)
     if problem.streamed:
         if setup.catalogues is not None:
@@ -175,6 +189,20 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
     return Solution(problem, semantics, [f(solver) for f in solvers])
 
 
+def _search(problem: "Problem"):
+    """What certification searches: the joint box, or a task workspace's own coordinates
+    (its cell, path or trajectory through IK; listed poses are all there is)."""
+    if problem.task is None:
+        return None
+    if problem.task.continuous is None:
+        from .certify import worst_at_samples
+
+        return worst_at_samples
+    from .certify_task import TaskSearch
+
+    return TaskSearch(problem.task)
+
+
 def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> list[RayResult]:
     """The allocation along every ratio k1/k2 of the problem, or along its weights (k = 1)."""
     if problem.allocation.objective != "ray":
@@ -183,26 +211,32 @@ def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> 
     return solve_problem(problem, semantics).results
 
 
-def solve_optimal(problem: "Problem", semantics: Semantics | str | None = None) -> OptimalResult:
+def solve_optimal(problem: "Problem", semantics: Semantics | str | None = None
+                  ) -> "OptimalResult":
     """The problem's min-cost or max-volume allocation."""
     if problem.allocation.objective == "ray":
         raise InputError("objective", "'ray' is solved by solve_rays")
     return solve_problem(problem, semantics).results[0]
 
 
-def _solvers(problem: "Problem") -> list[Callable[[Allocator], RayResult | OptimalResult]]:
+def _solvers(problem: "Problem", cross_check: bool = False
+             ) -> list[Callable[[Allocator], "RayResult | OptimalResult"]]:
     """One solve per result: each ratio's ray, the weighted ray, or the optimum."""
     setup = problem.allocation
+    if setup.objective == "ray":
+        if setup.ratios is None:
+            return [Ray(np.asarray(setup.weights, dtype=float), cross_check=cross_check)]
+        return [Ray(np.array([r, 1.0]), ratio=r, cross_check=cross_check)
+                for r in setup.ratios]
+    from .catalogue import catalogue_min_cost
+    from .objectives import max_volume, min_cost
+
     if setup.catalogues is not None:
         return [lambda a: catalogue_min_cost(a, list(setup.costs), list(setup.catalogues),
                                              setup.bounds)]
     if setup.objective == "min-cost":
         return [lambda a: min_cost(a, list(setup.costs), setup.bounds)]
-    if setup.objective == "max-volume":
-        return [lambda a: max_volume(a, setup.weights, setup.bounds)]
-    if setup.ratios is None:
-        return [Ray(np.asarray(setup.weights, dtype=float))]
-    return [Ray(np.array([r, 1.0]), ratio=r) for r in setup.ratios]
+    return [lambda a: max_volume(a, setup.weights, setup.bounds)]
 
 
 def domain_allocator(problem: "Problem", x: str, y: str, held: np.ndarray | None = None,
@@ -234,7 +268,7 @@ class DomainResult:
 
     problem: "Problem"
     allocator: Allocator
-    domain: Domain
+    domain: "Domain"
 
     @property
     def x(self) -> str:
@@ -301,5 +335,7 @@ def problem_domain(problem: "Problem", x: str, y: str, held=None,
         named = [problem.robot.joint_names.index(n) for n in held
                  if n in problem.robot.joint_names]
         t0[named] = tolerance_vector(problem.robot, held, field="held")[named]
+    from .domain import feasible_domain
+
     solver = domain_allocator(problem, x, y, t0, semantics)
     return DomainResult(problem, solver, feasible_domain(solver))

@@ -171,6 +171,7 @@ class Proof:
     budget: float
     gap: float
     seconds: float
+    domain: str = "the whole joint box"  # or the listed configurations
 
     @property
     def status(self) -> str:
@@ -188,7 +189,7 @@ class Proof:
         return {"problem": self.problem.name, "status": self.status,
                 "tolerances": dict(zip(names, self.tolerances.tolist(), strict=True)),
                 "budget": self.budget, "gap_target": self.gap, "seconds": self.seconds,
-                "envelopes": [e.to_dict(names) for e in self.envelopes]}
+                "domain": self.domain, "envelopes": [e.to_dict(names) for e in self.envelopes]}
 
     def file_dict(self) -> dict:
         """What `--proof FILE` writes: `to_dict()`, the robot's chain and joints exactly, and
@@ -228,6 +229,10 @@ def prove_problem(problem: "Problem", t: np.ndarray, budget: float = 60.0, gap: 
                                   "kinematics")
         raise InputError("semantics", f"prove bounds the worst case through fk(q + dq); the "
                                       f"{semantics.name} semantics is {why}")
+    if problem.task is not None:
+        raise InputError("workspace", "prove bounds a joint box or listed configurations; a "
+                                      "task-space workspace (poses solved by IK) is not proved: "
+                                      "its joint box would overstate it")
     listed = problem.workspace.configurations
     return prove(problem, problem.robot, problem.envelopes, t, budget, gap, listed, progress)
 
@@ -289,7 +294,10 @@ def prove(problem: "Problem", robot: Robot, envelopes: list[Envelope], t, budget
                 if time.perf_counter() - start >= budget:
                     break
         results = [s.result() for s in searches]
-    return Proof(problem, t, results, float(budget), float(gap), time.perf_counter() - start)
+    domain = ("the whole joint box" if listed is None else
+              f"each of the {len(listed):,} listed configurations")
+    return Proof(problem, t, results, float(budget), float(gap), time.perf_counter() - start,
+                 domain)
 
 
 class _Search:

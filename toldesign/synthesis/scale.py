@@ -24,7 +24,7 @@ O(chunk + candidates) at any M.
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -37,7 +37,9 @@ from ..model.envelopes import Envelope
 from ..model.groups import Groups
 from ..model.semantics import Semantics
 from .allocator import Active, Allocator, Ray, RayResult, fixed_overrun
-from .objectives import OptimalResult
+
+if TYPE_CHECKING:
+    from .objectives import OptimalResult
 
 __all__ = ["ScaleReport", "Spread", "ray_pass", "run_part", "screen_pass", "solve_streaming"]
 
@@ -56,9 +58,10 @@ class ScaleReport:
     candidates: int
     rounds: int
     method: Literal["one-pass", "screened"] = "screened"
+    unit: str = "configurations"  # what `configurations` counts: a task workspace's poses
 
     def to_dict(self) -> dict:
-        return {"configurations": self.configurations, "candidates": self.candidates,
+        return {self.unit: self.configurations, "candidates": self.candidates,
                 "rounds": self.rounds, "method": self.method}
 
 
@@ -67,7 +70,7 @@ Spread = Callable[[str, tuple], list]
 
 def solve_streaming(robot: Robot, sampler: Sampler, envelopes: list[Envelope], groups: Groups,
                     semantics: Semantics, fixed: np.ndarray,
-                    solves: list[Callable[[Allocator], RayResult | OptimalResult]],
+                    solves: list[Callable[[Allocator], "RayResult | OptimalResult"]],
                     progress: Progress | None = None, one_pass: bool = True,
                     spread: Spread | None = None):
     """Each of `solves` (a `Ray`, or e.g. `lambda a: min_cost(a, ...)`) over every
@@ -218,7 +221,7 @@ def _rays(robot, sampler, envelopes, groups, semantics, fixed, rays: list[Ray], 
         result = ray(allocator)
         active = replace(result.active, configuration=int(index[result.active.configuration]))
         out.append((replace(result, active=active),
-                    ScaleReport(sampler.size, len(Q), 0, "one-pass")))
+                    ScaleReport(sampler.size, len(Q), 0, "one-pass", sampler.unit)))
     return out
 
 
@@ -246,7 +249,8 @@ def _verified(robot, sampler, envelopes, groups, semantics, fixed, solves, passe
             allocator, result = solved[i]
             if not len(extra_index):
                 out[i] = (_relabel(result, worst, allocator),
-                          ScaleReport(sampler.size, len(states[i][1]), round_))
+                          ScaleReport(sampler.size, len(states[i][1]), round_,
+                                      unit=sampler.unit))
                 continue
             Q, index = states[i]
             states[i] = (np.vstack([Q, extra_Q]), np.concatenate([index, extra_index]))
