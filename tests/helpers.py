@@ -210,45 +210,140 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
-@contextlib.contextmanager
-def running_server(log: Path, limits: dict, env: dict = ()):
-    """The real server (`python -m toldesign serve`) on a free loopback port, 2 workers,
-    as an httpx client and its process; stopped at the end, and every process it started
-    (its workers) gone, else the test fails."""
-    port = free_port()
-    args = [sys.executable, "-m", "toldesign", "serve", "--port", str(port), "--workers", "2"]
-    for flag, value in limits.items():
-        args += [flag, str(value)]
-    with open(log, "w") as stderr:
-        process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=stderr,
-                                   env={**os.environ, **dict(env)})
+def start_server(log: Path, args=(), env: dict = (), store: str | None = None,
+                 workers: int = 2, port: int | None = None):
+    """`python -m toldesign serve` on a free loopback port (its own SQLite store beside
+    `log` unless `store` is given), its stderr in `log`: (process, client) once /healthz
+    answers (any status: a degraded server answers too)."""
     import httpx
 
+    port = port or free_port()
+    store = store or f"sqlite:///{log.parent / 'store.sqlite3'}"
+    command = [sys.executable, "-m", "toldesign", "serve", "--port", str(port), "--workers",
+               str(workers), "--store", store, *map(str, args)]
+    with open(log, "a") as stderr:
+        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr,
+                                   env={**os.environ, **dict(env)})
     client = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"the server exited ({process.returncode}): {log.read_text()}")
+        try:
+            client.get("/healthz")
+            return process, client
+        except httpx.TransportError:
+            time.sleep(0.1)
+    process.kill()
+    raise RuntimeError(f"the server did not start: {log.read_text()}")
+
+
+def wait_gone(pids, seconds: float = 10) -> list[int]:
+    """The processes of `pids` still alive after up to `seconds`."""
+    deadline = time.monotonic() + seconds
+    while any(alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return [pid for pid in pids if alive(pid)]
+
+
+def stop_server(process, client, how=signal.SIGINT) -> None:
+    """Stop the server (`how`: SIGINT, SIGTERM or SIGKILL) and check that every process it
+    started (its workers, multiprocessing's resource tracker) has ended."""
+    started = descendants(process.pid)
+    client.close()
+    process.send_signal(how)
     try:
-        for _ in range(300):
-            try:
-                if client.get("/healthz").status_code == 200:
-                    break
-            except httpx.TransportError:
-                time.sleep(0.1)
-        else:
-            raise RuntimeError(f"the server did not start: {log.read_text()}")
+        process.wait(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        left = wait_gone(started)
+        for pid in left:
+            os.kill(pid, signal.SIGKILL)
+    assert not left, f"processes left running: {left}"
+
+
+@contextlib.contextmanager
+def running_server(log: Path, limits: dict = (), env: dict = (), args=(), **kwargs):
+    """The real server on a free loopback port, 2 workers, its own store, as an httpx client
+    and its process; stopped at the end, and every process it started gone, else the test
+    fails."""
+    flags = [item for flag, value in dict(limits).items() for item in (flag, value)]
+    process, client = start_server(log, [*flags, *args], env, **kwargs)
+    try:
         yield client, process
     finally:
-        started = descendants(process.pid)
-        client.close()
-        process.send_signal(signal.SIGINT)
+        stop_server(process, client)
+
+
+# --- PostgreSQL from Debian's package, started for the tests (tests/conftest.py) ----------
+
+def postgres_binaries() -> Path | None:
+    """The folder of initdb and pg_ctl: Debian's (/usr/lib/postgresql/N/bin, not on PATH),
+    else PATH's; None if there is none."""
+    import shutil
+
+    found = sorted(Path("/usr/lib/postgresql").glob("*/bin/initdb"),
+                   key=lambda p: int(p.parent.parent.name) if p.parent.parent.name.isdigit()
+                   else 0)
+    if found:
+        return found[-1].parent
+    on_path = shutil.which("initdb")
+    return Path(on_path).parent if on_path else None
+
+
+@contextlib.contextmanager
+def postgres_server():
+    """A throw-away PostgreSQL cluster in a temporary folder, listening on a free loopback
+    port, trusted, no fsync: its URL without a database (postgresql://postgres@HOST:PORT).
+    initdb refuses root, so as root it runs as the package's `postgres` user (runuser)."""
+    import pwd
+    import shutil
+    import tempfile
+
+    binaries = postgres_binaries()
+    if binaries is None:
+        raise RuntimeError("no PostgreSQL binaries (apt-get install postgresql)")
+    as_user: list[str] = []
+    folder = Path(tempfile.mkdtemp(prefix="toldesign-pg-"))
+    if os.geteuid() == 0:
         try:
-            process.wait(timeout=30)
+            user = pwd.getpwnam("postgres")
+        except KeyError:
+            raise RuntimeError("running as root, and there is no postgres user to run "
+                               "initdb as") from None
+        os.chown(folder, user.pw_uid, user.pw_gid)
+        as_user = ["runuser", "-u", "postgres", "--"]
+    data, port = folder / "data", free_port()
+
+    def run(*command):
+        done = subprocess.run([*as_user, *map(str, command)], capture_output=True, text=True,
+                              timeout=120)
+        if done.returncode != 0:
+            raise RuntimeError(f"{command[0]} failed: {done.stderr or done.stdout}")
+
+    try:
+        run(binaries / "initdb", "-D", data, "-U", "postgres", "-A", "trust", "--no-sync",
+            "-E", "UTF8")
+        options = (f"-p {port} -k {folder} -c listen_addresses=127.0.0.1 -c fsync=off "
+                   "-c synchronous_commit=off -c full_page_writes=off")
+        run(binaries / "pg_ctl", "-D", data, "-o", options, "-l", folder / "log", "-w",
+            "-t", "60", "start")
+        try:
+            yield f"postgresql://postgres@127.0.0.1:{port}"
         finally:
-            if process.poll() is None:
-                process.kill()
-                process.wait()
-            deadline = time.monotonic() + 10  # e.g. multiprocessing's resource tracker
-            while any(alive(pid) for pid in started) and time.monotonic() < deadline:
-                time.sleep(0.05)
-            left = [pid for pid in started if alive(pid)]
-            for pid in left:
-                os.kill(pid, signal.SIGKILL)
-        assert not left, f"processes left running: {left}"
+            subprocess.run([*as_user, str(binaries / "pg_ctl"), "-D", str(data), "-m",
+                            "immediate", "-w", "stop"], capture_output=True, timeout=60)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def new_database(server: str, name: str) -> str:
+    """A fresh database `name` on the PostgreSQL at `server`: its URL."""
+    import psycopg
+
+    with psycopg.connect(f"{server}/postgres", autocommit=True) as connection:
+        connection.execute(f'DROP DATABASE IF EXISTS "{name}"')
+        connection.execute(f'CREATE DATABASE "{name}"')
+    return f"{server}/{name}"

@@ -1,10 +1,14 @@
-"""The HTTP service (`toldesign serve`), started for real on loopback and called over HTTP:
-its answers are the CLI's `--json`, bad input gets its status and message, concurrent
-solves all succeed, jobs run and cancel, and every process it started ends with it."""
+"""The HTTP service (`toldesign serve`), started for real on loopback (its own SQLite
+store) and called over HTTP: its answers are the CLI's `--json`, bad input gets its status
+and message (unknown query parameters, 405, a half-sent body, a client gone mid-body),
+concurrent solves all succeed, jobs run, show progress and cancel, a killed idle worker is
+replaced, and every process it started ends with it."""
 
 import copy
 import json
 import os
+import signal
+import socket
 import time
 import tomllib
 from concurrent.futures import ThreadPoolExecutor
@@ -14,18 +18,18 @@ import pytest
 
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("fastapi")
-pytest.importorskip("pebble")
+pytest.importorskip("sqlalchemy")
 
 from click.testing import CliRunner  # noqa: E402
-from helpers import alive, running_server  # noqa: E402
+from helpers import alive, descendants, running_server  # noqa: E402
 
 from toldesign.app.cli import cli  # noqa: E402
-from toldesign.app.jobs import ACTIVE  # noqa: E402
+from toldesign.app.service.store import ACTIVE  # noqa: E402
 from toldesign.model.bundled import bundled_problems  # noqa: E402
 
 LIMITS = {"--max-body-bytes": 300_000, "--max-samples": 20_000_000, "--max-joints": 8,
           "--max-envelopes": 4, "--max-study-points": 6, "--solve-seconds": 3,
-          "--max-jobs": 50}
+          "--max-jobs": 50, "--body-seconds": 2}
 SLOW = 20_000_000  # samples of benhabib1987's solve: far over --solve-seconds 3
 
 
@@ -140,13 +144,20 @@ def test_problems_listed_and_each_one_accepted_back_as_it_is(server):
 
 
 def test_healthz_reports_the_limits_and_the_jobs(server):
-    client, _, _ = server
+    client, process, log = server
     health = client.get("/healthz").json()
     assert health["status"] == "ok" and health["workers"] == 2
+    assert health["pool"]["kind"] == "local" and health["pool"]["alive"] == 2
+    assert health["store"] == "sqlite" and health["keys"] == "optional"
     assert health["limits"] == {"max_body_bytes": 300_000, "max_samples": 20_000_000,
                                 "max_joints": 8, "max_envelopes": 4, "max_study_points": 6,
-                                "solve_seconds": 3.0, "job_seconds": 3600.0}
+                                "solve_seconds": 3.0, "job_seconds": 3600.0,
+                                "body_seconds": 2.0}
     assert health["jobs"]["max_jobs"] == 50 and health["jobs"]["max_age_seconds"] == 600.0
+    # one start-up line says where it listens
+    started = [line for line in log.read_text().splitlines() if "serving on" in line]
+    assert started == [f"toldesign: serving on {client.base_url} (2 workers; store "
+                       f"sqlite:///{log.parent / 'store.sqlite3'}; keys optional)"]
     docs = client.get("/docs")
     assert docs.status_code == 200 and "swagger" in docs.text.lower()
     paths = client.get("/openapi.json").json()["paths"]
@@ -270,11 +281,12 @@ def test_twenty_concurrent_solves_all_succeed(server):
     assert all(r.json() == expected for r in responses)
 
 
-def wait_for(client, job_id, states, seconds=60) -> dict:
+def wait_for(client, job_id, states=(), seconds=60, until=None) -> dict:
+    """The job once its status is one of `states` (or `until(job)` holds)."""
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         job = client.get(f"/v1/jobs/{job_id}").json()
-        if job["status"] in states:
+        if job["status"] in states or (until is not None and until(job)):
             return job
         time.sleep(0.05)
     raise AssertionError(f"job {job_id} still {job['status']}")
@@ -286,26 +298,74 @@ def test_a_job_runs_to_completion_and_another_is_cancelled(server):
     assert response.status_code == 202
     job = response.json()
     assert job["status"] in ("queued", "running") and job["result"] is None
+    assert response.headers["location"] == f"/v1/jobs/{job['id']}"
     done = wait_for(client, job["id"], ("done", "failed"))
     assert done["status"] == "done" and done["error"] is None
     assert done["result"] == cli_json("solve", "benhabib1987")
-    # a long one, cancelled while it runs: its worker process really stops
+    # a long one, cancelled while it runs, its progress shown: its worker process stops
     slow = client.post("/v1/jobs", json=bundled(client), params={"samples": 20_000_000}).json()
-    running = wait_for(client, slow["id"], ("running",))
+    running = wait_for(client, slow["id"], until=lambda j: j["worker_pid"] and j["progress"]
+                       and j["progress"]["done"] > 0)
+    assert running["status"] == "running"
+    assert running["progress"]["stage"] == "solving rays"
+    assert running["progress"]["total"] == 20_000_000
     pid = running["worker_pid"]
-    assert pid and alive(pid)
+    assert alive(pid)
     cancelled = client.delete(f"/v1/jobs/{slow['id']}")
+    start = time.monotonic()
     assert cancelled.status_code == 200 and cancelled.json()["status"] == "cancelled"
-    deadline = time.monotonic() + 10
-    while alive(pid) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    while alive(pid) and time.monotonic() < start + 10:
+        time.sleep(0.02)
     assert not alive(pid)
+    print(f"\nworker stopped {time.monotonic() - start:.2f} s after the cancel was written")
+    assert time.monotonic() - start < 3  # a runner tick (0.25 s) and a kill, under load
     assert client.get(f"/v1/jobs/{slow['id']}").json()["status"] == "cancelled"
     counts = client.get("/healthz").json()["jobs"]
     assert counts["cancelled"] >= 1 and counts["done"] >= 1
     assert client.get("/v1/jobs/nonesuch").status_code == 404
     # a new worker takes the stopped one's place
     assert client.post("/v1/analyze", json=bundled(client)).status_code == 200
+    # a finished job deleted: dropped, and its id says so
+    assert client.delete(f"/v1/jobs/{job['id']}").json()["status"] == "done"
+    gone = client.get(f"/v1/jobs/{job['id']}")
+    assert gone.status_code == 404 and "was deleted" in gone.json()["message"]
+    assert "kept" not in gone.json()["message"]
+
+
+def test_a_jobs_options_are_checked_before_its_202(server):
+    """What its worker would refuse, refused at once: a certification of a streamed
+    workspace, or under statistical semantics (which has none)."""
+    client, _, _ = server
+    for params, field, words in [
+            ({"certify": "true", "samples": 1_000_000}, "certify", "at most 200,000"),
+            ({"certify": "true", "semantics": "statistical"}, "certify", "statistical")]:
+        response = client.post("/v1/jobs", params={"problem": "planar2r", **params})
+        body = response.json()
+        assert response.status_code == 422, body
+        assert body["message"].startswith(f"{field}:") and words in body["message"]
+        assert body["detail"][0]["loc"] == ["query", field]
+
+
+def test_a_certified_solve_job_shows_its_rounds(server):
+    """A certification's progress: its rounds, envelope by envelope (the job's last report
+    stays once it is done)."""
+    client, _, _ = server
+    job = client.post("/v1/jobs", params={"problem": "ur5e-tolerances", "certify": "true"})
+    assert job.status_code == 202, job.text
+    seen = []
+
+    def record(j):
+        if j["progress"]:
+            seen.append(j["progress"]["stage"])
+        return j["status"] not in ACTIVE
+
+    done = wait_for(client, job.json()["id"], until=record, seconds=180)
+    assert done["status"] == "done", done["error"]
+    assert done["result"]["results"][0]["certification"]["rounds"] >= 1
+    rounds = [stage for stage in seen if stage.startswith("certification round")]
+    assert rounds and done["progress"]["stage"].startswith("certification round")
+    assert done["progress"]["done"] == done["progress"]["total"] == \
+        len(done["result"]["results"][0]["certification"]["certified_worst_in_box"])
 
 
 STUDY = {"title": "tool length", "problem": "benhabib1987",
@@ -402,16 +462,19 @@ def test_a_study_of_a_urdf_robot_over_the_joint_cap_fails(server):
 def test_a_study_holding_too_many_bytes_of_problems_is_refused_before_it_is_built():
     """points x body size over 64 bodies' worth: refused naming the axes, before any point
     is copied (in process: the check needs no worker)."""
-    from toldesign.app.service import ServiceError, Settings, _study
+    from toldesign.app.service.bodies import study as checked
+    from toldesign.app.service.errors import ServiceError
+    from toldesign.app.service.settings import Settings
+    from toldesign.app.service.store import ANONYMOUS
 
     settings = Settings(max_body_bytes=10_000, max_study_points=1000)
     study = {"problem": "planar2r", "axes": [{"path": "envelopes[0].radius", "start": 1,
                                               "stop": 2, "num": 100, "unit": "mm"}]}
     with pytest.raises(ServiceError) as refused:
-        _study(study, 8_000, settings)  # 100 x 8 kB > 64 x 10 kB
+        checked(study, 8_000, settings, ANONYMOUS)  # 100 x 8 kB > 64 x 10 kB
     assert refused.value.status == 422 and "axes" in refused.value.message
     assert "64 bodies' worth" in refused.value.message
-    assert len(_study(study, 6_000, settings).points) == 100  # 600 kB <= 640 kB
+    assert len(checked(study, 6_000, settings, ANONYMOUS).points) == 100  # 600 <= 640 kB
 
 
 def _toml(study: dict) -> str:
@@ -447,13 +510,167 @@ def test_bad_study_jobs_name_the_field(server, change, query, status, field, mes
     assert message in body["message"] and field in body["message"], body
 
 
+def test_unknown_query_parameters_are_named(server):
+    """A misspelt option is refused, not ignored (certfy=true answered an uncertified
+    solve): 422 naming each unknown parameter, on every route."""
+    client, _, _ = server
+    response = client.post("/v1/solve", params={"problem": "planar2r", "certfy": "true"})
+    body = response.json()
+    assert response.status_code == 422 and body["message"].startswith("certfy: unknown")
+    assert "certify" in body["message"]  # what the route does take
+    assert body["detail"] == [{"loc": ["query", "certfy"], "msg": "unknown query parameter",
+                               "type": "input"}]
+    response = client.get("/healthz", params={"verbose": 1, "x": 2})
+    assert response.status_code == 422
+    assert [d["loc"] for d in response.json()["detail"]] == [["query", "verbose"],
+                                                             ["query", "x"]]
+    assert client.get("/v1/jobs/nonesuch", params={"wait": 1}).status_code == 422
+
+
+def test_a_bundled_problem_is_named_instead_of_sent(server):
+    client, _, _ = server
+    response = client.post("/v1/solve", params={"problem": "benhabib1987"})
+    assert response.status_code == 200, response.text
+    assert response.json() == cli_json("solve", "benhabib1987")  # named as the CLI names it
+    for kwargs, field, words in [
+            ({"params": {"problem": "nonesuch"}}, "problem", "no bundled problem"),
+            ({"params": {"problem": "planar2r"}, "json": bundled(client, "planar2r")},
+             "problem", "not both"),
+            ({}, "", "the body is empty")]:
+        response = client.post("/v1/analyze", **kwargs)
+        body = response.json()
+        assert response.status_code == 422 and words in body["message"], body
+        assert body["detail"][0]["loc"] == (["query", field] if field else ["body"])
+
+
+def test_a_method_not_allowed_is_an_error_response(server):
+    client, _, _ = server
+    response = client.put("/v1/solve")
+    body = response.json()
+    assert response.status_code == 405 and response.headers["allow"] == "POST"
+    assert body == {"error": "method-not-allowed", "message": "PUT is not allowed on "
+                    "/v1/solve", "detail": [], "id": None}
+
+
+def test_a_study_points_field_is_located_at_its_point(server):
+    client, _, _ = server
+    study = copy.deepcopy(STUDY)
+    study["axes"][0] = {"path": "robot.urdf", "values": ["/etc/hostname", "/etc/passwd"]}
+    response = client.post("/v1/jobs", json=study, params={"command": "study"})
+    body = response.json()
+    assert response.status_code == 422 and body["message"].startswith("point 0 (robot.urdf")
+    assert body["detail"][0]["loc"] == ["body", "points", 0, "robot", "urdf"]
+
+
+def _raw(client, head: bytes, body: bytes) -> socket.socket:
+    """A connection that sends `head` (a request line and headers) and `body`, and no more."""
+    sock = socket.create_connection((client.base_url.host, client.base_url.port), timeout=30)
+    sock.sendall(head + b"\r\n\r\n" + body)
+    return sock
+
+
+def test_a_half_sent_body_is_answered_408_and_its_connection_closed(server):
+    """Content-Length 1000, 3 bytes sent: after --body-seconds (2 s here) a 408 in the
+    ErrorResponse shape, and the connection closed (it was held open past 75 s)."""
+    client, _, _ = server
+    start = time.monotonic()
+    sock = _raw(client, b"POST /v1/solve HTTP/1.1\r\nHost: x\r\nContent-Type: "
+                        b"application/json\r\nContent-Length: 1000", b"{\"a")
+    received = b""
+    while chunk := sock.recv(65536):
+        received += chunk
+    sock.close()
+    elapsed = time.monotonic() - start
+    head, _, body = received.partition(b"\r\n\r\n")
+    assert head.startswith(b"HTTP/1.1 408"), received
+    assert json.loads(body)["error"] == "body-timeout" and "--body-seconds" in body.decode()
+    assert 1.9 < elapsed < 15, elapsed  # 2 s, then closed (recv saw the end)
+
+
+def test_a_client_gone_mid_body_is_logged_as_such(server):
+    client, _, log = server
+    sock = _raw(client, b"POST /v1/analyze HTTP/1.1\r\nHost: x\r\nContent-Length: 1000",
+                b"{\"robot\"")
+    sock.close()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        lines = [json.loads(line) for line in log.read_text().splitlines()
+                 if line.startswith("{")]
+        gone = [r for r in lines if r.get("event") == "client-disconnected"]
+        if gone:
+            break
+        time.sleep(0.1)
+    assert gone and gone[-1]["status"] == 499 and gone[-1]["path"] == "/v1/analyze"
+    assert not [r for r in lines if r.get("event") == "internal-error"]
+    assert "Traceback" not in log.read_text()
+
+
+def _workers(server_pid: int) -> list[int]:
+    """The pool's worker processes (spawned: `spawn_main` on their command line, and not
+    multiprocessing's resource tracker)."""
+    found = []
+    for pid in descendants(server_pid):
+        try:
+            line = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
+        except OSError:
+            continue
+        if b"spawn_main" in line:
+            found.append(pid)
+    return found
+
+
+def test_a_killed_idle_worker_is_replaced_and_healthz_says_so(server):
+    """kill -9 of an idle worker (the kernel's OOM killer): every request still answered
+    (it was a 500, "Unexpected error within the Pool", until a restart), /healthz shows
+    the worker gone then replaced, and /metrics counts the restart."""
+    client, process, _ = server
+    before = client.get("/healthz").json()["pool"]
+    assert before["busy"] == 0
+    victims = _workers(process.pid)
+    assert len(victims) == 2
+    os.kill(victims[0], signal.SIGKILL)
+    for _ in range(5):
+        response = client.post("/v1/analyze", params={"problem": "planar2r",
+                                                      "t": ["q1=1mrad"]})
+        assert response.status_code == 200, response.text
+    deadline = time.monotonic() + 60
+    while (pool := client.get("/healthz").json()["pool"])["alive"] < 2:
+        assert time.monotonic() < deadline, pool
+        time.sleep(0.1)
+    assert pool["restarts"] == before["restarts"] + 1
+    assert victims[0] not in _workers(process.pid) and len(_workers(process.pid)) == 2
+    metrics = client.get("/metrics").text
+    assert 'toldesign_worker_restarts_total{reason="died"} 1.0' in metrics
+
+
+def test_metrics_count_requests_by_route_and_show_the_queue(server):
+    client, _, _ = server
+    client.get("/v1/problems/planar2r")
+    client.get("/v1/problems/nonesuch")
+    metrics = client.get("/metrics")
+    assert metrics.status_code == 200
+    assert metrics.headers["content-type"].startswith("text/plain")
+    text = metrics.text
+    for line in ('toldesign_http_requests_total{method="GET",route="/v1/problems/{name}",'
+                 'status="200"}',
+                 'toldesign_http_requests_total{method="GET",route="/v1/problems/{name}",'
+                 'status="404"}',
+                 'toldesign_queue_depth{what="tasks"}', 'toldesign_queue_depth{what="jobs"}',
+                 'toldesign_jobs{status="done"}', 'toldesign_workers{state="alive"} 2.0',
+                 'toldesign_http_request_duration_seconds_bucket{le="0.005",method="GET",'
+                 'route="/v1/problems/{name}"}'):
+        assert line in text, line
+
+
 def test_every_request_is_one_json_log_line(server):
     client, _, log = server
     client.get("/healthz")
-    lines = [line for line in log.read_text().splitlines() if line.strip()]
-    records = [json.loads(line) for line in lines]  # every line is JSON
+    first, *lines = [line for line in log.read_text().splitlines() if line.strip()]
+    assert first.startswith("toldesign: serving on http://127.0.0.1:")  # the start-up line
+    records = [json.loads(line) for line in lines]  # every other line is JSON
     requests = [r for r in records if "request" in r]
-    assert requests and all({"method", "path", "status", "ms"} <= set(r) for r in requests)
+    assert requests and all({"method", "path", "status", "ms", "key"} <= set(r)
+                            for r in requests)
     assert "Traceback" not in log.read_text()
 
 

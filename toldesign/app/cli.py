@@ -605,16 +605,53 @@ def study_command(study_file, out, scheduler, workers, retry_failed, no_figures)
     _failed_if(run.failed > 0)
 
 
+class _Finite(click.ParamType):
+    """A finite number above 0 (click's FloatRange lets NaN through: NaN > 0 is False, and
+    so is NaN <= 0)."""
+
+    name = "seconds"
+
+    def convert(self, value, param, ctx):
+        import math
+
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(number) or number <= 0:
+            self.fail(f"{value!r} is not a finite number above 0", param, ctx)
+        return number
+
+
+SECONDS = _Finite()
+store_option = click.option(
+    "--store", default=None, metavar="URL", envvar="TOLDESIGN_STORE",
+    help="The jobs' and keys' database: sqlite:///PATH, or postgresql://USER@HOST/DB for "
+         "several servers on one store (default: service.sqlite3 in the user's data folder, "
+         "$XDG_DATA_HOME/toldesign).")
+
+
 @cli.command("serve")
 @click.option("--host", default="127.0.0.1", show_default=True,
-              help="The address to listen on (loopback by default).")
+              help="The address to listen on (loopback by default; beyond it, every /v1 "
+                   "request needs an API key).")
 @click.option("--port", type=click.IntRange(0, 65535), default=8000, show_default=True)
 @click.option("--workers", type=click.IntRange(1, 256), default=None,
               envvar="TOLDESIGN_SERVICE_WORKERS",
               help="Worker processes that solve (default: one per core; each evaluates its "
                    "kernels on one thread unless TOLDESIGN_WORKERS says otherwise).")
+@click.option("--scheduler", default=None, metavar="ADDRESS", envvar="TOLDESIGN_SCHEDULER",
+              help="Run solves and jobs on the Dask cluster at ADDRESS, e.g. "
+                   "tcp://host:8786, instead of worker processes here (the studies extra).")
+@store_option
+@click.option("--resume", is_flag=True, envvar="TOLDESIGN_RESUME",
+              help="Run again the jobs a stopped server left interrupted.")
+@click.option("--require-keys", is_flag=True, envvar="TOLDESIGN_REQUIRE_KEYS",
+              help="Require an API key on loopback too (e.g. behind a proxy on this host).")
 @click.option("--max-body-bytes", type=click.IntRange(1), default=None,
               envvar="TOLDESIGN_MAX_BODY_BYTES", help="Cap on a request body (default 1 MiB).")
+@click.option("--body-seconds", type=SECONDS, default=None, envvar="TOLDESIGN_BODY_SECONDS",
+              help="A request's body must have arrived within this time (default 30).")
 @click.option("--max-samples", type=click.IntRange(1), default=None,
               envvar="TOLDESIGN_MAX_SAMPLES", help="Cap on samples (default 1,000,000).")
 @click.option("--max-joints", type=click.IntRange(1), default=None,
@@ -624,25 +661,91 @@ def study_command(study_file, out, scheduler, workers, retry_failed, no_figures)
 @click.option("--max-study-points", type=click.IntRange(1), default=None,
               envvar="TOLDESIGN_MAX_STUDY_POINTS",
               help="Cap on a study job's points (default 1000).")
-@click.option("--solve-seconds", type=click.FloatRange(0, min_open=True), default=None,
-              envvar="TOLDESIGN_SOLVE_SECONDS",
+@click.option("--solve-seconds", type=SECONDS, default=None, envvar="TOLDESIGN_SOLVE_SECONDS",
               help="Time limit of a synchronous request's solve (default 60).")
-@click.option("--job-seconds", type=click.FloatRange(0, min_open=True), default=None,
-              envvar="TOLDESIGN_JOB_SECONDS", help="Time limit of a job (default 3600).")
+@click.option("--job-seconds", type=SECONDS, default=None, envvar="TOLDESIGN_JOB_SECONDS",
+              help="Time limit of a job (default 3600).")
 @click.option("--max-jobs", type=click.IntRange(1), default=None, envvar="TOLDESIGN_MAX_JOBS",
-              help="Jobs kept in memory (default 1000).")
-@click.option("--job-age-seconds", type=click.FloatRange(0), default=None,
+              help="Jobs kept in the store (default 1000).")
+@click.option("--job-age-seconds", type=SECONDS, default=None,
               envvar="TOLDESIGN_JOB_AGE_SECONDS",
               help="How long a finished job is kept (default 3600).")
-def serve_command(host, port, **limits):
+@click.option("--grace-seconds", type=SECONDS, default=None, envvar="TOLDESIGN_GRACE_SECONDS",
+              help="On SIGTERM, how long running requests may take to finish (default 30).")
+def serve_command(host, port, **settings):
     """The HTTP service (FastAPI on uvicorn; the `service` extra): POST /v1/analyze, solve,
-    validate, domain and /v1/jobs; API documentation at /docs."""
+    validate, domain, yield, pareto, map and /v1/jobs; API documentation at /docs."""
+    service = _service()
+    settings = {k: v for k, v in settings.items() if v not in (None, False)}
+    service.serve(service.Settings.from_env(**settings), host=host, port=port)
+
+
+def _service():
     try:
         from . import service
+        from .service import server  # noqa: F401 - its dependencies, now
     except ImportError as exc:
         raise InputError("serve", f"needs the service extra ({exc.name} is missing): "
                                   "pip install 'toldesign[service]'") from None
-    service.serve(service.Settings.from_env(**limits), host=host, port=port)
+    return service
+
+
+@cli.group("keys")
+def keys_group():
+    """The service's API keys (in its store): add, list, remove."""
+
+
+def _store(url):
+    _service()
+    from .service.settings import default_store
+    from .service.store import Store
+
+    store = Store(url or default_store())
+    store.migrate()
+    return store
+
+
+@keys_group.command("add")
+@click.argument("name")
+@click.option("--max-jobs", type=click.IntRange(1), default=None,
+              help="Jobs this key may have queued or running at once (default: no quota).")
+@click.option("--max-samples", type=click.IntRange(1), default=None,
+              help="Samples a request of this key may ask for (default: the server's cap).")
+@store_option
+def keys_add(name, max_jobs, max_samples, store):
+    """Make a key named NAME: printed once (only its hash is kept); send it as
+    `Authorization: Bearer KEY`."""
+    if not 0 < len(name) <= 100 or not name.isprintable():
+        raise InputError("NAME", "a key's name is 1 to 100 printable characters")
+    kept = _store(store)
+    click.echo(kept.add_key(name, max_jobs, max_samples))
+    click.echo(f"added key {name!r} to {kept.shown()}: it is shown this once", err=True)
+
+
+@keys_group.command("list")
+@store_option
+@json_option
+def keys_list(store, as_json):
+    """The keys' names and quotas (never the keys)."""
+    found = _store(store).keys()
+    if as_json:
+        _print_json({"keys": found})
+        return
+    for key in found:
+        state = "removed" if key["revoked"] else "active"
+        click.echo(f"{key['name']}: {state}, max jobs {key['max_jobs'] or '-'}, max samples "
+                   f"{key['max_samples'] or '-'}")
+
+
+@keys_group.command("remove")
+@click.argument("name")
+@store_option
+def keys_remove(name, store):
+    """Remove the key NAME: it opens nothing from now on (its jobs stay, unreachable, until
+    they expire)."""
+    if not _store(store).revoke_key(name):
+        raise InputError("NAME", f"no active key named {name!r}")
+    click.echo(f"removed key {name!r}", err=True)
 
 
 def main():

@@ -47,9 +47,10 @@ def default_workers() -> int:
 # --- on a worker -------------------------------------------------------------------------
 
 def solve_point(problem_json: str, name: str, certify: bool, semantics: str | None,
-                spread=None) -> dict:
+                spread=None, progress=None) -> dict:
     """Build the point's problem from its JSON and solve it (on a worker, or here with a
-    streamed workspace's passes spread over the cluster): the solution's `to_dict()`, each
+    streamed workspace's passes spread over the cluster; `progress` as `Problem.solve`'s,
+    where an exception it raises ends the point: a cancel): the solution's `to_dict()`, each
     result's group tolerances and envelope utilisations, and the time; or the error, never
     raised (a failed point is a result too). Problems and robots are kept per process
     (`workers.kept_problem`), so points on one robot build it once."""
@@ -57,7 +58,7 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
     where = {"worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
         problem = kept_problem(json.loads(problem_json), name)
-        solution = problem.solve(semantics, certify=certify, spread=spread)
+        solution = problem.solve(semantics, certify=certify, spread=spread, progress=progress)
         groups = problem.allocation.groups
         units = {g: ("m" if problem.robot.joints[members[0]].type == "prismatic" else "rad")
                  for g, members in zip(groups.names, groups.members, strict=True)}
@@ -88,7 +89,9 @@ def _record_path(out: Path, point: Point) -> Path:
     return out / "points" / f"{point.hash}.json"
 
 
-def _record(point: Point, study: Study, outcome: dict) -> dict:
+def point_record(point: Point, study: Study, outcome: dict) -> dict:
+    """What is stored of a solved point: its hash, inputs, the study's options, the time it
+    finished and `solve_point`'s outcome."""
     return {"version": RECORD_VERSION, "hash": point.hash, "inputs": point.inputs,
             "si_inputs": point.si, "options": study.options, "finished": time.time(),
             **outcome}
@@ -96,7 +99,7 @@ def _record(point: Point, study: Study, outcome: dict) -> dict:
 
 def _store(out: Path, point: Point, study: Study, outcome: dict) -> dict:
     """Write the point's record at once, atomically (a kill never leaves half a file)."""
-    record = _record(point, study, outcome)
+    record = point_record(point, study, outcome)
     target = _record_path(out, point)
     partial = target.with_suffix(f".{os.getpid()}.partial")
     partial.write_text(json.dumps(record, indent=1))
@@ -224,19 +227,24 @@ def _streamed(point: Point, name: str) -> bool:
         return False  # its worker records the error
 
 
-def run_here(study: Study, progress=None, check=None) -> list[dict]:
-    """Every point's record, solved one after the other in this process and stored nowhere
-    (a study job of the HTTP service, which writes no file); `check(point)` before each
-    point is solved (it may raise, ending the run), `progress(done, total)` after it."""
-    records = []
+def run_here(study: Study, progress=None, check=None, skip=(), finished=None) -> list[dict]:
+    """The records of the points not in `skip` (indices), solved one after the other in
+    this process and stored nowhere (a study job of the HTTP service, which writes no
+    file); `check(point)` before each point is solved (it may raise, ending the run),
+    `finished(point, record)` and `progress(done, total)` (`skip` counted done) after it."""
+    records, skip = [], set(skip)
     for point in study.points:
+        if point.index in skip:
+            continue
         if check is not None:
             check(point)
         outcome = solve_point(point.to_json(), study.name, study.spec.certify,
                               study.spec.semantics)
-        records.append(_record(point, study, outcome))
+        records.append(point_record(point, study, outcome))
+        if finished is not None:
+            finished(point, records[-1])
         if progress is not None:
-            progress(len(records), len(study.points))
+            progress(len(skip) + len(records), len(study.points))
     return records
 
 
@@ -290,34 +298,38 @@ def rows(study: Study, records: list[dict]) -> list[dict]:
     """One row per point (and per result, where a point's solve gives several: a ratio
     sweep): its inputs (SI), tolerances, cost, utilisations, active envelope, row and
     configuration, status, time."""
+    return [row for point, record in zip(study.points, records, strict=True)
+            for row in point_rows(point, study.swept, record)]
+
+
+def point_rows(point: Point, swept: list[str], record: dict) -> list[dict]:
+    """The rows of one point's record (one per result): see `rows`."""
     table = []
-    swept = study.swept
-    for point, record in zip(study.points, records, strict=True):
-        head = {"point": point.index, "hash": point.hash}
-        head.update({path: point.si.get(path) for path in swept})
-        solution = record.get("solution") or {}
-        results = solution.get("results") or [None]
-        for k, result in enumerate(results):
-            row = dict(head)
-            row["result"] = k
-            row["ratio"] = result.get("ratio") if result else None
-            extra = record["results"][k] if result else {}
-            for group, value in extra.get("groups", {}).items():
-                row[f"tolerance.{group}"] = value
-            for joint, value in (result or {}).get("tolerances", {}).items():
-                row[f"t.{joint}"] = value
-            row["cost"] = result.get("total_cost") if result else None
-            row["utilisation"] = result.get("utilisation") if result else None
-            for e, value in enumerate(extra.get("utilisations", [])):
-                row[f"utilisation.{e}"] = value
-            active = (result or {}).get("active") or {}
-            row["active.envelope"] = active.get("envelope")
-            row["active.component"] = active.get("component")
-            row["active.configuration"] = active.get("configuration")
-            row["status"] = record["status"]
-            row["error"] = record["error"]
-            row["time"] = record["time"]
-            table.append(row)
+    head = {"point": point.index, "hash": point.hash}
+    head.update({path: point.si.get(path) for path in swept})
+    solution = record.get("solution") or {}
+    results = solution.get("results") or [None]
+    for k, result in enumerate(results):
+        row = dict(head)
+        row["result"] = k
+        row["ratio"] = result.get("ratio") if result else None
+        extra = record["results"][k] if result else {}
+        for group, value in extra.get("groups", {}).items():
+            row[f"tolerance.{group}"] = value
+        for joint, value in (result or {}).get("tolerances", {}).items():
+            row[f"t.{joint}"] = value
+        row["cost"] = result.get("total_cost") if result else None
+        row["utilisation"] = result.get("utilisation") if result else None
+        for e, value in enumerate(extra.get("utilisations", [])):
+            row[f"utilisation.{e}"] = value
+        active = (result or {}).get("active") or {}
+        row["active.envelope"] = active.get("envelope")
+        row["active.component"] = active.get("component")
+        row["active.configuration"] = active.get("configuration")
+        row["status"] = record["status"]
+        row["error"] = record["error"]
+        row["time"] = record["time"]
+        table.append(row)
     return table
 
 

@@ -7,10 +7,19 @@ command's options; the worker builds the problem itself and answers with the tex
 error. Built robots are kept per process, keyed by a hash of their spec (the `[robot]` table
 and the geometric contributors), so repeated requests on one robot never rebuild its kernels.
 
-Everything here runs in the worker: `initialize` once per process (from the pool), `run` per
-task. Nothing reads or writes a file: the service refuses any path before a task is made.
+A job's task reports as it goes (`Reporter`): its progress, and each finished point of a
+study, which the service stores at once. In the service's own worker processes the reports
+travel over the worker's pipe; on a Dask cluster (`serve --scheduler`, `run_on_cluster`)
+progress goes to a `distributed.Variable` the server reads, a cancel comes as a
+`distributed.Event` checked between chunks (Dask does not stop a running task), and a
+streamed solve spreads its passes over every worker of the cluster (`distributed.spreading`,
+as `solve --scheduler` does).
+
+Everything here runs in the worker: `initialize` once per process, `run` per task. Nothing
+reads or writes a file: the service refuses any path before a task is made.
 """
 
+import contextlib
 import hashlib
 import json
 import os
@@ -22,22 +31,26 @@ from collections import OrderedDict
 from ..errors import InfeasibleError, InputError, SolverError, ToldesignError, UnboundedError
 from ..model import loader
 
-__all__ = ["COMMANDS", "ROBOT_CACHE_SIZE", "initialize", "kept_problem", "run"]
+__all__ = ["COMMANDS", "ROBOT_CACHE_SIZE", "Cancelled", "Reporter", "initialize",
+           "kept_problem", "run", "run_on_cluster", "serve_tasks"]
 
-COMMANDS = ("analyze", "solve", "validate", "domain", "yield", "pareto", "map", "study")
+COMMANDS = ("analyze", "solve", "validate", "domain", "yield", "pareto", "map", "study",
+            "list")
 ROBOT_CACHE_SIZE = 16  # built robots kept per worker, least recently used out
 PROBLEM_CACHE_SIZE = 8  # whole problems (with their sampled workspaces) kept per worker
 
 _problems: OrderedDict[str, object] = OrderedDict()
-_progress_queue = None
 
 
-def initialize(progress_queue=None) -> None:
-    """Once per worker process: the queue that progress goes to, warnings off, the kernels
-    on one thread (the pool has a process per core) unless TOLDESIGN_WORKERS says otherwise,
-    and the analysis and synthesis layers imported (not at the first request)."""
-    global _progress_queue
-    _progress_queue = progress_queue
+class Cancelled(Exception):  # noqa: N818 - what happened, as KeyboardInterrupt says it
+    """A job's cancel flag was seen between two chunks of its pass (on a Dask cluster; an
+    Exception, not a BaseException, which a Dask worker would not survive)."""
+
+
+def initialize() -> None:
+    """Once per worker process: warnings off, the kernels on one thread (the pool has a
+    process per core) unless TOLDESIGN_WORKERS says otherwise, and the analysis and
+    synthesis layers imported (not at the first request)."""
     warnings.simplefilter("ignore")
     os.environ.setdefault("TOLDESIGN_WORKERS", "1")
     from ..analysis import direct, validate  # noqa: F401
@@ -61,28 +74,70 @@ class _KeptRobots(OrderedDict):
 _robots = _KeptRobots()
 
 
-_last_progress: dict[str, dict] = {}  # per job, its last progress report
+class Reporter:
+    """Where a job's task reports: `send(message)` takes ``{"progress": {stage, done,
+    total}}`` and ``{"point": {index, rows, ok}}`` (a study's finished point)."""
+
+    def __init__(self, send):
+        self.send = send
+
+    def progress(self, stage: str, done: int, total: int) -> None:
+        self.send({"progress": {"stage": stage, "done": int(done), "total": int(total)}})
+
+    def point(self, index: int, rows: list, ok: bool) -> None:
+        self.send({"point": {"index": index, "rows": rows, "ok": ok}})
+
+    @contextlib.contextmanager
+    def spreading(self, data: dict, samples: int | None):
+        """A streamed solve's `spread` (None: its passes run here, on this process's
+        threads)."""
+        yield None
 
 
-def _report(job: str | None, **fields) -> None:
-    if job is not None and _progress_queue is not None:
-        _progress_queue.put({"job": job, **fields})
-        if "stage" in fields:
-            _last_progress[job] = fields
+class ClusterReporter(Reporter):
+    """A task's reports on a Dask worker: progress to the Variable `progress` (at most every
+    CHECK_SECONDS, and the last one), the Event `cancel` checked at each report, and a
+    streamed solve's passes spread over the cluster's workers, each checking it too."""
+
+    def __init__(self, progress: str, cancel: str):
+        from distributed import Variable
+
+        from .distributed import CHECK_SECONDS, cancel_check
+
+        self.variable, self.cancel = Variable(progress), cancel
+        self.check, self.every, self.last = cancel_check(cancel), CHECK_SECONDS, 0.0
+        super().__init__(self._set)
+
+    def _set(self, message: dict) -> None:
+        self.check()
+        now = time.monotonic()
+        shown = message.get("progress")
+        if shown is not None and (now - self.last >= self.every
+                                  or shown["done"] >= shown["total"]):
+            self.last = now
+            self.variable.set(shown)
+
+    @contextlib.contextmanager
+    def spreading(self, data: dict, samples: int | None):
+        from distributed import worker_client
+
+        from .distributed import spreading
+
+        with worker_client() as client:  # this task seceded: the parts may use its thread
+            yield spreading(client, data, samples, self.cancel)
 
 
-def run(command: str, data: dict, options: dict, limits: dict, job: str | None = None) -> dict:
-    """Build the problem from `data` and run `command` with `options`.
+def run(command: str, data: dict, options: dict, limits: dict,
+        report: Reporter | None = None) -> dict:
+    """Build the problem from `data` and run `command` with `options`, reporting to
+    `report` (a job's task).
 
     Returns ``{"ok": JSON text}`` (what the CLI's ``--json`` prints), ``{"error": kind,
     "field": ..., "message": ...}`` for a `ToldesignError` (kind: input, infeasible,
     unbounded, solver) or ``{"internal": ..., "traceback": ...}`` for anything else: never an
-    exception, whose pickling could fail."""
-    _report(job, state="running", pid=os.getpid(), started=time.time())
+    exception (whose pickling could fail), but `Cancelled`."""
     try:
-        answer = json.dumps(_run(command, data, options, limits, job))
-        # the last progress report travels with the answer: the queue may deliver it later
-        return {"ok": answer, "progress": _last_progress.pop(job, None)}
+        return {"ok": json.dumps(_run(command, data, options, limits, report))}
     except ToldesignError as exc:
         kind = "input"
         for cls, name in ((InputError, "input"), (InfeasibleError, "infeasible"),
@@ -91,8 +146,107 @@ def run(command: str, data: dict, options: dict, limits: dict, job: str | None =
                 kind = name
                 break
         return {"error": kind, "field": getattr(exc, "field", None), "message": str(exc)}
+    except Cancelled:
+        raise
     except Exception as exc:  # a bug: the service logs it with an id, never a traceback out
         return {"internal": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+
+
+def run_on_cluster(command: str, data: dict, options: dict, limits: dict, progress: str,
+                   cancel: str) -> dict:
+    """`run` as a Dask task (`serve --scheduler`): reports to the Variable `progress`,
+    stops once the Event `cancel` is set (raising `Cancelled`)."""
+    initialize_once()
+    return run(command, data, options, limits, ClusterReporter(progress, cancel))
+
+
+def solve_point_on_cluster(problem_json: str, name: str, certify: bool,
+                           semantics: str | None, cancel: str, limits: dict) -> dict:
+    """A study job's point as a Dask task (`study.solve_point`), its passes checking the
+    Event `cancel` (a cancelled point's outcome is dropped by the server); a point whose
+    robot has more joints than the cap answers ``{"refused": {field, message}}`` (the job
+    fails, as the service's own workers fail it)."""
+    from .distributed import cancel_check
+    from .study import solve_point
+
+    initialize_once()
+    try:
+        _within_cap(kept_problem(json.loads(problem_json), name), limits)
+    except InputError as exc:
+        return {"refused": {"field": exc.field, "message": exc.message}}
+    except ToldesignError:
+        pass  # a point that cannot be built: solve_point records its error
+    check = cancel_check(cancel)
+    return solve_point(problem_json, name, certify, semantics,
+                       progress=lambda stage, done, total: check())
+
+
+def serve_tasks(conn, parent: int) -> None:
+    """A worker process of the service's pool (`service.pool`): tasks from its pipe, one
+    at a time, ``(id, function, args, reports)``; answers ``("done", id, answer)`` and, for
+    a task that reports, ``("report", id, message)`` as it goes; ``("ready", pid)`` once
+    initialised. Ends when the pipe closes or says None, and with the server (SIGKILL when
+    the thread that started it ends, on Linux); Ctrl-C is the server's to handle."""
+    import signal
+
+    _die_with(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    initialize_once()
+    conn.send(("ready", os.getpid()))
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        key, function, args, reports = task
+        try:
+            if reports:
+                answer = function(*args, report=Reporter(
+                    lambda message, key=key: conn.send(("report", key, message))))
+            else:
+                answer = function(*args)
+        except Exception as exc:  # noqa: BLE001 - answered as an internal error
+            answer = {"internal": f"{type(exc).__name__}: {exc}",
+                      "traceback": traceback.format_exc()}
+        try:
+            conn.send(("done", key, answer))
+        except (BrokenPipeError, OSError):
+            return
+
+
+def _die_with(parent: int) -> None:
+    """SIGKILL for this process when the server thread that started it ends (Linux's
+    PR_SET_PDEATHSIG), or at once if the server has gone already; elsewhere a thread that
+    watches the parent's id."""
+    import ctypes
+    import signal
+    import sys
+    import threading
+
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    else:
+        def watch():
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, daemon=True).start()
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+_initialized = False
+
+
+def initialize_once() -> None:
+    """`initialize`, once per process (a Dask worker runs many tasks)."""
+    global _initialized
+    if not _initialized:
+        initialize()
+        _initialized = True
 
 
 # the core's parameter names -> the service's query parameters
@@ -112,26 +266,32 @@ def _named(exc: InputError) -> InputError:
     return exc
 
 
-def _run(command: str, data: dict, options: dict, limits: dict, job: str | None) -> dict:
+def _run(command: str, data: dict, options: dict, limits: dict,
+         report: Reporter | None) -> dict:
     from ..model.tolerances import parse_assignments
 
     if command == "study":
-        return _study(data, job, limits)
+        return _study(data, limits, report, options.get("skip", ()))
+    if command == "list":
+        return loader.bundled_summaries()
     try:
         problem = _problem(data, options.get("name") or "problem", options.get("samples"),
                            limits)
-        progress = None
-        if job is not None:
-            def progress(stage, done, total):
-                _report(job, stage=stage, done=done, total=total)
+        progress = None if report is None else report.progress
         if command == "analyze":
             result = problem.analyze(parse_assignments(options.get("t", []), "t"),
                                      options.get("semantics") or "worst-case", progress,
                                      contributions=options.get("contributions", False))
         elif command == "solve":
-            result = problem.solve(options.get("semantics"), certify=options.get("certify",
-                                                                                 False),
-                                   progress=progress)
+            if progress is not None:  # streamed passes and certification rounds say more
+                progress("solving", 0, 1)
+            spreading = (report.spreading(data, options.get("samples"))
+                         if report is not None and problem.streamed
+                         else contextlib.nullcontext())
+            with spreading as spread:
+                result = problem.solve(options.get("semantics"),
+                                       certify=options.get("certify", False),
+                                       progress=progress, spread=spread)
         elif command == "validate":
             result = problem.validate(parse_assignments(options.get("t", []), "t"),
                                       options.get("uniform", 0), options.get("seed", 0))
@@ -163,18 +323,16 @@ def _run(command: str, data: dict, options: dict, limits: dict, job: str | None)
     return result.to_dict()
 
 
-def _study(data: dict, job: str | None, limits: dict) -> dict:
-    """A study's points solved here one after the other (a job's: its progress counts
-    points); the answer is what `toldesign study` writes to results.json. A point whose
-    built robot has more joints than the cap (a URDF's are only known once it is read)
-    fails the job, as a solve of it would be refused."""
+def _study(data: dict, limits: dict, report: Reporter | None, skip=()) -> dict:
+    """A study's points not in `skip` (indices: stored before an interruption) solved here
+    one after the other, each point's rows (`study.point_rows`, as `toldesign study` writes
+    them to results.json) reported as soon as it is solved, the progress counting points.
+    A point whose built robot has more joints than the cap (a URDF's are only known once it
+    is read) fails the job, as a solve of it would be refused."""
     from ..model.study import build_study
-    from .study import run_here, summary
+    from .study import point_rows, run_here
 
     study = build_study(data)
-
-    def progress(done, total):
-        _report(job, stage="points", done=done, total=total)
 
     def within(point):
         try:
@@ -186,8 +344,18 @@ def _study(data: dict, job: str | None, limits: dict) -> dict:
         except InputError as exc:
             raise InputError(f"point {point.index}: {exc.field}", exc.message) from None
 
-    progress(0, len(study.points))
-    return summary(study, run_here(study, progress, within))
+    def finished(point, record):
+        if report is not None:
+            report.point(point.index, point_rows(point, study.swept, record),
+                         record["status"] == "ok")
+
+    def progress(done, total):
+        if report is not None:
+            report.progress("points", done, total)
+
+    progress(len(set(skip)), len(study.points))
+    records = run_here(study, progress, within, skip, finished)
+    return {"solved": len(records), "failed": sum(r["status"] != "ok" for r in records)}
 
 
 def kept_problem(data: dict, name: str = "problem", samples: int | None = None):
@@ -219,13 +387,3 @@ def _within_cap(problem, limits: dict) -> None:
     if joints > limits["max_joints"]:
         raise InputError("robot.joints", f"the robot has {joints} joints, more than "
                                          f"{limits['max_joints']}, this service's cap")
-
-
-def list_problems() -> dict:
-    """`toldesign list --json`: the bundled problems."""
-    return loader.bundled_summaries()
-
-
-def ping() -> int:
-    """A worker's process id (a worker answers: the pool is up)."""
-    return os.getpid()

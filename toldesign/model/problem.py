@@ -219,7 +219,7 @@ class Problem:
         ratios : sequence of float, optional
             k1/k2 to sweep instead of the allocation's (two groups, objective "ray").
         progress : callable, optional
-            ``progress(stage, done, total)`` while streaming.
+            ``progress(stage, done, total)`` while streaming, and during a certification.
         spread : callable, optional
             Run a streamed workspace's passes elsewhere (see `solve_problem`).
 

@@ -54,8 +54,11 @@ class Certified:
 
 
 def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: Semantics,
-            solve: Callable[[np.ndarray], object], seed: int = 0) -> Certified:
-    """Solve on Q, then on Q plus every counterexample the search finds, until none is."""
+            solve: Callable[[np.ndarray], object], seed: int = 0,
+            progress: Callable[[str, int, int], None] | None = None) -> Certified:
+    """Solve on Q, then on Q plus every counterexample the search finds, until none is;
+    `progress("certification round R", envelopes searched, envelopes)` after each
+    envelope's search."""
     semantics = as_semantics(semantics)
     if not semantics.certifiable:
         raise InputError("semantics", f"certification supports worst-case, paper and "
@@ -65,8 +68,12 @@ def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: S
     sampled_overrun = None
     added = []
     for round_ in range(1, MAX_ROUNDS + 1):
-        found = [worst_in_box(robot, Q, envelope, i, result.tolerances, semantics, rng)
-                 for i, envelope in enumerate(envelopes)]
+        found = []
+        for i, envelope in enumerate(envelopes):
+            found.append(worst_in_box(robot, Q, envelope, i, result.tolerances, semantics,
+                                      rng))
+            if progress is not None:
+                progress(f"certification round {round_}", i + 1, len(envelopes))
         if sampled_overrun is None:
             sampled_overrun = found
         new = [f.configuration for f in found if f.utilisation > 1 + TOLERANCE]

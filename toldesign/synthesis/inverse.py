@@ -93,7 +93,8 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     certify : bool, default False
         Search the joint box between the samples, re-solve until nothing overruns 1 + 1e-6.
     progress : callable, optional
-        ``progress(stage, done, total)`` while streaming.
+        ``progress(stage, done, total)`` while streaming, and after each envelope's search
+        in each round of a certification.
     spread : callable, optional
         A streamed workspace's passes run elsewhere on its parts (`scale.solve_streaming`;
         `app.distributed.on_cluster` spreads them over a Dask cluster), with the same answer.
@@ -142,8 +143,9 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
                                         f"{workspace.IN_MEMORY:,} samples: the continuous "
                                         "search makes more samples unnecessary")
         runs = [certify_box(problem.robot, problem.configurations, problem.envelopes,
-                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)))
-                for f in solvers]
+                            semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)),
+                            progress=_of_result(progress, k, len(solvers)))
+                for k, f in enumerate(solvers)]
         return Solution(problem, semantics, [c.certified for c in runs], certified=runs)
     if problem.streamed:
         if setup.catalogues is not None:
@@ -155,6 +157,14 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
         return Solution(problem, semantics, [r for r, _ in runs], scale=[s for _, s in runs])
     solver = allocator(problem, semantics)
     return Solution(problem, semantics, [f(solver) for f in solvers])
+
+
+def _of_result(progress: Progress | None, k: int, count: int) -> Progress | None:
+    """`progress` with its stage naming result k of `count` (when there are several)."""
+    if progress is None or count == 1:
+        return progress
+    return lambda stage, done, total: progress(f"result {k + 1} of {count}: {stage}", done,
+                                               total)
 
 
 def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> list[RayResult]:

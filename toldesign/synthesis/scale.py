@@ -136,16 +136,19 @@ class _Passes:
         return out
 
 
-def run_part(name: str, robot, sampler, envelopes, groups, semantics, fixed, arguments):
+def run_part(name: str, robot, sampler, envelopes, groups, semantics, fixed, arguments,
+             progress: Progress | None = None):
     """Pass `name` ("rays", "screen", "verify") over one part of a workspace (a `Sampler`
-    of `Sampler.parts`): what a worker runs for a `spread`."""
+    of `Sampler.parts`): what a worker runs for a `spread`. `progress(stage, done, total)`
+    after every chunk (an exception it raises stops the pass there: a cancel)."""
     if name == "rays":
-        return ray_pass(robot, sampler, envelopes, groups, semantics, fixed, *arguments)
+        (rays,) = arguments
+        return ray_pass(robot, sampler, envelopes, groups, semantics, fixed, rays, progress)
     if name == "screen":
-        return screen_pass(robot, sampler, envelopes, groups, semantics, fixed)
+        return screen_pass(robot, sampler, envelopes, groups, semantics, fixed, progress)
     if name == "verify":
         T, excludes = arguments
-        return verify_all(robot, sampler, envelopes, T, semantics, excludes)
+        return verify_all(robot, sampler, envelopes, T, semantics, excludes, progress)
     raise ValueError(f"unknown pass {name!r}")
 
 

@@ -1,0 +1,204 @@
+"""The service's jobs in a real database: the schema is the migrations', a queued job is
+claimed once however many claim it, a server killed by `kill -9` mid-job leaves its results,
+its queue and a study's finished points in the store (its running job interrupted, or run
+again with --resume) and no process behind, it stops gracefully on SIGTERM and Ctrl-C, and
+two servers on one PostgreSQL share their jobs: one reads and cancels what the other runs.
+
+PostgreSQL is Debian's, started for the session in a temporary folder (conftest.py)."""
+
+import json
+import signal
+import threading
+import time
+
+import pytest
+
+pytest.importorskip("sqlalchemy")
+pytest.importorskip("fastapi")
+
+from click.testing import CliRunner  # noqa: E402
+from helpers import alive, descendants, new_database, start_server, stop_server, wait_gone  # noqa: E402
+
+from toldesign.app.cli import cli  # noqa: E402
+from toldesign.app.service.store import ACTIVE, ANONYMOUS, Base, Store  # noqa: E402
+
+SLOW = {"problem": "benhabib1987", "samples": 20_000_000}  # minutes of streamed passes
+CAPS = ["--max-samples", 20_000_000]
+# four points of about 2 s each (150,000 samples drawn from four seeds, one robot)
+STUDY = {"problem": "benhabib1987", "set": {"allocation.ratios": [1],
+                                            "workspace.samples": 150_000},
+         "axes": [{"path": "workspace.seed", "values": [1, 2, 3, 4]}]}
+
+
+def cli_json(*args) -> dict:
+    result = CliRunner().invoke(cli, [*args, "--json"])
+    assert result.exit_code in (0, 1), result.output
+    return json.loads(result.stdout)
+
+
+def poll(client, job_id, until, seconds=120) -> dict:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        job = client.get(f"/v1/jobs/{job_id}").json()
+        if until(job):
+            return job
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id}: {job['status']}, {job['progress']}")
+
+
+def clean(log) -> None:
+    """Nothing in a server's log that is an internal error, a traceback or a leak."""
+    text = log.read_text()
+    assert "Traceback" not in text and "internal-error" not in text, text[-3000:]
+    assert "leaked" not in text and "resource_tracker" not in text, text[-3000:]
+
+
+@pytest.fixture
+def sqlite_url(tmp_path):
+    return f"sqlite:///{tmp_path / 'jobs.sqlite3'}"
+
+
+@pytest.fixture
+def postgres_url(postgres, request):
+    return new_database(postgres, "t_" + request.node.name.lower()[:40].replace("[", "_")
+                        .replace("]", "").replace("-", "_"))
+
+
+def test_the_schema_is_the_migrations(tmp_path):
+    """Alembic's upgrade makes exactly the ORM's tables (autogenerate finds no difference),
+    twice is once, and the downgrade removes them."""
+    from alembic import command
+    from alembic.autogenerate import compare_metadata
+    from alembic.config import Config
+    from alembic.migration import MigrationContext
+    from sqlalchemy import inspect
+
+    store = Store(f"sqlite:///{tmp_path / 'schema.sqlite3'}")
+    store.migrate()
+    store.migrate()
+    with store.engine.connect() as connection:
+        assert compare_metadata(MigrationContext.configure(connection), Base.metadata) == []
+    config = Config()
+    config.set_main_option("script_location", "toldesign.app.service:migrations")
+    with store.engine.begin() as connection:
+        config.attributes["connection"] = connection
+        command.downgrade(config, "base")
+    assert inspect(store.engine).get_table_names() == ["alembic_version"]
+    store.close()
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_a_queued_job_is_claimed_once(backend, request, tmp_path):
+    """40 queued jobs, 4 threads claiming at once as 4 servers: each job taken exactly once
+    (PostgreSQL: FOR UPDATE SKIP LOCKED; SQLite: one writer at a time)."""
+    url = (f"sqlite:///{tmp_path / 'claims.sqlite3'}" if backend == "sqlite"
+           else request.getfixturevalue("postgres_url"))
+    store = Store(url)
+    store.migrate()
+    made = {store.add_job(ANONYMOUS, "solve", {}, {"k": k}, None, 100, 3600)["id"]
+            for k in range(40)}
+    taken: list[list[str]] = [[] for _ in range(4)]
+    start = threading.Barrier(4)
+
+    def claim(k: int) -> None:
+        server = store.register()
+        start.wait()
+        while (job := store.claim(server)) is not None:
+            taken[k].append(job["id"])
+
+    threads = [threading.Thread(target=claim, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    every = [job for claimed in taken for job in claimed]
+    assert sorted(every) == sorted(made)  # all of them, none twice
+    store.close()
+
+
+def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_path,
+                                                                        sqlite_url):
+    """kill -9 of a one-worker server while a study runs (a finished solve before it, a
+    solve queued behind it): no process of it survives; restarted, the finished result is
+    identical, the study is interrupted with its finished points' rows, the queued solve
+    runs. Stopped by Ctrl-C with a long job running, then restarted with --resume: the study
+    runs its missing points only and ends done, the long job runs again."""
+    log = tmp_path / "server.log"
+    process, client = start_server(log, CAPS, store=sqlite_url, workers=1)
+    first = client.post("/v1/jobs", params={"problem": "benhabib1987"}).json()
+    done = poll(client, first["id"], lambda j: j["status"] == "done")
+    study = client.post("/v1/jobs", params={"command": "study"}, json=STUDY).json()
+    queued = client.post("/v1/jobs", params={"problem": "planar2r"}).json()
+    running = poll(client, study["id"], lambda j: j["result"] is not None)  # a point stored
+    assert running["status"] == "running" and running["progress"]["stage"] == "points"
+    assert client.get(f"/v1/jobs/{queued['id']}").json()["status"] == "queued"
+    started = descendants(process.pid)
+    assert running["worker_pid"] in started
+    process.send_signal(signal.SIGKILL)
+    process.wait(30)
+    assert wait_gone(started) == [], "a worker outlived its server"
+
+    process, client = start_server(log, CAPS, store=sqlite_url, workers=1)
+    assert client.get(f"/v1/jobs/{first['id']}").json() == done
+    interrupted = poll(client, study["id"], lambda j: j["status"] != "running", 30)
+    assert interrupted["status"] == "interrupted"
+    assert interrupted["error"]["error"] == "interrupted"
+    assert "--resume" in interrupted["error"]["message"]
+    kept = interrupted["result"]["rows"]
+    assert 1 <= len(kept) < 4 and interrupted["result"]["points"] == 4
+    assert kept[:len(running["result"]["rows"])] == running["result"]["rows"]
+    ran = poll(client, queued["id"], lambda j: j["status"] not in ACTIVE)
+    assert ran["status"] == "done" and ran["result"] == cli_json("solve", "planar2r")
+    slow = client.post("/v1/jobs", params=SLOW).json()
+    poll(client, slow["id"], lambda j: j["worker_pid"] is not None)
+    stop_server(process, client, signal.SIGINT)  # Ctrl-C with a job running
+
+    process, client = start_server(log, [*CAPS, "--resume"], store=sqlite_url, workers=2)
+    finished = poll(client, study["id"], lambda j: j["status"] not in ACTIVE, 180)
+    assert finished["status"] == "done" and finished["error"] is None
+    rows = finished["result"]["rows"]
+    assert [r["workspace.seed"] for r in rows] == [1, 2, 3, 4]
+    assert rows[:len(kept)] == kept  # stored before the kill: kept, not solved again
+    assert all(r["status"] == "ok" for r in rows)
+    again = poll(client, slow["id"], lambda j: j["worker_pid"] is not None, 60)
+    assert again["status"] == "running" and again["error"] is None
+    assert client.delete(f"/v1/jobs/{slow['id']}").json()["status"] == "cancelled"
+    stop_server(process, client, signal.SIGTERM)
+    clean(log)
+
+
+def test_two_servers_on_one_postgresql_store(tmp_path, postgres_url):
+    """A job submitted to one server is read, and cancelled, through the other: the
+    server running it stops its worker; a finished job is the same through both."""
+    one, two = tmp_path / "one.log", tmp_path / "two.log"
+    a_process, a = start_server(one, CAPS, store=postgres_url, workers=1)
+    b_process, b = start_server(two, CAPS, store=postgres_url, workers=1)
+    try:
+        quick = a.post("/v1/jobs", params={"problem": "planar2r"}).json()
+        through_b = poll(b, quick["id"], lambda j: j["status"] == "done")
+        assert through_b == a.get(f"/v1/jobs/{quick['id']}").json()
+        assert through_b["result"] == cli_json("solve", "planar2r")
+        slow = a.post("/v1/jobs", params=SLOW).json()
+        running = poll(b, slow["id"], lambda j: j["worker_pid"] is not None, 60)
+        pid = running["worker_pid"]
+        assert pid in descendants(a_process.pid) | descendants(b_process.pid)
+        cancelled = b.delete(f"/v1/jobs/{slow['id']}")
+        start = time.monotonic()
+        assert cancelled.json()["status"] == "cancelled"
+        while alive(pid) and time.monotonic() < start + 10:
+            time.sleep(0.02)
+        assert not alive(pid)
+        print(f"\nworker stopped {time.monotonic() - start:.2f} s after the cancel")
+        assert time.monotonic() - start < 3
+        assert a.get(f"/v1/jobs/{slow['id']}").json()["status"] == "cancelled"
+        for client in (a, b):  # the stopped worker replaced (degraded until then: 1 worker)
+            deadline = time.monotonic() + 60
+            while (health := client.get("/healthz").json())["status"] != "ok":
+                assert time.monotonic() < deadline, health
+                time.sleep(0.1)
+            assert health["store"] == "postgresql" and health["pool"]["alive"] == 1
+    finally:
+        stop_server(a_process, a, signal.SIGTERM)
+        stop_server(b_process, b, signal.SIGTERM)
+    clean(one)
+    clean(two)
