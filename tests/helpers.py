@@ -214,7 +214,7 @@ def start_server(log: Path, args=(), env: dict = (), store: str | None = None,
                  workers: int = 2, port: int | None = None):
     """`python -m toldesign serve` on a free loopback port (its own SQLite store beside
     `log` unless `store` is given), its stderr in `log`: (process, client) once /healthz
-    answers (any status: a degraded server answers too)."""
+    answers 200 (its workers are up)."""
     import httpx
 
     port = port or free_port()
@@ -230,10 +230,11 @@ def start_server(log: Path, args=(), env: dict = (), store: str | None = None,
         if process.poll() is not None:
             raise RuntimeError(f"the server exited ({process.returncode}): {log.read_text()}")
         try:
-            client.get("/healthz")
-            return process, client
+            if client.get("/healthz").status_code == 200:
+                return process, client
         except httpx.TransportError:
-            time.sleep(0.1)
+            pass
+        time.sleep(0.1)
     process.kill()
     raise RuntimeError(f"the server did not start: {log.read_text()}")
 

@@ -33,7 +33,7 @@ FLAGS = {"problem": "PROBLEM", "samples": "--samples", "certify": "--certify", "
          "relative_precision": "--relative-precision", "max_draws": "--max-draws",
          "envelope": "--envelope", "from": "--from", "to": "--to", "steps": "--steps",
          "grid": "--grid", "samples_per_cell": "--samples-per-cell", "x_range": "--x-range",
-         "y_range": "--y-range"}
+         "y_range": "--y-range", "store": "--store"}
 
 
 def _flag(exc: ToldesignError) -> ToldesignError:

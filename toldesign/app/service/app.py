@@ -1,8 +1,11 @@
 """The FastAPI application: its routers, its error handlers and its documentation.
 
 Swagger UI (``/docs``) and ReDoc (``/redoc``) are served from the package (fastapi-offline's
-bundled assets): the pages load nothing from another host. The OpenAPI document states the
-problem and study file schemas (`ProblemFile`, `StudyFile`) beside the results'.
+bundled assets) and may load nothing from another host: their Content-Security-Policy says
+so to the browser (ReDoc's sidebar would fetch Redocly's logo from its CDN, and Swagger UI
+asks validator.swagger.io to check any document not on localhost, which is turned off). The
+OpenAPI document states the problem and study file schemas (`ProblemFile`, `StudyFile`)
+beside the results'.
 """
 
 import asyncio
@@ -32,6 +35,30 @@ DESCRIPTION = ("Joint-tolerance design for robot manipulators, over HTTP: the co
                "(`toldesign keys add NAME`).")
 
 
+class OwnHostOnly:
+    """Pure ASGI: the documentation pages' Content-Security-Policy, this host's resources
+    only (inline scripts and styles, and ReDoc's workers from blobs, are the pages' own)."""
+
+    POLICY = (b"default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'; "
+              b"script-src 'self' 'unsafe-inline'; worker-src 'self' blob:; "
+              b"connect-src 'self'; font-src 'self' data:")
+
+    def __init__(self, app, paths: tuple[str, ...]):
+        self.app, self.paths = app, paths
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["path"] not in self.paths:
+            return await self.app(scope, receive, send)
+
+        async def sending(message):
+            if message["type"] == "http.response.start":
+                message.setdefault("headers", []).append((b"content-security-policy",
+                                                          self.POLICY))
+            await send(message)
+
+        await self.app(scope, receive, sending)
+
+
 def create_app(settings: Settings | None = None, state: State | None = None) -> FastAPI:
     """The service's app; its lifespan starts and stops `state` (made from `settings` if
     not given)."""
@@ -50,8 +77,9 @@ def create_app(settings: Settings | None = None, state: State | None = None) -> 
     except PackageNotFoundError:
         release = "0"
     app = FastAPIOffline(title="toldesign", version=release, lifespan=lifespan,
-                         description=DESCRIPTION)
+                         description=DESCRIPTION, swagger_ui_parameters={"validatorUrl": None})
     app.state.toldesign = state
+    app.add_middleware(OwnHostOnly, paths=("/docs", "/redoc"))
     app.add_middleware(RequestLog, metrics=state.metrics)
     for router in (commands.router, jobs.router, problems.router, health.router):
         app.include_router(router)
