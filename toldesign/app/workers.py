@@ -109,7 +109,7 @@ class ClusterReporter(Reporter):
         super().__init__(self._set)
 
     def _set(self, message: dict) -> None:
-        self.check()
+        self.check()  # raises Cancelled once the job's event is set
         now = time.monotonic()
         shown = message.get("progress")
         if shown is not None and (now - self.last >= self.every
@@ -124,7 +124,7 @@ class ClusterReporter(Reporter):
         from .distributed import spreading
 
         with worker_client() as client:  # this task seceded: the parts may use its thread
-            yield spreading(client, data, samples, self.cancel)
+            yield spreading(client, data, samples, self.cancel, self.progress)
 
 
 def run(command: str, data: dict, options: dict, limits: dict,
@@ -176,9 +176,8 @@ def solve_point_on_cluster(problem_json: str, name: str, certify: bool,
         return {"refused": {"field": exc.field, "message": exc.message}}
     except ToldesignError:
         pass  # a point that cannot be built: solve_point records its error
-    check = cancel_check(cancel)
     return solve_point(problem_json, name, certify, semantics,
-                       progress=lambda stage, done, total: check())
+                       progress=cancel_check(cancel))
 
 
 def serve_tasks(conn, parent: int) -> None:
