@@ -265,6 +265,17 @@ def stop_server(process, client, how=signal.SIGINT) -> None:
     assert not left, f"processes left running: {left}"
 
 
+def poll_job(client, job_id: str, until, seconds: float = 120) -> dict:
+    """The job (GET /v1/jobs/ID) once `until(job)` holds; fails after `seconds`."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        job = client.get(f"/v1/jobs/{job_id}").json()
+        if until(job):
+            return job
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id}: {job.get('status')}, {job.get('progress')}")
+
+
 @contextlib.contextmanager
 def running_server(log: Path, limits: dict = (), env: dict = (), args=(), **kwargs):
     """The real server on a free loopback port, 2 workers, its own store, as an httpx client

@@ -21,7 +21,7 @@ pytest.importorskip("fastapi")
 pytest.importorskip("sqlalchemy")
 
 from click.testing import CliRunner  # noqa: E402
-from helpers import alive, descendants, running_server  # noqa: E402
+from helpers import alive, descendants, poll_job, running_server  # noqa: E402
 
 from toldesign.app.cli import cli  # noqa: E402
 from toldesign.app.service.store import ACTIVE  # noqa: E402
@@ -283,13 +283,8 @@ def test_twenty_concurrent_solves_all_succeed(server):
 
 def wait_for(client, job_id, states=(), seconds=60, until=None) -> dict:
     """The job once its status is one of `states` (or `until(job)` holds)."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        job = client.get(f"/v1/jobs/{job_id}").json()
-        if job["status"] in states or (until is not None and until(job)):
-            return job
-        time.sleep(0.05)
-    raise AssertionError(f"job {job_id} still {job['status']}")
+    return poll_job(client, job_id, lambda job: job["status"] in states
+                    or (until is not None and until(job)), seconds)
 
 
 def test_a_job_runs_to_completion_and_another_is_cancelled(server):

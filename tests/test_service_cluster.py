@@ -13,7 +13,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("fastapi")
 
-from helpers import running_server  # noqa: E402
+from helpers import poll_job, running_server  # noqa: E402
 
 LIMITS = {"--max-samples": 20_000_000}
 
@@ -51,16 +51,6 @@ def close(a, b, path="") -> None:
         assert a == b, path
 
 
-def poll(client, job_id, until, seconds=180) -> dict:
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        job = client.get(f"/v1/jobs/{job_id}").json()
-        if until(job):
-            return job
-        time.sleep(0.1)
-    raise AssertionError(f"{job['status']}, {job['progress']}")
-
-
 def test_the_cluster_answers_what_the_local_pool_answers(servers):
     on, here, _ = servers
     health = on.get("/healthz").json()
@@ -76,7 +66,7 @@ def test_the_cluster_answers_what_the_local_pool_answers(servers):
     # a streamed solve as a job: its passes spread over both workers, merged as one
     jobs = [c.post("/v1/jobs", params={"problem": "benhabib1987-fig10",
                                        "samples": 250_000}).json() for c in (on, here)]
-    done = [poll(c, j["id"], lambda j: j["status"] not in ("queued", "running"))
+    done = [poll_job(c, j["id"], lambda j: j["status"] not in ("queued", "running"))
             for c, j in zip((on, here), jobs, strict=True)]
     assert [d["status"] for d in done] == ["done", "done"], done
     for a, b in zip(*(d["result"]["results"] for d in done), strict=True):
@@ -90,7 +80,7 @@ def test_a_cancel_frees_the_clusters_workers(servers):
     on, _, watcher = servers
     job = on.post("/v1/jobs", params={"problem": "benhabib1987", "samples": 20_000_000})
     assert job.status_code == 202, job.text
-    running = poll(on, job.json()["id"], lambda j: j["progress"] is not None
+    running = poll_job(on, job.json()["id"], lambda j: j["progress"] is not None
                    and j["progress"]["done"] > 0, 120)
     assert running["progress"]["total"] == 20_000_000
     assert running["progress"]["stage"] in ("solving rays", "screening")

@@ -17,7 +17,7 @@ pytest.importorskip("sqlalchemy")
 pytest.importorskip("fastapi")
 
 from click.testing import CliRunner  # noqa: E402
-from helpers import alive, descendants, new_database, start_server, stop_server, wait_gone  # noqa: E402
+from helpers import alive, descendants, new_database, poll_job, start_server, stop_server, wait_gone  # noqa: E402
 
 from toldesign.app.cli import cli  # noqa: E402
 from toldesign.app.service.store import ACTIVE, ANONYMOUS, Base, Store  # noqa: E402
@@ -34,16 +34,6 @@ def cli_json(*args) -> dict:
     result = CliRunner().invoke(cli, [*args, "--json"])
     assert result.exit_code in (0, 1), result.output
     return json.loads(result.stdout)
-
-
-def poll(client, job_id, until, seconds=120) -> dict:
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        job = client.get(f"/v1/jobs/{job_id}").json()
-        if until(job):
-            return job
-        time.sleep(0.05)
-    raise AssertionError(f"job {job_id}: {job['status']}, {job['progress']}")
 
 
 def clean(log) -> None:
@@ -126,10 +116,10 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
     log = tmp_path / "server.log"
     process, client = start_server(log, CAPS, store=sqlite_url, workers=1)
     first = client.post("/v1/jobs", params={"problem": "benhabib1987"}).json()
-    done = poll(client, first["id"], lambda j: j["status"] == "done")
+    done = poll_job(client, first["id"], lambda j: j["status"] == "done")
     study = client.post("/v1/jobs", params={"command": "study"}, json=STUDY).json()
     queued = client.post("/v1/jobs", params={"problem": "planar2r"}).json()
-    running = poll(client, study["id"], lambda j: j["result"] is not None)  # a point stored
+    running = poll_job(client, study["id"], lambda j: j["result"] is not None)  # a point stored
     assert running["status"] == "running" and running["progress"]["stage"] == "points"
     assert client.get(f"/v1/jobs/{queued['id']}").json()["status"] == "queued"
     started = descendants(process.pid)
@@ -140,27 +130,27 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
 
     process, client = start_server(log, CAPS, store=sqlite_url, workers=1)
     assert client.get(f"/v1/jobs/{first['id']}").json() == done
-    interrupted = poll(client, study["id"], lambda j: j["status"] != "running", 30)
+    interrupted = poll_job(client, study["id"], lambda j: j["status"] != "running", 30)
     assert interrupted["status"] == "interrupted"
     assert interrupted["error"]["error"] == "interrupted"
     assert "--resume" in interrupted["error"]["message"]
     kept = interrupted["result"]["rows"]
     assert 1 <= len(kept) < 4 and interrupted["result"]["points"] == 4
     assert kept[:len(running["result"]["rows"])] == running["result"]["rows"]
-    ran = poll(client, queued["id"], lambda j: j["status"] not in ACTIVE)
+    ran = poll_job(client, queued["id"], lambda j: j["status"] not in ACTIVE)
     assert ran["status"] == "done" and ran["result"] == cli_json("solve", "planar2r")
     slow = client.post("/v1/jobs", params=SLOW).json()
-    poll(client, slow["id"], lambda j: j["worker_pid"] is not None)
+    poll_job(client, slow["id"], lambda j: j["worker_pid"] is not None)
     stop_server(process, client, signal.SIGINT)  # Ctrl-C with a job running
 
     process, client = start_server(log, [*CAPS, "--resume"], store=sqlite_url, workers=2)
-    finished = poll(client, study["id"], lambda j: j["status"] not in ACTIVE, 180)
+    finished = poll_job(client, study["id"], lambda j: j["status"] not in ACTIVE, 180)
     assert finished["status"] == "done" and finished["error"] is None
     rows = finished["result"]["rows"]
     assert [r["workspace.seed"] for r in rows] == [1, 2, 3, 4]
     assert rows[:len(kept)] == kept  # stored before the kill: kept, not solved again
     assert all(r["status"] == "ok" for r in rows)
-    again = poll(client, slow["id"], lambda j: j["worker_pid"] is not None, 60)
+    again = poll_job(client, slow["id"], lambda j: j["worker_pid"] is not None, 60)
     assert again["status"] == "running" and again["error"] is None
     assert client.delete(f"/v1/jobs/{slow['id']}").json()["status"] == "cancelled"
     stop_server(process, client, signal.SIGTERM)
@@ -175,11 +165,11 @@ def test_two_servers_on_one_postgresql_store(tmp_path, postgres_url):
     b_process, b = start_server(two, CAPS, store=postgres_url, workers=1)
     try:
         quick = a.post("/v1/jobs", params={"problem": "planar2r"}).json()
-        through_b = poll(b, quick["id"], lambda j: j["status"] == "done")
+        through_b = poll_job(b, quick["id"], lambda j: j["status"] == "done")
         assert through_b == a.get(f"/v1/jobs/{quick['id']}").json()
         assert through_b["result"] == cli_json("solve", "planar2r")
         slow = a.post("/v1/jobs", params=SLOW).json()
-        running = poll(b, slow["id"], lambda j: j["worker_pid"] is not None, 60)
+        running = poll_job(b, slow["id"], lambda j: j["worker_pid"] is not None, 60)
         pid = running["worker_pid"]
         assert pid in descendants(a_process.pid) | descendants(b_process.pid)
         cancelled = b.delete(f"/v1/jobs/{slow['id']}")
