@@ -41,3 +41,37 @@ def postgres():
                 raise
             pytest.skip(f"PostgreSQL did not start: {exc}")
         yield url
+
+
+# Where TOLDESIGN_REQUIRE_POSTGRES is set (.ci/run sets it where the binaries are), a test
+# that needs PostgreSQL and was skipped all the same fails the session.
+_needs_postgres: set[str] = set()
+_skipped_postgres: list[str] = []
+
+
+def pytest_collection_modifyitems(items):
+    _needs_postgres.update(item.nodeid for item in items
+                           if "postgres" in getattr(item, "fixturenames", ()))
+
+
+def pytest_runtest_logreport(report):
+    if report.skipped and report.nodeid in _needs_postgres:
+        _skipped_postgres.append(report.nodeid)
+
+
+def _postgres_required() -> bool:
+    import os
+
+    return bool(os.environ.get("TOLDESIGN_REQUIRE_POSTGRES"))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _postgres_required() and _skipped_postgres:
+        terminalreporter.write_line(
+            f"FAILED: TOLDESIGN_REQUIRE_POSTGRES is set, and {len(_skipped_postgres)} "
+            f"PostgreSQL test(s) were skipped: {', '.join(_skipped_postgres)}", red=True)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _postgres_required() and _skipped_postgres:
+        session.exitstatus = 1

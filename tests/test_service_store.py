@@ -7,14 +7,19 @@ two servers on one PostgreSQL share their jobs: one reads and cancels what the o
 PostgreSQL is Debian's, started for the session in a temporary folder (conftest.py)."""
 
 import json
+import os
 import signal
 import threading
 import time
 
 import pytest
 
-pytest.importorskip("sqlalchemy")
-pytest.importorskip("fastapi")
+if os.environ.get("TOLDESIGN_REQUIRE_POSTGRES"):  # .ci/run: these tests may not be skipped
+    import fastapi  # noqa: F401
+    import sqlalchemy  # noqa: F401
+else:
+    pytest.importorskip("sqlalchemy")
+    pytest.importorskip("fastapi")
 
 from click.testing import CliRunner  # noqa: E402
 from helpers import alive, descendants, new_database, poll_job, start_server, stop_server, wait_gone  # noqa: E402
@@ -192,3 +197,38 @@ def test_two_servers_on_one_postgresql_store(tmp_path, postgres_url):
         stop_server(b_process, b, signal.SIGTERM)
     clean(one)
     clean(two)
+
+
+def test_ci_installs_postgresql_and_then_requires_its_tests(tmp_path):
+    """.ci/run's PostgreSQL step, under its own `set -euo pipefail`: with no binaries, as a
+    user who is not root (a stand-in `id`), it says the tests will be skipped and goes on,
+    requiring nothing; with the binaries there, it sets TOLDESIGN_REQUIRE_POSTGRES."""
+    import subprocess
+    from pathlib import Path
+
+    script = (Path(__file__).parent.parent / ".ci" / "run").read_text(encoding="utf-8")
+    start = script.index("if ! ls /usr/lib/postgresql/*/bin/initdb")
+    step = script[start:script.index("python3 -m venv", start)]
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    for name, body in (("id", "echo 1000"), ("apt-get", "exit 100")):
+        (fake / name).write_text(f"#!/bin/sh\n{body}\n")
+        (fake / name).chmod(0o755)
+    packages = tmp_path / "postgresql"
+    step = step.replace("/usr/lib/postgresql", str(packages))
+
+    def run():
+        env = {k: v for k, v in os.environ.items() if k != "TOLDESIGN_REQUIRE_POSTGRES"}
+        return subprocess.run(["bash", "-c", f"set -euo pipefail\n{step}\n"
+                               "echo \"required=${TOLDESIGN_REQUIRE_POSTGRES:-}\""],
+                              capture_output=True, text=True, timeout=30,
+                              env={**env, "PATH": f"{fake}:{os.environ['PATH']}"})
+
+    without = run()
+    assert without.returncode == 0 and without.stdout.strip() == "required=", without
+    assert "will be skipped" in without.stderr
+    (packages / "15" / "bin").mkdir(parents=True)
+    (packages / "15" / "bin" / "initdb").write_text("")
+    present = run()
+    assert present.returncode == 0 and present.stdout.strip() == "required=1", present
+    assert present.stderr == ""
