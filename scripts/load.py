@@ -1,11 +1,15 @@
 """Load on the HTTP service: requests/s and p50/p99 latency of /v1/analyze and /v1/solve on
 benhabib1987 at 1, 4 and 16 concurrent clients.
 
-Starts `toldesign serve` on a free loopback port (or uses --url, loopback only), warms the
-workers, then for each endpoint and concurrency sends at most --requests requests, stopping
-early after --seconds; the server and its workers are stopped at the end.
+Starts `toldesign serve` on a free loopback port with its own SQLite store (a temporary
+file, or --store URL), warms the workers, then for each endpoint and concurrency sends at
+most --requests requests, stopping early after --seconds; the server and its workers are
+stopped at the end. `--url` uses a running server instead (loopback only); `--compare URL`
+(repeatable, loopback only) measures other running servers too, each row of each target one
+after the other, so that the figures are side by side on a shared machine.
 
-    python scripts/load.py [--requests 400] [--seconds 15] [--workers N] [--json]
+    python scripts/load.py [--requests 400] [--seconds 15] [--workers N] [--store URL]
+                           [--compare URL ...] [--json]
 """
 
 import argparse
@@ -16,8 +20,10 @@ import socket
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
+from pathlib import Path
 from urllib.parse import urlparse
 
 import httpx
@@ -31,19 +37,22 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start(workers: int | None) -> tuple[subprocess.Popen, str]:
+def start(workers: int | None, store: str) -> tuple[subprocess.Popen, str]:
     port = free_port()
-    args = [sys.executable, "-m", "toldesign", "serve", "--port", str(port)]
+    args = [sys.executable, "-m", "toldesign", "serve", "--port", str(port), "--store", store]
     if workers:
         args += ["--workers", str(workers)]
     process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"
-    for _ in range(300):
+    for _ in range(1200):
         try:
-            if httpx.get(url + "/healthz").status_code == 200:
-                return process, url
-        except httpx.TransportError:
-            time.sleep(0.1)
+            health = httpx.get(url + "/healthz")
+            pool = health.json().get("pool", {})
+            if health.status_code == 200 and pool.get("alive") == pool.get("workers"):
+                return process, url  # every worker up
+        except (httpx.TransportError, ValueError):
+            pass
+        time.sleep(0.1)
     process.kill()
     raise SystemExit("the server did not start")
 
@@ -86,42 +95,60 @@ def run(url: str, path: str, params: dict, body: dict, clients: int, count: int,
             "p99_ms": round(1e3 * p99, 1)}
 
 
+def loopback(url: str) -> str:
+    if urlparse(url).hostname not in LOOPBACK:
+        raise SystemExit("load.py runs against loopback only")
+    return url.rstrip("/")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--url", help="a running service (loopback only)")
+    parser.add_argument("--compare", action="append", default=[], metavar="URL",
+                        help="another running service measured beside it (loopback only)")
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--store", default=None,
+                        help="the started server's store (default: a temporary SQLite file)")
     parser.add_argument("--requests", type=int, default=400, help="per endpoint and level")
     parser.add_argument("--seconds", type=float, default=15.0, help="per endpoint and level")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    process = None
+    process, folder = None, tempfile.TemporaryDirectory(prefix="toldesign-load-")
     if args.url:
-        if urlparse(args.url).hostname not in LOOPBACK:
-            raise SystemExit("load.py runs against loopback only")
-        url = args.url.rstrip("/")
+        url = loopback(args.url)
     else:
-        process, url = start(args.workers)
+        store = args.store or f"sqlite:///{Path(folder.name) / 'store.sqlite3'}"
+        process, url = start(args.workers, store)
+    targets = [url] + [loopback(u) for u in args.compare]
     try:
         body = httpx.get(url + "/v1/problems/benhabib1987").json()
-        health = httpx.get(url + "/healthz").json()
-        for _ in range(2 * health["workers"]):  # every worker built the robot once
-            httpx.post(url + "/v1/solve", json=body, timeout=120)
+        workers = {}
+        for target in targets:
+            health = httpx.get(target + "/healthz").json()
+            workers[target] = health["workers"]
+            for _ in range(2 * health["workers"]):  # every worker built the robot once
+                httpx.post(target + "/v1/solve", json=body, timeout=120)
         rows = []
         for path, params in (("/v1/analyze", {"t": ["q1=0.5mm", "q4=20arcsec"]}),
                              ("/v1/solve", {})):
             for clients in (1, 4, 16):
-                rows.append(run(url, path, params, body, clients, args.requests, args.seconds))
-        result = {"workers": health["workers"], "cores": os.cpu_count(), "rows": rows}
+                for target in targets:  # side by side: one target after the other
+                    row = run(target, path, params, body, clients, args.requests,
+                              args.seconds)
+                    rows.append({"target": target, **row})
+        result = {"workers": workers, "cores": os.cpu_count(),
+                  "load": os.getloadavg(), "rows": rows}
         if args.json:
             print(json.dumps(result, indent=2))
             return
-        print(f"{health['workers']} workers, {os.cpu_count()} cores (client and server on "
-              "one machine)")
-        print(f"{'endpoint':12} {'clients':>7} {'requests':>8} {'failed':>6} {'req/s':>7} "
-              f"{'p50 ms':>7} {'p99 ms':>7}")
+        print(f"workers {workers}, {os.cpu_count()} cores (client and server on one "
+              f"machine), load average at the end {os.getloadavg()[0]:.1f}")
+        print(f"{'target':26} {'endpoint':12} {'clients':>7} {'requests':>8} {'failed':>6} "
+              f"{'req/s':>7} {'p50 ms':>7} {'p99 ms':>7}")
         for r in rows:
-            print(f"{r['endpoint']:12} {r['clients']:>7} {r['requests']:>8} {r['failed']:>6} "
-                  f"{r['requests_per_s']:>7} {r['p50_ms']:>7} {r['p99_ms']:>7}")
+            print(f"{r['target']:26} {r['endpoint']:12} {r['clients']:>7} {r['requests']:>8} "
+                  f"{r['failed']:>6} {r['requests_per_s']:>7} {r['p50_ms']:>7} "
+                  f"{r['p99_ms']:>7}")
     finally:
         if process is not None:
             process.send_signal(signal.SIGINT)
@@ -129,6 +156,7 @@ def main() -> None:
                 process.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 process.kill()
+        folder.cleanup()
 
 
 if __name__ == "__main__":

@@ -28,12 +28,17 @@ __all__ = ["serve"]
 def _listening(host: str, port: int) -> socket.socket:
     """A socket bound to (host, port) and listening, or InputError naming the flag."""
     try:
-        family, kind, _, _, address = socket.getaddrinfo(
-            host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)[0]
+        family, kind, proto, _, address = socket.getaddrinfo(
+            host, port, type=socket.SOCK_STREAM, proto=socket.IPPROTO_TCP,
+            flags=socket.AI_PASSIVE)[0]
     except socket.gaierror as exc:
         raise InputError("--host", f"cannot resolve {host!r} ({exc.strerror})") from None
-    sock = socket.socket(family, kind)
+    # proto IPPROTO_TCP, not 0: asyncio turns Nagle's algorithm off (TCP_NODELAY) only on
+    # connections it sees are TCP, and with it on, a response written in two parts waits
+    # for the client's delayed ACK: 40 ms a request
+    sock = socket.socket(family, kind, proto)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     try:
         sock.bind(address)
         sock.listen(2048)
