@@ -411,6 +411,28 @@ def test_a_study_runs_as_a_job_and_its_rows_are_each_points_solve(server):
         assert result["rows"][2]["t.q4"] < result["rows"][0]["t.q4"]
 
 
+def test_a_cancelled_study_keeps_its_finished_points(server):
+    """Cancelled after its first point (of four of about 2 s each): GET shows the rows of
+    the points finished, and goes on showing them."""
+    client, _, _ = server
+    study = {"problem": "benhabib1987", "set": {"allocation.ratios": [1],
+                                                "workspace.samples": 150_000},
+             "axes": [{"path": "workspace.seed", "values": [1, 2, 3, 4]}]}
+    job = client.post("/v1/jobs", params={"command": "study"}, json=study).json()
+    partial = wait_for(client, job["id"], until=lambda j: j["result"] is not None,
+                       seconds=120)
+    assert partial["status"] == "running" and partial["result"]["points"] == 4
+    cancelled = client.delete(f"/v1/jobs/{job['id']}").json()
+    assert cancelled["status"] == "cancelled"
+    time.sleep(0.5)
+    kept = client.get(f"/v1/jobs/{job['id']}").json()
+    rows = kept["result"]["rows"]
+    assert kept["status"] == "cancelled" and 1 <= len(rows) < 4
+    assert rows[:len(partial["result"]["rows"])] == partial["result"]["rows"]
+    assert [r["workspace.seed"] for r in rows] == [1, 2, 3, 4][:len(rows)]
+    assert all(r["status"] == "ok" for r in rows)
+
+
 def test_a_study_renaming_a_joint_is_answered_at_once(server):
     """An axis that renames the joint it names (the validated problem has no `q2` left):
     answered, not left hanging, its inputs as given."""

@@ -82,6 +82,32 @@ def test_the_schema_is_the_migrations(tmp_path):
     store.close()
 
 
+def test_finished_jobs_expire_by_age_and_count(tmp_path):
+    """At --max-jobs, the oldest finished job makes room; with every job active, a new one
+    is refused (StoreFull); a job finished longer ago than the age limit is dropped."""
+    from toldesign.app.service.store import StoreFull
+
+    store = Store(f"sqlite:///{tmp_path / 'expiry.sqlite3'}")
+    store.migrate()
+    server = store.register()
+    ids = [store.add_job(ANONYMOUS, "solve", {}, {"k": k}, None, 3, 3600)["id"]
+           for k in range(3)]
+    with pytest.raises(StoreFull):
+        store.add_job(ANONYMOUS, "solve", {}, {"k": 3}, None, 3, 3600)
+    for _ in ids[:2]:  # the first two finish, the first one first
+        job = store.claim(server)
+        assert store.finish(job["id"], server, "done", {"r": 1})
+        time.sleep(0.01)
+    store.add_job(ANONYMOUS, "solve", {}, {"k": 3}, None, 3, 3600)
+    assert store.job(ids[0], ANONYMOUS) is None  # the oldest finished made room
+    assert store.job(ids[1], ANONYMOUS)["status"] == "done"
+    time.sleep(0.05)
+    store.prune(0.01)
+    assert store.job(ids[1], ANONYMOUS) is None  # finished longer ago than the age
+    assert store.job(ids[2], ANONYMOUS)["status"] == "queued"  # active: kept
+    store.close()
+
+
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
 def test_a_queued_job_is_claimed_once(backend, request, tmp_path):
     """40 queued jobs, 4 threads claiming at once as 4 servers: each job taken exactly once
@@ -158,6 +184,18 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
     again = poll_job(client, slow["id"], lambda j: j["worker_pid"] is not None, 60)
     assert again["status"] == "running" and again["error"] is None
     assert client.delete(f"/v1/jobs/{slow['id']}").json()["status"] == "cancelled"
+    # SIGTERM while a synchronous solve runs: it is answered before the server ends
+    answers = []
+    solving = threading.Thread(target=lambda: answers.append(client.post(
+        "/v1/solve", params={"problem": "benhabib1987", "samples": 150_000})))
+    solving.start()
+    deadline = time.monotonic() + 60
+    while client.get("/healthz").json()["pool"]["busy"] == 0:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    process.send_signal(signal.SIGTERM)
+    solving.join(120)
+    assert [a.status_code for a in answers] == [200], answers
     stop_server(process, client, signal.SIGTERM)
     clean(log)
 

@@ -15,7 +15,9 @@ Why not a pool from a library: pebble's workers share one channel and its locks,
 worker killed while idle breaks the whole pool (every request then answered "Unexpected
 error within the Pool") and its locks are the semaphores the resource tracker reported
 leaked at SIGTERM; concurrent.futures' pool breaks for good when one worker dies and cannot
-stop one task. Pipes and sentinels need no lock and no semaphore.
+stop one task. Pipes and sentinels need no lock and no semaphore. A worker says when it
+has a task: one that dies before (killed while idle, the task already in its pipe) leaves
+the task to another worker.
 """
 
 import itertools
@@ -64,6 +66,7 @@ class Task:
     id: int = field(default_factory=lambda: next(_ids))
     deadline: float | None = None
     cancel: bool = False
+    taken: bool = False  # the worker said it has it (else its death leaves it to another)
 
 
 @dataclass(eq=False)
@@ -233,6 +236,8 @@ class Pool:
                 if kind == "ready":
                     w.ready = True
                     self._failures = 0
+                elif kind == "took" and w.task is not None and w.task.id == rest[0]:
+                    w.task.taken = True
                 elif kind == "report" and w.task is not None and w.task.id == rest[0] \
                         and w.task.on_report is not None:
                     fired.append(lambda t=w.task, m=rest[1]: t.on_report(m))
@@ -247,12 +252,17 @@ class Pool:
         w.process.join(0)
         if w.process.is_alive():
             return
+        self._read(w, fired)  # what it said before it died ("took", even "done")
         self._workers.remove(w)
         w.conn.close()
         reason = w.killed or "died"
         if w.task is not None and not w.task.future.done():
-            error = WorkerDied(f"the worker process ended (exit code {w.process.exitcode})")
-            fired.append(lambda f=w.task.future, e=error: reject(f, e))
+            if not w.task.taken:  # sent to a worker already dead: another one runs it
+                self._queue.appendleft(w.task)
+            else:
+                error = WorkerDied(f"the worker process ended (exit code "
+                                   f"{w.process.exitcode})")
+                fired.append(lambda f=w.task.future, e=error: reject(f, e))
         if not w.ready and w.killed is None:
             self._failures += 1
             self._next_start = time.monotonic() + RESTART_PAUSE[
