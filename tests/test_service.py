@@ -345,7 +345,7 @@ def test_a_certified_solve_job_shows_its_rounds(server):
     """A certification's progress: its rounds, envelope by envelope (the job's last report
     stays once it is done)."""
     client, _, _ = server
-    job = client.post("/v1/jobs", params={"problem": "ur5e-tolerances", "certify": "true"})
+    job = client.post("/v1/jobs", params={"problem": "planar2r", "certify": "true"})
     assert job.status_code == 202, job.text
     seen = []
 

@@ -188,10 +188,11 @@ def test_only_loopback_may_go_without_keys():
         assert not loopback(host), host
 
 
-def serve(*args, store: str, seconds: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "toldesign", "serve", "--store", store,
-                           *args], capture_output=True, text=True, timeout=seconds,
-                          env={**os.environ, "TOLDESIGN_SERVICE_WORKERS": "1"})
+def serve(*args, store: str) -> subprocess.Popen:
+    """`toldesign serve ARGS` started (the cases below run at once)."""
+    return subprocess.Popen([sys.executable, "-m", "toldesign", "serve", "--store", store,
+                             *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "TOLDESIGN_SERVICE_WORKERS": "1"})
 
 
 def test_a_bad_start_is_one_line_and_exit_2(tmp_path):
@@ -202,25 +203,25 @@ def test_a_bad_start_is_one_line_and_exit_2(tmp_path):
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        in_use = serve("--port", str(port), store=store)
-    cases = [
-        (in_use, f"toldesign: error: --port: cannot listen on 127.0.0.1:{port} (Address "
-                 "already in use)"),
-        (serve("--host", "nonexistent.invalid", "--port", str(free_port()), store=store),
-         "toldesign: error: --host: cannot resolve 'nonexistent.invalid'"),
-        (serve("--job-age-seconds", "nan", store=store),
-         "toldesign: error: Invalid value for '--job-age-seconds': 'nan' is not a finite "
-         "number above 0"),
-        (serve("--host", "0.0.0.0", "--port", str(free_port()), store=store),
-         "toldesign: error: --host: --host 0.0.0.0 is beyond loopback: every /v1 request "
-         "needs an API key, and the store has none"),
-        (serve("--store", "sqlite://", store=store), "toldesign: error: --store: a store "
-                                                     "in memory keeps nothing"),
-    ]
-    for done, line in cases:
-        lines = done.stderr.strip().splitlines()
-        assert done.returncode == 2 and len(lines) == 1, done.stderr
-        assert lines[0].startswith(line), lines[0]
+        cases = [
+            (serve("--port", str(port), store=store),
+             f"toldesign: error: --port: cannot listen on 127.0.0.1:{port} (Address "
+             "already in use)"),
+            (serve("--host", "nonexistent.invalid", "--port", str(free_port()), store=store),
+             "toldesign: error: --host: cannot resolve 'nonexistent.invalid'"),
+            (serve("--job-age-seconds", "nan", store=store),
+             "toldesign: error: Invalid value for '--job-age-seconds': 'nan' is not a "
+             "finite number above 0"),
+            (serve("--host", "0.0.0.0", "--port", str(free_port()), store=store),
+             "toldesign: error: --host: --host 0.0.0.0 is beyond loopback: every /v1 "
+             "request needs an API key, and the store has none"),
+            (serve("--store", "sqlite://", store=store),
+             "toldesign: error: --store: a store in memory keeps nothing")]
+        for process, line in cases:
+            _, stderr = process.communicate(timeout=120)
+            lines = stderr.strip().splitlines()
+            assert process.returncode == 2 and len(lines) == 1, stderr
+            assert lines[0].startswith(line), lines[0]
 
 
 def test_keys_remove_closes_a_key(tmp_path):

@@ -184,8 +184,9 @@ def serve_tasks(conn, parent: int) -> None:
     """A worker process of the service's pool (`service.pool`): tasks from its pipe, one
     at a time, ``(id, function, args, reports)``; answers ``("took", id)`` at once,
     ``("done", id, answer)`` at the end and, for a task that reports, ``("report", id,
-    message)`` as it goes; ``("ready", pid)`` once initialised. Ends when the pipe closes or says None, and with the server (SIGKILL when
-    the thread that started it ends, on Linux); Ctrl-C is the server's to handle."""
+    message)`` as it goes; ``("ready", pid)`` once initialised. Ends when the pipe closes
+    or says None, and with the server (SIGKILL when the thread that started it ends, on
+    Linux); Ctrl-C is the server's to handle."""
     import signal
 
     _die_with(parent)

@@ -61,9 +61,12 @@ class State:
         if self.store is not None:
             self.store.close()
 
-    async def run(self, command: str, data: dict, options: dict) -> Response:
-        """A synchronous request's answer: the worker's JSON text, or its error."""
-        future = self.executor.run(command, data, options, self.settings.solve_seconds)
+    async def run(self, command: str, data: dict, options: dict,
+                  seconds: float | None = None) -> Response:
+        """A synchronous request's answer: the worker's JSON text, or its error (within
+        `seconds`, default --solve-seconds)."""
+        future = self.executor.run(command, data, options,
+                                   seconds or self.settings.solve_seconds)
         started = time.monotonic()
         try:
             out = await asyncio.wrap_future(future)

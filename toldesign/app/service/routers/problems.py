@@ -18,6 +18,7 @@ from .common import ERRORS, Unknown
 __all__ = ["router"]
 
 router = APIRouter(prefix="/v1", dependencies=[Depends(caller_of), Unknown])
+LIST_SECONDS = 120.0  # building every bundled robot, once: not held to --solve-seconds
 
 
 @router.get("/problems", response_model=ProblemListResponse,
@@ -26,7 +27,7 @@ router = APIRouter(prefix="/v1", dependencies=[Depends(caller_of), Unknown])
 async def problems(request: Request):
     state = state_of(request)
     if state.problems is None:  # every bundled robot built: a worker's work, once
-        state.problems = (await state.run("list", {}, {})).body
+        state.problems = (await state.run("list", {}, {}, LIST_SECONDS)).body
     return Response(state.problems, media_type="application/json")
 
 
