@@ -675,6 +675,10 @@ store_option = click.option(
 def serve_command(host, port, **settings):
     """The HTTP service (FastAPI on uvicorn; the `service` extra): POST /v1/analyze, solve,
     validate, domain, yield, pareto, map and /v1/jobs; API documentation at /docs."""
+    context = click.get_current_context()
+    if settings["scheduler"] is not None and context.get_parameter_source("workers") \
+            == click.core.ParameterSource.COMMANDLINE:
+        raise click.UsageError("--workers sizes the local pool; not with --scheduler")
     service = _service()
     settings = {k: v for k, v in settings.items() if v not in (None, False)}
     service.serve(service.Settings.from_env(**settings), host=host, port=port)

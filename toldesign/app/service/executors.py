@@ -251,6 +251,9 @@ class _ClusterStudy:
         self.futures = {}
         emit("started", None)
         emit("report", {"progress": self._progress()})
+        self.timer = threading.Timer(timeout, self._expire, args=(timeout,))
+        self.timer.daemon = True
+        self.timer.start()  # before the first point can finish (and cancel it)
         spec = self.study.spec
         for point in self.todo.values():
             future = cluster.client.submit(
@@ -259,9 +262,6 @@ class _ClusterStudy:
                 pure=False, key=f"toldesign-point-{point.hash}-{uuid.uuid4().hex[:8]}")
             self.futures[future.key] = future
             future.add_done_callback(lambda f, p=point: self._point(p, f))
-        self.timer = threading.Timer(timeout, self._expire, args=(timeout,))
-        self.timer.daemon = True
-        self.timer.start()
         if not self.todo:
             self._end(_ok())
 
