@@ -219,8 +219,10 @@ def start_server(log: Path, args=(), env: dict = (), store: str | None = None,
 
     port = port or free_port()
     store = store or f"sqlite:///{log.parent / 'store.sqlite3'}"
-    command = [sys.executable, "-m", "toldesign", "serve", "--port", str(port), "--workers",
-               str(workers), "--store", store, *map(str, args)]
+    args = [str(a) for a in args]
+    sized = [] if "--scheduler" in args else ["--workers", str(workers)]  # a cluster's own
+    command = [sys.executable, "-m", "toldesign", "serve", "--port", str(port), *sized,
+               "--store", store, *args]
     with open(log, "a") as stderr:
         process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr,
                                    env={**os.environ, **dict(env)})

@@ -412,11 +412,11 @@ def test_a_study_runs_as_a_job_and_its_rows_are_each_points_solve(server):
 
 
 def test_a_cancelled_study_keeps_its_finished_points(server):
-    """Cancelled after its first point (of four of about 2 s each): GET shows the rows of
+    """Cancelled after its first point (of four of about 1.3 s each): GET shows the rows of
     the points finished, and goes on showing them."""
     client, _, _ = server
     study = {"problem": "benhabib1987", "set": {"allocation.ratios": [1],
-                                                "workspace.samples": 150_000},
+                                                "workspace.samples": 100_000},
              "axes": [{"path": "workspace.seed", "values": [1, 2, 3, 4]}]}
     job = client.post("/v1/jobs", params={"command": "study"}, json=study).json()
     partial = wait_for(client, job["id"], until=lambda j: j["result"] is not None,

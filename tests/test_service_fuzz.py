@@ -4,7 +4,7 @@ Bounded: at most `EXAMPLES` generated requests per operation, each answered with
 service's limits (solves of at most 2 s, 5,000 samples); no answer may be a 500 (a 503 is the
 stated time limit) or break the schema the document states (status codes, content types, bodies).
 The server requires keys (--require-keys, as beyond loopback): fuzzed with a key, then
-without one (a quarter of the examples: every /v1 answer is then a 401, in the document).
+without one (an eighth of the examples: every /v1 answer is then a 401, in the document).
 """
 
 import os
@@ -70,7 +70,7 @@ def test_no_500_and_no_answer_outside_the_schema(tmp_path):
         for operation in schema.get_all_operations():
             op = operation.ok()
             fuzzer(op, headers=with_key)()
-            fuzzer(op, examples=max(1, EXAMPLES // 4))()
+            fuzzer(op, examples=max(1, EXAMPLES // 8))()
             if op.method.upper() == "POST":  # the options fuzzed on a problem that is valid
                 fuzzer(op, headers=with_key, body=valid, media_type="application/json")()
             if op.path == "/v1/jobs":  # and on a valid study

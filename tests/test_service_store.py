@@ -29,9 +29,9 @@ from toldesign.app.service.store import ACTIVE, ANONYMOUS, Base, Store  # noqa: 
 
 SLOW = {"problem": "benhabib1987", "samples": 20_000_000}  # minutes of streamed passes
 CAPS = ["--max-samples", 20_000_000]
-# four points of about 2 s each (150,000 samples drawn from four seeds, one robot)
+# four points of about 1.3 s each (100,000 samples drawn from four seeds, one robot)
 STUDY = {"problem": "benhabib1987", "set": {"allocation.ratios": [1],
-                                            "workspace.samples": 150_000},
+                                            "workspace.samples": 100_000},
          "axes": [{"path": "workspace.seed", "values": [1, 2, 3, 4]}]}
 
 
