@@ -214,7 +214,7 @@ def start_server(log: Path, args=(), env: dict = (), store: str | None = None,
                  workers: int = 2, port: int | None = None):
     """`python -m toldesign serve` on a free loopback port (its own SQLite store beside
     `log` unless `store` is given), its stderr in `log`: (process, client) once /healthz
-    answers 200 (its workers are up)."""
+    answers 200 with every worker up."""
     import httpx
 
     port = port or free_port()
@@ -232,9 +232,11 @@ def start_server(log: Path, args=(), env: dict = (), store: str | None = None,
         if process.poll() is not None:
             raise RuntimeError(f"the server exited ({process.returncode}): {log.read_text()}")
         try:
-            if client.get("/healthz").status_code == 200:
+            health = client.get("/healthz")
+            pool = health.json()["pool"]
+            if health.status_code == 200 and pool["alive"] == pool["workers"]:
                 return process, client
-        except httpx.TransportError:
+        except (httpx.TransportError, ValueError, KeyError):
             pass
         time.sleep(0.1)
     process.kill()

@@ -139,10 +139,6 @@ class Pool:
                     "queued": len(self._queue), "restarts": self.restarts,
                     "scheduler": None}
 
-    def pids(self) -> list[int]:
-        with self._lock:
-            return [w.process.pid for w in self._workers]
-
     def stop(self, timeout: float = 10.0) -> None:
         """Every worker ended (a busy one killed), every task not finished failed with
         PoolStopped."""

@@ -49,7 +49,8 @@ class Runner:
         self._thread.start()
 
     def wake(self) -> None:
-        """A job was added here: claim it now rather than at the next poll."""
+        """A job was added or cancelled here: claim it, or stop it, now rather than at the
+        next tick."""
         self.events.put(("wake", None, None))
 
     def stop(self, message: str) -> int:

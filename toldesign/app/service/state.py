@@ -9,7 +9,7 @@ from fastapi import Request
 from fastapi.responses import Response
 
 from .. import workers
-from .errors import ServiceError, internal, worker_error
+from .errors import ServiceError, internal, log_event, worker_error
 from .executors import Cluster, Local
 from .metrics import Metrics
 from .pool import PoolStopped, WorkerDied
@@ -50,16 +50,25 @@ class State:
         self.runner.start()
 
     def stop(self, why: str = "the server stopped") -> None:
+        """Jobs marked interrupted, workers ended, the store left: each step taken even if
+        one before it failed (a store that has gone away), the failure logged."""
         self.stopping = True
+        steps = []
         if self.runner is not None:
-            self.runner.stop(f"{why} while the job ran; restart it with --resume to run "
-                             "interrupted jobs again")
+            steps.append(lambda: self.runner.stop(
+                f"{why} while the job ran; restart it with --resume to run interrupted jobs "
+                "again"))
         if self.executor is not None:
-            self.executor.stop()
+            steps.append(self.executor.stop)
         if self.server is not None:
-            self.store.leave(self.server)
+            steps.append(lambda: self.store.leave(self.server))
         if self.store is not None:
-            self.store.close()
+            steps.append(self.store.close)
+        for step in steps:
+            try:
+                step()
+            except Exception as exc:  # noqa: BLE001 - the next step still runs
+                log_event(event="stop-failed", error=f"{type(exc).__name__}: {exc}")
 
     async def run(self, command: str, data: dict, options: dict,
                   seconds: float | None = None) -> Response:

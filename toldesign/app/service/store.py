@@ -222,14 +222,6 @@ class Store:
             raise InputError("store", f"cannot open {self.shown()}: "
                                       f"{_first_line(exc)}") from None
 
-    def ping(self) -> bool:
-        try:
-            with self.engine.connect() as connection:
-                connection.execute(text("SELECT 1"))
-            return True
-        except OperationalError:
-            return False
-
     def close(self) -> None:
         self.engine.dispose()
 
@@ -465,11 +457,6 @@ class Store:
             found = dict(s.execute(select(JobRow.status, func.count())
                                    .group_by(JobRow.status)).all())
         return {status: found.get(status, 0) for status in STATUSES}
-
-    def queued(self) -> int:
-        with self.session() as s:
-            return s.scalar(select(func.count()).select_from(JobRow)
-                            .where(JobRow.status == "queued"))
 
     @staticmethod
     def _shown(row: JobRow, points: list) -> dict:
