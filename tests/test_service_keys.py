@@ -117,6 +117,9 @@ def test_a_job_is_its_keys_and_quotas_are_429(keyed):
                                              "the quota of key 'alice'")
     assert client.post("/v1/analyze", params={"problem": "planar2r", "samples": 5000},
                        headers=bob).status_code == 200
+    cells = client.post("/v1/map", params={"problem": "planar2r", "x": "q1", "y": "q2",
+                                           "grid": 9}, headers=alice)  # 9 x 9 x 16 draws
+    assert cells.status_code == 429 and "1,296 configurations" in cells.json()["message"]
     # carol's jobs quota: one queued or running at a time
     slow = client.post("/v1/jobs", params={"problem": "benhabib1987", "samples": 20_000_000},
                        headers=carol)

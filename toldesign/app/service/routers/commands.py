@@ -123,11 +123,15 @@ async def utilisation_map(
         name: Name = None, problem: bundled = None):
     settings = state_of(request).settings
     draws = grid * grid * (samples_per_cell or 16)
+    cells = f"{grid} x {grid} cells of {samples_per_cell or 16} draws are {draws:,} " \
+            "configurations, more than"
     if draws > settings.max_samples:
-        raise refused("grid", f"{grid} x {grid} cells of {samples_per_cell or 16} draws "
-                              f"are {draws:,} configurations, more than "
-                              f"{settings.max_samples:,}, this service's cap "
+        raise refused("grid", f"{cells} {settings.max_samples:,}, this service's cap "
                               "(--max-samples, TOLDESIGN_MAX_SAMPLES)", where="query")
+    if who.max_samples is not None and draws > who.max_samples:
+        raise refused("grid", f"{cells} {who.max_samples:,}, the quota of key "
+                              f"{who.name!r} (toldesign keys add --max-samples)",
+                      kind="quota", status=429, where="query")
     return await _run(request, who, "map", None, problem, {
         "t": list(t), "x": x, "y": y, "grid": grid, "hold": list(hold),
         "samples_per_cell": samples_per_cell, "seed": seed, "semantics": semantics,
