@@ -15,8 +15,10 @@ progress goes to a `distributed.Variable` the server reads, a cancel comes as a
 streamed solve spreads its passes over every worker of the cluster (`distributed.spreading`,
 as `solve --scheduler` does).
 
-Everything here runs in the worker: `initialize` once per process, `run` per task. Nothing
-reads or writes a file: the service refuses any path before a task is made.
+Everything here runs in the worker: `initialize` once per process, `run` per task, with the
+BLAS pools on one thread (`parallel.one_blas_thread`: the pool has a process per core, and
+spinning BLAS threads would fight the other workers for them). Nothing reads or writes a
+file: the service refuses any path before a task is made.
 """
 
 import contextlib
@@ -29,6 +31,7 @@ import warnings
 from collections import OrderedDict
 
 from ..errors import InfeasibleError, InputError, SolverError, ToldesignError, UnboundedError
+from ..kinematics import parallel
 from ..model import loader
 
 __all__ = ["COMMANDS", "ROBOT_CACHE_SIZE", "Cancelled", "Reporter", "initialize",
@@ -50,11 +53,12 @@ class Cancelled(Exception):  # noqa: N818 - what happened, as KeyboardInterrupt 
 def initialize() -> None:
     """Once per worker process: warnings off, the kernels on one thread (the pool has a
     process per core) unless TOLDESIGN_WORKERS says otherwise, and the analysis and
-    synthesis layers imported (not at the first request)."""
+    synthesis layers imported, cvxpy and scipy with the programs that use them (not at the
+    first request: the command line imports them lazily)."""
     warnings.simplefilter("ignore")
     os.environ.setdefault("TOLDESIGN_WORKERS", "1")
     from ..analysis import direct, validate  # noqa: F401
-    from ..synthesis import inverse  # noqa: F401
+    from ..synthesis import catalogue, certify, domain, inverse, objectives  # noqa: F401
 
 
 class _KeptRobots(OrderedDict):
@@ -124,7 +128,8 @@ class ClusterReporter(Reporter):
         from .distributed import spreading
 
         with worker_client() as client:  # this task seceded: the parts may use its thread
-            yield spreading(client, data, samples, self.cancel, self.progress)
+            yield spreading(client, data, samples, cancel=self.cancel,
+                            progress=self.progress)
 
 
 def run(command: str, data: dict, options: dict, limits: dict,
@@ -137,7 +142,8 @@ def run(command: str, data: dict, options: dict, limits: dict,
     unbounded, solver) or ``{"internal": ..., "traceback": ...}`` for anything else: never an
     exception (whose pickling could fail), but `Cancelled`."""
     try:
-        return {"ok": json.dumps(_run(command, data, options, limits, report))}
+        with parallel.one_blas_thread():
+            return {"ok": json.dumps(_run(command, data, options, limits, report))}
     except ToldesignError as exc:
         kind = "input"
         for cls, name in ((InputError, "input"), (InfeasibleError, "infeasible"),
