@@ -100,9 +100,7 @@ def _record_path(out: Path, point: Point) -> Path:
     return out / "points" / f"{point.hash}.json"
 
 
-def point_record(point: Point, study: Study, outcome: dict) -> dict:
-    """What is stored of a solved point: its hash, inputs, the study's options, the time it
-    finished and `solve_point`'s outcome."""
+def _record(point: Point, study: Study, outcome: dict) -> dict:
     return {"version": RECORD_VERSION, "hash": point.hash, "inputs": point.inputs,
             "si_inputs": point.si, "options": study.options, "finished": time.time(),
             **outcome}
@@ -110,7 +108,7 @@ def point_record(point: Point, study: Study, outcome: dict) -> dict:
 
 def _store(out: Path, point: Point, study: Study, outcome: dict) -> dict:
     """Write the point's record at once, atomically (a kill never leaves half a file)."""
-    record = point_record(point, study, outcome)
+    record = _record(point, study, outcome)
     target = _record_path(out, point)
     partial = target.with_suffix(f".{os.getpid()}.partial")
     partial.write_text(json.dumps(record, indent=1))
@@ -337,7 +335,7 @@ def run_here(study: Study, progress=None, check=None, skip=(), finished=None) ->
             check(point)
         outcome = solve_point(point.to_json(), study.name, study.spec.certify,
                               study.spec.semantics)
-        records.append(point_record(point, study, outcome))
+        records.append(_record(point, study, outcome))
         if finished is not None:
             finished(point, records[-1])
         if progress is not None:

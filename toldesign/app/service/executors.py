@@ -285,7 +285,7 @@ class _ClusterStudy:
                            f"{refused['field']}", "message": f"point {point.index}: "
                            f"{refused['field']}: {refused['message']}"}))
             return
-        record = runner.point_record(point, self.study, outcome)
+        record = runner._record(point, self.study, outcome)  # as `toldesign study` stores it
         self.emit("report", {"point": {"index": point.index, "ok": record["status"] == "ok",
                                        "rows": runner.point_rows(point, self.study.swept,
                                                                  record)}})
