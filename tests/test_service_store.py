@@ -6,6 +6,7 @@ two servers on one PostgreSQL share their jobs: one reads and cancels what the o
 
 PostgreSQL is Debian's, started for the session in a temporary folder (conftest.py)."""
 
+import contextlib
 import json
 import os
 import signal
@@ -46,6 +47,23 @@ def clean(log) -> None:
     text = log.read_text()
     assert "Traceback" not in text and "internal-error" not in text, text[-3000:]
     assert "leaked" not in text and "resource_tracker" not in text, text[-3000:]
+
+
+@pytest.fixture
+def started():
+    """`start_server` for this test: a server still running at its end (the test failed
+    before it stopped it) is killed, with every process it started."""
+    made = []
+
+    def start(*args, **kwargs):
+        made.append(start_server(*args, **kwargs))
+        return made[-1]
+
+    yield start
+    for process, client in made:
+        if process.poll() is None:
+            with contextlib.suppress(AssertionError):
+                stop_server(process, client, signal.SIGKILL)
 
 
 @pytest.fixture
@@ -137,7 +155,7 @@ def test_a_queued_job_is_claimed_once(backend, request, tmp_path):
     store.close()
 
 
-def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_path,
+def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_path, started,
                                                                         sqlite_url):
     """kill -9 of a one-worker server while a study runs (a finished solve before it, a
     solve queued behind it): no process of it survives; restarted, the finished result is
@@ -145,7 +163,7 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
     runs. Stopped by Ctrl-C with a long job running, then restarted with --resume: the study
     runs its missing points only and ends done, the long job runs again."""
     log = tmp_path / "server.log"
-    process, client = start_server(log, CAPS, store=sqlite_url, workers=1)
+    process, client = started(log, CAPS, store=sqlite_url, workers=1)
     first = client.post("/v1/jobs", params={"problem": "benhabib1987"}).json()
     done = poll_job(client, first["id"], lambda j: j["status"] == "done")
     study = client.post("/v1/jobs", params={"command": "study"}, json=STUDY).json()
@@ -159,7 +177,7 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
     process.wait(30)
     assert wait_gone(started) == [], "a worker outlived its server"
 
-    process, client = start_server(log, CAPS, store=sqlite_url, workers=1)
+    process, client = started(log, CAPS, store=sqlite_url, workers=1)
     assert client.get(f"/v1/jobs/{first['id']}").json() == done
     interrupted = poll_job(client, study["id"], lambda j: j["status"] != "running", 30)
     assert interrupted["status"] == "interrupted"
@@ -174,7 +192,7 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
     poll_job(client, slow["id"], lambda j: j["worker_pid"] is not None)
     stop_server(process, client, signal.SIGINT)  # Ctrl-C with a job running
 
-    process, client = start_server(log, [*CAPS, "--resume"], store=sqlite_url, workers=2)
+    process, client = started(log, [*CAPS, "--resume"], store=sqlite_url, workers=2)
     finished = poll_job(client, study["id"], lambda j: j["status"] not in ACTIVE, 180)
     assert finished["status"] == "done" and finished["error"] is None
     rows = finished["result"]["rows"]
@@ -200,12 +218,12 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
     clean(log)
 
 
-def test_two_servers_on_one_postgresql_store(tmp_path, postgres_url):
+def test_two_servers_on_one_postgresql_store(tmp_path, started, postgres_url):
     """A job submitted to one server is read, and cancelled, through the other: the
     server running it stops its worker; a finished job is the same through both."""
     one, two = tmp_path / "one.log", tmp_path / "two.log"
-    a_process, a = start_server(one, CAPS, store=postgres_url, workers=1)
-    b_process, b = start_server(two, CAPS, store=postgres_url, workers=1)
+    a_process, a = started(one, CAPS, store=postgres_url, workers=1)
+    b_process, b = started(two, CAPS, store=postgres_url, workers=1)
     try:
         quick = a.post("/v1/jobs", params={"problem": "planar2r"}).json()
         through_b = poll_job(b, quick["id"], lambda j: j["status"] == "done")
