@@ -34,7 +34,8 @@ FLAGS = {"problem": "PROBLEM", "samples": "--samples", "certify": "--certify", "
          "relative_precision": "--relative-precision", "max_draws": "--max-draws",
          "envelope": "--envelope", "from": "--from", "to": "--to", "steps": "--steps",
          "grid": "--grid", "samples_per_cell": "--samples-per-cell", "x_range": "--x-range",
-         "y_range": "--y-range", "store": "--store"}
+         "y_range": "--y-range", "versus_joint_box": "--versus-joint-box",
+         "store": "--store"}
 
 
 def _flag(exc: ToldesignError) -> ToldesignError:
@@ -162,14 +163,15 @@ samples_option = click.option(
          "200,000 are streamed in bounded memory).")
 
 
-def _progress():
-    """Progress of streamed passes on a terminal's stderr (nothing when it is not one)."""
+def _progress(unit: str = "configurations"):
+    """Progress of streamed passes on a terminal's stderr (nothing when it is not one), in
+    configurations or (a task workspace's) poses."""
     if not sys.stderr.isatty():
         return None
 
     def show(stage: str, done: int, total: int) -> None:
         end = "\n" if done >= total else ""
-        click.echo(f"\r{stage}: {done:,} of {total:,} configurations ({done / total:.0%})",
+        click.echo(f"\r{stage}: {done:,} of {total:,} {unit} ({done / total:.0%})",
                    err=True, nl=False)
         if end:
             click.echo(err=True)
@@ -252,7 +254,8 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
             raise InputError("--out", "draws the contributions: add --contributions")
         plot.check_target(out)  # refused now, not after the analysis
     p = _load(problem, samples)
-    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics, _progress(),
+    result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics,
+                       _progress(p.sampler.unit if p.streamed else "configurations"),
                        contributions=with_contributions)
     if out is not None:
         contributions_view.draw(result, out)
@@ -278,12 +281,21 @@ def analyze(problem, tolerances, semantics, samples, with_contributions, out, as
 @click.option("--cross-check", is_flag=True,
               help="Also solve each ray as a convex program (cvxpy), which must agree with "
                    "its closed form to 1e-6 (JSON: scale, cross_checked).")
+@click.option("--versus-joint-box", "versus", is_flag=True,
+              help="A task-space workspace: also solve over the joint box, and print both, "
+                   "how much looser the task's allocation is, and where the box's is set.")
 @json_option
-def solve(problem, semantics, certify, samples, scheduler, cross_check, as_json):
+def solve(problem, semantics, certify, samples, scheduler, cross_check, versus, as_json):
     """Inverse analysis: the largest joint tolerances that keep every envelope."""
     from ..kinematics.workspace import IN_MEMORY
 
     p = _load(problem, samples)
+    if versus:
+        from . import joint_box
+
+        comparison = joint_box.compare(p, semantics, certify)
+        _print_json(comparison.to_dict()) if as_json else click.echo(joint_box.text(comparison))
+        return
     if scheduler is not None and not p.streamed:
         warnings.warn(Note(f"--scheduler spreads streamed workspaces (more than "
                            f"{IN_MEMORY:,} samples); these {p.size:,} are solved here"),
@@ -293,11 +305,13 @@ def solve(problem, semantics, certify, samples, scheduler, cross_check, as_json)
         from .distributed import on_cluster
 
         with on_cluster(scheduler, problem, samples) as spread:
-            solution = p.solve(semantics, certify=certify, progress=_progress(),
-                               spread=spread, cross_check=cross_check)
+            solution = p.solve(semantics, certify=certify,
+                               progress=_progress(p.sampler.unit), spread=spread,
+                               cross_check=cross_check)
     else:
-        solution = p.solve(semantics, certify=certify, progress=_progress(),
-                           cross_check=cross_check)
+        solution = p.solve(semantics, certify=certify,
+                           progress=_progress(p.sampler.unit if p.streamed else
+                                              "configurations"), cross_check=cross_check)
     if as_json:
         _print_json(solution.to_dict())
         return

@@ -19,11 +19,11 @@ from ..kinematics import urdf
 from ..kinematics.robot import MAX_JOINTS, Geometric, Joint, Robot
 from ..kinematics.workspace import Workspace
 from ..units import to_si
-from . import bundled
+from . import bundled, task_specs
 from .allocation import build_allocation
 from .bundled import summaries as bundled_summaries
 from .expectations import build_expectations
-from .files import MAX_EXTENDS, MAX_FILE_BYTES, read_problem_file, read_text_file
+from .files import MAX_EXTENDS, MAX_FILE_BYTES, csv_tables, read_problem_file, read_text_file
 from .problem import Problem
 from .schema import CHECKS, ENVELOPE_TYPES, ProblemFile, RobotSpec, WorkspaceSpec
 
@@ -57,7 +57,8 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
         raise _first_error(exc, prefix) from None
     try:
         robot = _kept(robots, spec, path is not None)
-        workspace = _workspace(spec.workspace, robot)
+        workspace = (task_specs.task_workspace(spec.workspace, path is not None, read_text_file)
+                     if spec.workspace.task else _workspace(spec.workspace, robot))
         a = spec.allocation
         allocation = build_allocation(
             robot, semantics=a.semantics, statistical=a.statistical.build(),
@@ -97,6 +98,9 @@ def self_contained(path: Path) -> dict:
     if isinstance(robot, dict) and isinstance(robot.get("urdf"), str):
         robot["urdf_text"] = read_text_file(Path(robot.pop("urdf")), urdf.MAX_BYTES,
                                             "URDF file")
+    for table in csv_tables(data):
+        table["csv"] = read_text_file(Path(table.pop("file")), task_specs.MAX_CSV_BYTES,
+                                      "CSV file")
     return data
 
 

@@ -19,8 +19,9 @@ from fastapi import Request
 from pydantic import ValidationError
 from starlette.requests import ClientDisconnect
 
+from ...errors import InputError
 from ...kinematics.workspace import IN_MEMORY
-from ...model import bundled, loader
+from ...model import bundled, loader, task_specs
 from ...model.schema import ProblemFile
 from ...model.semantics import as_semantics
 from ...model.study import StudyFile
@@ -102,6 +103,13 @@ def no_files(data: dict) -> None:
     if isinstance(robot, dict) and "urdf" in robot:
         raise refused("robot.urdf", "a problem sent to the service can name no file: send "
                                     "the URDF's XML itself as robot.urdf_text")
+    workspace = data.get("workspace")
+    for kind in ("poses", "trajectory"):  # CSV tables: inline only
+        table = workspace.get(kind) if isinstance(workspace, dict) else None
+        if isinstance(table, dict) and "file" in table:
+            raise refused(f"workspace.{kind}.file", "a problem sent to the service can name "
+                                                    "no file: send the table as `csv` text, "
+                                                    "or `columns` and `rows`")
 
 
 def validated(data: dict) -> ProblemFile:
@@ -116,13 +124,20 @@ def validated(data: dict) -> ProblemFile:
         raise refused("", "the problem is nested too deeply to read") from None
 
 
-def samples_of(spec: ProblemFile, samples: int | None) -> tuple[str, int]:
-    """The field that sets how many configurations the problem has, and how many."""
+def samples_of(spec: ProblemFile, samples: int | None) -> tuple[str, int, str]:
+    """The field that sets how many configurations the problem has, how many (at most, for
+    a task workspace: its poses times the branches they may resolve to), and what they are."""
+    if spec.workspace.task is not None:
+        try:
+            return task_specs.at_most(spec.workspace, samples)
+        except InputError as exc:  # a path that cannot be made: named as the loader does
+            raise refused(exc.field, exc.message) from None
     if samples is not None:
-        return "samples", samples
+        return "samples", samples, "samples"
     if spec.workspace.configurations is not None:
-        return "workspace.configurations", len(spec.workspace.configurations)
-    return "workspace.samples", spec.workspace.samples or 500
+        return ("workspace.configurations", len(spec.workspace.configurations),
+                "configurations")
+    return "workspace.samples", spec.workspace.samples or 500, "samples"
 
 
 def held_to_limits(spec: ProblemFile, settings: Settings, samples: int | None,
@@ -133,22 +148,21 @@ def held_to_limits(spec: ProblemFile, settings: Settings, samples: int | None,
             raise refused(field, f"{count:,} {what} is more than {cap:,}, this service's cap "
                                  f"(--{flag}, TOLDESIGN_{flag.upper().replace('-', '_')})")
 
-    field, count = samples_of(spec, samples)
+    field, count, what = samples_of(spec, samples)
     where = "query" if field == "samples" else "body"
     if count > settings.max_samples:
-        raise refused(field, f"{count:,} {field.split('.')[-1]} is more than "
-                             f"{settings.max_samples:,}, this service's cap (--max-samples, "
-                             "TOLDESIGN_MAX_SAMPLES)", where=where)
+        raise refused(field, f"{count:,} {what} is more than {settings.max_samples:,}, this "
+                             "service's cap (--max-samples, TOLDESIGN_MAX_SAMPLES)",
+                      where=where)
     over("robot.joints", len(spec.robot.joints), settings.max_joints, "joints", "max-joints")
     over("tolerances.geometric", len(spec.tolerances.geometric), settings.max_joints,
          "geometric contributors", "max-joints")
     over("envelopes", len(spec.envelopes), settings.max_envelopes, "envelopes",
          "max-envelopes")
     if caller.max_samples is not None and count > caller.max_samples:
-        raise refused(field, f"{count:,} {field.split('.')[-1]} is more than "
-                             f"{caller.max_samples:,}, the quota of key {caller.name!r} "
-                             "(toldesign keys add --max-samples)", kind="quota", status=429,
-                      where=where)
+        raise refused(field, f"{count:,} {what} is more than {caller.max_samples:,}, the "
+                             f"quota of key {caller.name!r} (toldesign keys add "
+                             "--max-samples)", kind="quota", status=429, where=where)
 
 
 @functools.cache
@@ -189,7 +203,9 @@ def job_options_checked(data: dict, semantics: str | None, certify: bool,
     certification of a streamed workspace, or under a semantics that has none; a catalogue
     choice over a streamed one."""
     spec = ProblemFile.model_validate(data)
-    field, count = samples_of(spec, samples)
+    field, count, _ = samples_of(spec, samples)
+    if spec.workspace.task is not None:
+        return  # poses resolved by IK: the worker knows what certifying them takes
     if spec.workspace.method == "grid" and field != "workspace.configurations":
         # floor(count^(1/N))^N configurations, N the moving joints: at least as many as
         # with every joint listed moving (a URDF's are known once it is read: left to it)
@@ -216,7 +232,6 @@ def study(data: dict, size: int, settings: Settings, caller: Caller):
     a path). Before any point is built: at most `max_study_points` points, and at most
     STUDY_BYTES x `max_body_bytes` of problems in all (each point holds a copy of its
     problem: 1000 points of a 1 MB problem would be 1 GB and minutes of validation)."""
-    from ...errors import InputError
     from ...model.study import build_study
 
     try:
