@@ -171,11 +171,11 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
     running = poll_job(client, study["id"], lambda j: j["result"] is not None)  # a point stored
     assert running["status"] == "running" and running["progress"]["stage"] == "points"
     assert client.get(f"/v1/jobs/{queued['id']}").json()["status"] == "queued"
-    started = descendants(process.pid)
-    assert running["worker_pid"] in started
+    children = descendants(process.pid)
+    assert running["worker_pid"] in children
     process.send_signal(signal.SIGKILL)
     process.wait(30)
-    assert wait_gone(started) == [], "a worker outlived its server"
+    assert wait_gone(children) == [], "a worker outlived its server"
 
     process, client = started(log, CAPS, store=sqlite_url, workers=1)
     assert client.get(f"/v1/jobs/{first['id']}").json() == done

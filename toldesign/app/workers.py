@@ -88,8 +88,11 @@ class Reporter:
     def progress(self, stage: str, done: int, total: int) -> None:
         self.send({"progress": {"stage": stage, "done": int(done), "total": int(total)}})
 
-    def point(self, index: int, rows: list, ok: bool) -> None:
-        self.send({"point": {"index": index, "rows": rows, "ok": ok}})
+    def point(self, index: int, rows: list, ok: bool, done: int, total: int) -> None:
+        """A study's point finished: its rows, and the points done of `total` with it (one
+        message: the store shows both at once)."""
+        self.send({"point": {"index": index, "rows": rows, "ok": ok},
+                   "progress": {"stage": "points", "done": done, "total": total}})
 
     @contextlib.contextmanager
     def spreading(self, data: dict, samples: int | None):
@@ -351,17 +354,17 @@ def _study(data: dict, limits: dict, report: Reporter | None, skip=()) -> dict:
         except InputError as exc:
             raise InputError(f"point {point.index}: {exc.field}", exc.message) from None
 
+    done = [len(set(skip))]
+
     def finished(point, record):
+        done[0] += 1
         if report is not None:
             report.point(point.index, point_rows(point, study.swept, record),
-                         record["status"] == "ok")
+                         record["status"] == "ok", done[0], len(study.points))
 
-    def progress(done, total):
-        if report is not None:
-            report.progress("points", done, total)
-
-    progress(len(set(skip)), len(study.points))
-    records = run_here(study, progress, within, skip, finished)
+    if report is not None:
+        report.progress("points", done[0], len(study.points))
+    records = run_here(study, None, within, skip, finished)
     return {"solved": len(records), "failed": sum(r["status"] != "ok" for r in records)}
 
 

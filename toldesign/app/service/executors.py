@@ -286,13 +286,14 @@ class _ClusterStudy:
                            f"{refused['field']}: {refused['message']}"}))
             return
         record = runner._record(point, self.study, outcome)  # as `toldesign study` stores it
-        self.emit("report", {"point": {"index": point.index, "ok": record["status"] == "ok",
-                                       "rows": runner.point_rows(point, self.study.swept,
-                                                                 record)}})
         with self.lock:
             self.finished += 1
             last = self.finished == self.total
-        self.emit("report", {"progress": self._progress()})
+            progress = self._progress()
+        self.emit("report", {"point": {"index": point.index, "ok": record["status"] == "ok",
+                                       "rows": runner.point_rows(point, self.study.swept,
+                                                                 record)},
+                             "progress": progress})
         if last:
             self._end(_ok())
 

@@ -136,10 +136,12 @@ class Runner:
         if kind == "started":
             self.store.started(job_id, payload)
         elif kind == "report":
-            if "point" in payload:
+            if "point" in payload:  # stored at once, with the progress it brings
                 point = payload["point"]
-                self.store.add_point(job_id, point["index"], point["rows"], point["ok"])
-            if "progress" in payload and job_id in self.running:
+                self.store.add_point(job_id, point["index"], point["rows"], point["ok"],
+                                     payload.get("progress"))
+                self.progress.pop(job_id, None)
+            elif "progress" in payload and job_id in self.running:
                 self.progress[job_id] = payload["progress"]
         elif kind == "done":
             handle = self.running.pop(job_id, None)

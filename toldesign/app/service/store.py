@@ -418,10 +418,17 @@ class Store:
                                                JobRow.status == "running")
                           .values(progress=shown))
 
-    def add_point(self, job_id: str, point: int, rows: list, ok: bool) -> None:
+    def add_point(self, job_id: str, point: int, rows: list, ok: bool,
+                  progress: dict | None = None) -> None:
+        """A study's finished point (whatever the job's status: a cancel keeps it), and the
+        job's progress with it."""
         with self.session.begin() as s:
             if s.get(PointRow, (job_id, point)) is None:
                 s.add(PointRow(job_id=job_id, point=point, rows=rows, ok=ok))
+            if progress is not None:
+                s.execute(update(JobRow).where(JobRow.id == job_id,
+                                               JobRow.status == "running")
+                          .values(progress=progress))
 
     def finish(self, job_id: str, server: str, status: str, result: dict | None = None,
                error: dict | None = None, progress: dict | None = None) -> bool:
