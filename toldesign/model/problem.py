@@ -5,12 +5,13 @@ analysis and synthesis layers when called (the one place the model reaches up, s
 loading a problem never imports cvxpy).
 """
 
+import functools
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, doubt, strict
 from ..kinematics import workspace
 from ..kinematics.robot import Robot
 from ..kinematics.workspace import Workspace
@@ -19,8 +20,19 @@ from .envelopes import Envelope
 from .semantics import Semantics, as_semantics
 from .task_space import Bound, TaskWorkspace
 from .tolerances import tolerance_vector
+from .unit_notes import envelope_notes, reach
 
 __all__ = ["Problem"]
+
+
+def _checked(method):
+    """`method` under the problem's strictness, its envelopes' lengths checked first."""
+    @functools.wraps(method)
+    def run(self, *args, **kwargs):
+        with strict(self.strict):
+            self._note_units()
+            return method(self, *args, **kwargs)
+    return run
 
 
 class Problem:
@@ -47,6 +59,15 @@ class Problem:
     expectations : list of Expectation, optional
         What the answers must be (a file's ``[[expect]]``, see `model.expectations`), held
         by ``toldesign check``.
+    strict : bool, default False
+        Refuse what would be a note (`errors.doubt`) instead of noting it: a file's
+        ``[options] strict = true``. Either way, the first analysis or solve notes (or
+        refuses) a bare envelope length over a tenth of the robot's reach
+        (`unit_notes.envelope_notes`).
+
+    How the file wrote its quantities (`units.Written`: SI value and unit) is kept per
+    joint (``robot.joints[j].written``, its limits) and per envelope
+    (``envelopes[i].written``, its sizes), for messages and displays in the file's units.
 
     Raises
     ------
@@ -71,7 +92,7 @@ class Problem:
                  envelopes: list[Envelope],
                  allocation: Allocation | None = None, *, name: str = "problem",
                  title: str = "", source: str = "", path: Path | None = None,
-                 expectations=(), **allocation_options):
+                 expectations=(), strict: bool = False, **allocation_options):
         if allocation is not None and allocation_options:
             raise InputError("allocation", "give an Allocation or its options, not both")
         if not envelopes:
@@ -89,6 +110,8 @@ class Problem:
         self.allocation = allocation or build_allocation(robot, **allocation_options)
         self.name, self._title, self.source, self.path = name, title, source, path
         self.expectations = list(expectations)  # a file's [[expect]], see model.expectations
+        self.strict = strict
+        self._noted = False  # the envelopes' lengths checked against the reach
 
     @property
     def title(self) -> str:
@@ -186,10 +209,26 @@ class Problem:
                   "envelopes": self.envelopes, "allocation": self.allocation}
         fields.update(changes)
         made = Problem(**fields, name=self.name, title=self._title, source=self.source,
-                       path=self.path, expectations=self.expectations)
+                       path=self.path, expectations=self.expectations, strict=self.strict)
         if made.task is not None and made.workspace is self.workspace:
             made.task = self.task  # the same poses on the same robot: solved once
         return made
+
+    @property
+    def reach(self) -> float:
+        """The largest distance of the tool point from the base origin over the workspace's
+        samples (m): a streamed one's first 10,000."""
+        return reach(self.robot, self.leading(10_000) if self.streamed else self.configurations)
+
+    def _note_units(self) -> None:
+        """Note (or, strict, refuse) bare envelope lengths over a tenth of the reach, once."""
+        if self._noted:
+            return
+        notes = envelope_notes(self.envelopes, self.reach)
+        self._noted = True
+        prefix = f"{self.path}: " if self.path else ""
+        for field, message in notes:
+            doubt(prefix + field, message)
 
     def tolerances(self, values) -> np.ndarray:
         """(N,) SI tolerances from {joint: quantity} (joints not named: 0) or an (N,) array."""
@@ -201,6 +240,7 @@ class Problem:
                                            f"one per joint; got {values!r}")
         return t
 
+    @_checked
     def analyze(self, tolerances, semantics: Semantics | str | None = "worst-case",
                 progress=None, contributions: bool = False):
         """Direct analysis: each envelope's worst utilisation of `tolerances` over the workspace.
@@ -251,6 +291,7 @@ class Problem:
         return analyze_problem(self, self.tolerances(tolerances), self.semantics(semantics),
                                progress, contributions)
 
+    @_checked
     def solve(self, semantics: Semantics | str | None = None, certify: bool = False,
               ratios=None, progress=None, spread=None, cross_check: bool = False):
         """Inverse analysis: the largest tolerances the allocation admits (see `solve_problem`).
@@ -301,6 +342,7 @@ class Problem:
             self.allocation.with_ratios(ratios))
         return solve_problem(problem, semantics, certify, progress, spread, cross_check)
 
+    @_checked
     def validate(self, tolerances, uniform: int = 0, seed: int = 0):
         """Nonlinear check of `tolerances` through the exact kinematics fk(q + dq).
 
@@ -339,6 +381,7 @@ class Problem:
 
         return validate_problem(self, self.tolerances(tolerances), uniform, seed)
 
+    @_checked
     def capability(self, tolerances, precision: float = 1e-3,
                    relative_precision: float | None = None, max_draws: int = 1_000_000,
                    seed: int = 0):
@@ -372,6 +415,7 @@ class Problem:
         return capability_problem(self, self.tolerances(tolerances), precision,
                                   relative_precision, max_draws, seed)
 
+    @_checked
     def domain(self, x: str, y: str, held=None, semantics: Semantics | str | None = None):
         """The exact 2-D feasible domain of groups `x` and `y`:
         {(t_x, t_y) >= 0 : every envelope holds everywhere}, as `DomainResult`. Parameters,
@@ -390,6 +434,7 @@ class Problem:
 
         return problem_domain(self, x, y, held, semantics)
 
+    @_checked
     def pareto(self, envelope: int, sizes, semantics: Semantics | str | None = None):
         """The cost trade-off: the min-cost allocation's total cost with envelope
         `envelope` at each of `sizes` (its largest limit, SI or quantities; its other limits
@@ -410,6 +455,7 @@ class Problem:
 
         return pareto_curve(self, envelope, sizes, semantics)
 
+    @_checked
     def utilisation_map(self, tolerances, x: str, y: str, grid=41, held=None,
                         samples_per_cell: int | None = None, seed: int = 0,
                         semantics: Semantics | str = "worst-case", x_range=None, y_range=None):

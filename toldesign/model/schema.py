@@ -1,29 +1,34 @@
 """The problem-file schema: TOML tables -> pydantic models (validation, units in SI).
 
-Pydantic lives here, at the edge; `loader` turns a validated file into a `Problem`.
+Pydantic lives here, at the edge; `loader` turns a validated file into a `Problem`, and asks
+`closest_key` which key an unknown one most likely misspells.
 """
 
-from typing import Annotated, Any, Literal
+import difflib
+import types
+from inspect import isclass
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 from pydantic import (
     BaseModel,
     BeforeValidator,
     ConfigDict,
     Field,
+    StrictBool,
     ValidationInfo,
     field_validator,
     model_validator,
 )
 
 from ..kinematics import workspace
-from ..units import to_si
+from ..units import read, to_si
 from . import envelopes as env
-from .semantics import SEMANTICS, Statistical
+from .semantics import SEMANTICS, Z_RANGE, Statistical, z_out_of_range
 
-__all__ = ["CHECKS", "ENVELOPE_TYPES", "AllocationSpec", "ConeSpec", "EnvelopeSpec",
-           "ExpectationSpec", "GeometricSpec", "JointSpec", "PrismSpec", "ProblemFile",
-           "PyramidSpec", "RobotSpec", "SphereSpec", "TolerancesSpec", "TriangleSpec",
-           "WorkspaceSpec"]
+__all__ = ["CHECKS", "ENVELOPE_TYPES", "LIMIT_KEYS", "AllocationSpec", "ConeSpec",
+           "EnvelopeSpec", "ExpectationSpec", "GeometricSpec", "JointSpec", "OptionsSpec",
+           "PrismSpec", "ProblemFile", "PyramidSpec", "RobotSpec", "SphereSpec",
+           "TolerancesSpec", "TriangleSpec", "WorkspaceSpec", "closest_key"]
 
 
 def _si(kind):
@@ -82,10 +87,11 @@ class JointSpec(Strict):
         if value is None or info.data.get("type") is None:
             return value  # a URDF joint's: converted once its type is known
         kind = "length" if info.data.get("type") == "prismatic" else "angle"
-        lower, upper = (to_si(v, kind) for v in value)
-        if not lower < upper:
-            raise ValueError(f"lower limit {lower:g} must be below upper limit {upper:g}")
-        return (lower, upper)
+        lower, upper = (read(v, kind) for v in value)
+        if not lower.si < upper.si:
+            raise ValueError(f"lower limit {lower.show()} must be below upper limit "
+                             f"{upper.show()}")
+        return (lower.si, upper.si)
 
     @property
     def dh_given(self) -> bool:
@@ -282,59 +288,71 @@ class WorkspaceSpec(Strict):
         return next((k for k in TASK_SOURCES if getattr(self, k) is not None), None)
 
 
-class PrismSpec(Strict):
+class EnvelopeBase(Strict):
+    """What every envelope table has; `build(written)` makes the envelope from the values as
+    the file wrote them (`written`, the table's own, so that the envelope keeps their units),
+    or from the validated SI values."""
+
+    def build(self, written=None) -> env.Envelope:
+        values = getattr(self, LIMIT_KEYS[self.type]) if written is None else written
+        return self._make(values).named(self.name)
+
+
+class PrismSpec(EnvelopeBase):
     type: Literal["prism"]
     name: str = ""
     frame: Literal["tool", "base"] = "tool"
     half_widths: tuple[PositiveLength, PositiveLength, PositiveLength]
 
-    def build(self) -> env.Envelope:
-        return env.prism(self.half_widths, self.frame).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.prism(values, self.frame)
 
 
-class SphereSpec(Strict):
+class SphereSpec(EnvelopeBase):
     type: Literal["sphere"]
     name: str = ""
     frame: Literal["tool", "base"] = "tool"
     radius: PositiveLength
 
-    def build(self) -> env.Envelope:
-        return env.sphere(self.radius, self.frame).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.sphere(values, self.frame)
 
 
-class ConeSpec(Strict):
+class ConeSpec(EnvelopeBase):
     type: Literal["cone"]
     name: str = ""
     axis: Axis = "z"
     angle: PositiveAngle
 
-    def build(self) -> env.Envelope:
-        return env.cone(self.axis, self.angle).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.cone(self.axis, values)
 
 
-class PyramidSpec(Strict):
+class PyramidSpec(EnvelopeBase):
     type: Literal["pyramid"]
     name: str = ""
     axis: Axis = "z"
     angles: tuple[PositiveAngle, PositiveAngle]
 
-    def build(self) -> env.Envelope:
-        return env.pyramid(self.axis, self.angles).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.pyramid(self.axis, values)
 
 
-class TriangleSpec(Strict):
+class TriangleSpec(EnvelopeBase):
     type: Literal["triangle"]
     name: str = ""
     axis: Axis = "y"
     angle: PositiveAngle
 
-    def build(self) -> env.Envelope:
-        return env.triangle(self.axis, self.angle).named(self.name)
+    def _make(self, values) -> env.Envelope:
+        return env.triangle(self.axis, values)
 
 
 EnvelopeSpec = Annotated[PrismSpec | SphereSpec | ConeSpec | PyramidSpec | TriangleSpec,
                          Field(discriminator="type")]
 ENVELOPE_TYPES = ("prism", "sphere", "cone", "pyramid", "triangle")
+LIMIT_KEYS = {"prism": "half_widths", "sphere": "radius", "cone": "angle", "pyramid": "angles",
+              "triangle": "angle"}  # each envelope type's key of its limits
 
 
 class CostSpec(Strict):
@@ -369,6 +387,13 @@ class StatisticalSpec(Strict):
     distribution: Literal["normal", "uniform"] = "normal"
     z_t: float = Field(default=3.0, gt=0)
     z_e: float = Field(default=3.0, gt=0)
+
+    @field_validator("z_t", "z_e")
+    @classmethod
+    def _z_in_range(cls, value: float) -> float:
+        if not Z_RANGE[0] <= value <= Z_RANGE[1]:
+            raise ValueError(z_out_of_range(value))
+        return value
     sigma: dict[str, Any] = {}  # joint -> quantity; checked by model.joint_errors
     mean_shift: Any = 0.0  # a fraction of the tolerance, or a table joint -> fraction
 
@@ -464,6 +489,14 @@ class TolerancesSpec(Strict):
     geometric: list[GeometricSpec] = []
 
 
+class OptionsSpec(BaseModel):
+    """`[options]`: how strictly the file is read. `strict = true` refuses what would be a
+    note (a bare number very likely meant in another unit), as `--strict` does."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    strict: StrictBool = False
+
+
 class ProblemFile(Strict):
     title: str = ""
     source: str = ""
@@ -473,3 +506,59 @@ class ProblemFile(Strict):
     envelopes: list[EnvelopeSpec] = Field(min_length=1)
     allocation: AllocationSpec = AllocationSpec()
     expect: list[ExpectationSpec] = []
+    options: OptionsSpec = OptionsSpec()
+
+
+# --- the key a misspelt one most likely means -----------------------------------------
+
+def closest_key(model: type[BaseModel], loc: tuple, key: str) -> str | None:
+    """The key of the table at `loc` (a pydantic error location, union tags included) of
+    `model` that `key` most likely misspells, or None: a misspelt key (`radious`) also leaves
+    a required one missing (`radius`), and the unknown key is the likelier cause, so the
+    loader reports it, with the key meant.
+
+    >>> closest_key(ProblemFile, ("envelopes", 0, "sphere"), "radious")
+    'radius'
+    >>> closest_key(ProblemFile, ("workspace",), "colour") is None
+    True
+    """
+    annotation: object = model
+    for part in loc:
+        annotation = _step(annotation, part)
+        if annotation is None:
+            return None
+    known = [m for m in _members(annotation) if isclass(m) and issubclass(m, BaseModel)]
+    keys = [k for m in known for k in m.model_fields]
+    found = difflib.get_close_matches(key, keys, n=1, cutoff=0.75)
+    return found[0] if found else None
+
+
+def _members(annotation) -> list:
+    """The types an annotation allows: Annotated and Optional unwrapped, unions split."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _members(get_args(annotation)[0])
+    if origin in (Union, types.UnionType):
+        return [m for a in get_args(annotation) for m in _members(a)]
+    return [annotation]
+
+
+def _step(annotation, part):
+    """The annotation one location part further in: a field of a model, an item of a list
+    or tuple, a value of a table, or the union member a tag names."""
+    members = _members(annotation)
+    for m in members:
+        origin = get_origin(m)
+        if isinstance(part, int) and origin in (list, tuple):
+            return get_args(m)[0]
+        if isinstance(part, str):
+            if isclass(m) and issubclass(m, BaseModel) and part in m.model_fields:
+                return m.model_fields[part].annotation
+            if origin is dict:
+                return get_args(m)[1]
+    for m in members:  # a discriminated union's tag: the member whose Literal it is
+        if isclass(m) and issubclass(m, BaseModel) and any(
+                get_origin(f.annotation) is Literal and part in get_args(f.annotation)
+                for f in m.model_fields.values()):
+            return m
+    return None
