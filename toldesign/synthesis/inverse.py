@@ -100,7 +100,8 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
         Search the joint box between the samples (a task workspace: its task coordinates,
         `certify_task.TaskSearch`), re-solve until nothing overruns 1 + 1e-6.
     progress : callable, optional
-        ``progress(stage, done, total)`` while streaming.
+        ``progress(stage, done, total)`` while streaming, and after each envelope's search
+        in each round of a certification.
     spread : callable, optional
         A streamed workspace's passes run elsewhere on its parts (`scale.solve_streaming`;
         `app.distributed.on_cluster` spreads them over a Dask cluster), with the same answer.
@@ -175,7 +176,8 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
         search = _search(problem)
         runs = [certify_box(problem.robot, problem.configurations, problem.envelopes,
                             semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)),
-                            search=search) for f in solvers]
+                            search=search, progress=_of_result(progress, k, len(solvers)))
+                for k, f in enumerate(solvers)]
         return Solution(problem, semantics, [c.certified for c in runs], certified=runs)
     if problem.streamed:
         if setup.catalogues is not None:
@@ -201,6 +203,14 @@ def _search(problem: "Problem"):
     from .certify_task import TaskSearch
 
     return TaskSearch(problem.task)
+
+
+def _of_result(progress: Progress | None, k: int, count: int) -> Progress | None:
+    """`progress` with its stage naming result k of `count` (when there are several)."""
+    if progress is None or count == 1:
+        return progress
+    return lambda stage, done, total: progress(f"result {k + 1} of {count}: {stage}", done,
+                                               total)
 
 
 def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> list[RayResult]:
