@@ -558,3 +558,108 @@ def new_database(server: str, name: str) -> str:
         connection.execute(f'DROP DATABASE IF EXISTS "{name}"')
         connection.execute(f'CREATE DATABASE "{name}"')
     return f"{server}/{name}"
+
+
+# --- a folded planar 2R arm whose every answer has a closed form (report, service) --------
+#
+# l1 = 0.4 m, l2 = 0.3 m, q2 in [140, 160] deg (folded back), a 1 mm sphere and a 6 mrad
+# |rz| triangle, errors read as 1-sigma normal (z_t = 1). The position error of dq is
+# dq1 z x p + dq2 z x (l2 u12) (u12 the second link's direction, p the tip): at the sign
+# vertex (+, -) its length is t l1 whatever q (p - l2 u12 is the elbow, l1 u1), at (+, +)
+# t sqrt(l1^2 + 4 l2^2 + 4 l1 l2 cos q2) <= 0.390 t (q2 >= 140 deg). So with t1 = t2 = t:
+# - the worst case is the vertex (+, -), l1 t everywhere: the ray's solve is t = R / l1 =
+#   2.5 mrad (only (+, +) counted, it would be R / 0.390 = 2.564 mrad);
+# - the shares at (+, -) are e = l1 u1, c2 = -l2 u12: share_q2 = -(l2 / l1) cos q2,
+#   share_q1 = 1 + (l2 / l1) cos q2 (abs-sum shares |p| / (|p| + l2) differ by ~4 points);
+# - rz = dq1 + dq2 exactly (planar), so the triangle's worst case is 2t / beta and its yield
+#   with sigma = t is P = 2 Phi(beta / (sqrt(2) sigma)) - 1 (0.9103 at t = 2.5 mrad);
+# - one joint alone: t1 <= R / max |p| (|p|^2 = l1^2 + l2^2 + 2 l1 l2 cos q2, largest at
+#   140 deg), t2 <= R / l2.
+L1, L2, RADIUS, BETA = 0.4, 0.3, 1e-3, 6e-3
+FOLDED_2R = """\
+title = "A folded planar 2R arm"
+[robot]
+name = "folded 2R"
+ets = "rz(q1) tx(0.4 m) rz(q2) tx(0.3 m)"
+[[robot.joints]]
+name = "q1"
+type = "revolute"
+limits = ["-30 deg", "30 deg"]
+[[robot.joints]]
+name = "q2"
+type = "revolute"
+limits = ["140 deg", "160 deg"]
+[workspace]
+samples = 25
+method = "grid"
+[allocation.statistical]
+z_t = 1
+[[envelopes]]
+type = "sphere"
+radius = "1 mm"
+[[envelopes]]
+type = "triangle"
+axis = "z"
+angle = "6 mrad"
+"""
+
+
+def folded_grid() -> np.ndarray:
+    """The folded arm's 5 x 5 grid of configurations (q1 outer), (25, 2) rad."""
+    q1, q2 = np.radians(np.linspace(-30, 30, 5)), np.radians(np.linspace(140, 160, 5))
+    return np.array(list(itertools.product(q1, q2)))
+
+
+def planar_jacobian(Q: np.ndarray) -> np.ndarray:
+    """The 2R arm's geometric Jacobian in the base frame, (M, 6, 2), in closed form
+    (Siciliano et al. 2009, eq. 3.40): rows vx, vy, vz, wx, wy, wz."""
+    s1, c1 = np.sin(Q[:, 0]), np.cos(Q[:, 0])
+    s12, c12 = np.sin(Q.sum(axis=1)), np.cos(Q.sum(axis=1))
+    J = np.zeros((len(Q), 6, 2))
+    J[:, 0] = np.stack([-L1 * s1 - L2 * s12, -L2 * s12], axis=1)
+    J[:, 1] = np.stack([L1 * c1 + L2 * c12, L2 * c12], axis=1)
+    J[:, 5] = 1.0
+    return J
+
+
+def planar_tip(Q: np.ndarray) -> np.ndarray:
+    """The 2R arm's tip (M, 2) in closed form, for nonlinear errors fk(q + dq) - fk(q)."""
+    return np.stack([L1 * np.cos(Q[:, 0]) + L2 * np.cos(Q.sum(axis=1)),
+                     L1 * np.sin(Q[:, 0]) + L2 * np.sin(Q.sum(axis=1))], axis=1)
+
+
+def vertex_worst(Q: np.ndarray, t) -> tuple[np.ndarray, np.ndarray]:
+    """The 2R arm's worst-case utilisations (sphere, triangle) of tolerances t at each
+    configuration of Q, (M,) each, by brute force over the 4 sign vertices on the
+    closed-form Jacobian."""
+    J, t = planar_jacobian(Q), np.asarray(t, dtype=float)
+    vertices = np.array(list(itertools.product((1.0, -1.0), repeat=2))) * t
+    E = J @ vertices.T  # (M, 6, 4)
+    return (np.sqrt((E[:, :3] ** 2).sum(axis=1)).max(axis=1) / RADIUS,
+            np.abs(E[:, 5]).max(axis=1) / BETA)
+
+
+def folded_worst(t) -> tuple[float, float]:
+    """`vertex_worst`'s largest over the folded arm's grid."""
+    sphere, triangle = vertex_worst(folded_grid(), t)
+    return float(sphere.max()), float(triangle.max())
+
+
+def normal_within(c: float, s: float) -> float:
+    """P(|X| <= c) for X ~ N(0, s^2), from math.erf."""
+    import math
+
+    return math.erf(c / (s * math.sqrt(2)))
+
+
+def disc_yield(J: np.ndarray, sigma, radius: float) -> float:
+    """P(||J dq|| <= radius) for dq ~ N(0, diag(sigma)^2), J (M, 2, N) planar position rows,
+    averaged over the M configurations (each drawn alike). With C = J diag(sigma)^2 J^T's
+    eigenvalues l1, l2 and e = sqrt(l) rho (cos a, sin a), rho^2 ~ chi2(2) independent of a
+    uniform: P = (1 / 2 pi) int (1 - exp(-radius^2 / (2 (l1 cos^2 a + l2 sin^2 a)))) da,
+    by the trapezoid rule on a periodic integrand (exact to rounding at 4096 points)."""
+    S = J * np.asarray(sigma, dtype=float)
+    values = np.linalg.eigvalsh(S @ S.transpose(0, 2, 1))  # (M, 2)
+    a = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
+    g = values[:, :1] * np.cos(a) ** 2 + values[:, 1:] * np.sin(a) ** 2
+    return float((1 - np.exp(-radius**2 / (2 * g))).mean())

@@ -7,6 +7,12 @@ joint has 50 % of the triangle's error (|A_rz,j| t_j / sum = 1 / 2), and the map
 tolerances is 1.0000 in every cell (the triangle, whatever the configuration). Every other
 number is held to what the CLI's --json commands print for the same tolerances.
 
+A second report, of the folded 2R arm of tests/helpers.py, holds a number of every section to
+a closed form or a brute force (the CLI would share a wrong number): the allocation and the
+analysis to the sign vertices enumerated, the shares to the hand-computed projections, the
+yield to the normal closed form and a quadrature, the domain's intercepts and the map's
+cells to their closed forms.
+
 Headless Chromium is Debian's (/usr/bin/chromium, installed by .ci/run), driven by
 Playwright's Python package; the browser test is skipped, saying why, when either is missing.
 """
@@ -21,8 +27,21 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import (
+    BETA,
+    FOLDED_2R,
+    L1,
+    L2,
+    RADIUS,
+    disc_yield,
+    folded_grid,
+    folded_worst,
+    normal_within,
+    planar_jacobian,
+)
 
 from toldesign.app import html_report, html_text, report
 from toldesign.app.cli import cli
@@ -185,6 +204,98 @@ def test_numbers_are_the_cli_json(page, solved):
     worst = page.column("map", 0, "worst")
     assert worst == [f"{max(max(r) for r in layer):.4f}" for layer in grid["per_envelope"]]
     assert worst[1] == "1.0000"  # the triangle is 1 in every cell
+
+
+# --- every section held to a closed form: the folded 2R arm (tests/helpers.py) ------------
+
+@pytest.fixture(scope="module")
+def folded(tmp_path_factory):
+    """The folded arm's report (its own allocation solved) as a Page."""
+    folder = tmp_path_factory.mktemp("folded")
+    problem = folder / "folded.toml"
+    problem.write_text(FOLDED_2R)
+    run("report", str(problem), *FAST, "--out", str(folder / "folded.html"))
+    return Page((folder / "folded.html").read_text(encoding="utf-8"))
+
+
+def number(cell: str) -> float:
+    """The leading number of a cell ("2.5", "42.5 %", "3.8881 mrad", "1.0000 inside")."""
+    return float(cell.split()[0])
+
+
+def test_the_allocation_and_the_analysis_are_the_vertex_brute_force(folded):
+    """The solve along k = 1 is t = R / l1 = 2.5 mrad (the vertex (+, -) binds at every
+    configuration: l1 t), and a brute force over all 4 sign vertices on the closed-form
+    Jacobian puts the sphere at exactly 1 there and the triangle at 2t / beta = 0.8333. The
+    page prints 5 significant digits: 1e-4 relative. Caught: a sign-vertex table one row
+    short (it drops (+, -): 2.5641 mrad, 1.026 by brute force)."""
+    assert folded.tables["problem"][0][1:] == [["q1", "revolute", "-30 deg", "30 deg"],
+                                              ["q2", "revolute", "140 deg", "160 deg"]]
+    t = [number(c) * 1e-3 for c in folded.tables["allocation"][0][1][:2]]
+    assert t == pytest.approx([RADIUS / L1] * 2, rel=1e-4)
+    sphere, triangle = folded_worst(t)
+    assert sphere == pytest.approx(1.0, abs=1e-4)
+    rows = folded.tables["analysis"][0][1:]
+    assert [number(r[5]) for r in rows] == pytest.approx([sphere, triangle], abs=1e-4)
+    assert number(rows[0][3]) * 1e-3 == pytest.approx(L1 * t[0], rel=1e-4)  # "1 mm"
+    assert number(rows[1][3]) * 1e-3 == pytest.approx(t[0] + t[1], rel=1e-4)  # "5 mrad"
+
+
+def test_the_shares_are_the_hand_computed_projections(folded):
+    """At the worst vertex (+, -) e = l1 u1 and joint 2's term is -l2 u12, so joint 2's
+    share is -(l2 / l1) cos q2 at the sample the page names, and its median and largest
+    over the grid are those of q2 = 150 and 160 deg; the triangle's rz = dq1 + dq2 splits
+    50 / 50. The page prints 0.1 %: 0.06 % allowed. Caught: abs-sum shares
+    |c_j| / sum |c_j| (46.2 % for q1 at 140 deg, not 42.5 %)."""
+    header, sphere, triangle = folded.tables["contributions"][0]
+    Q = folded_grid()
+    k = int(sphere[1])
+    share = -(L2 / L1) * np.cos(Q[k, 1])
+    assert [number(c) / 100 for c in sphere[2:]] == pytest.approx([1 - share, share],
+                                                                  abs=6e-4)
+    assert [number(c) for c in triangle[2:]] == [50.0, 50.0]
+    over = {row[0]: [number(c) / 100 for c in row[1:]]
+            for row in folded.tables["contributions"][1][1:]}
+    q2_shares = -(L2 / L1) * np.cos(Q[:, 1])
+    assert over["q2"][1:] == pytest.approx([np.median(q2_shares), q2_shares.max()],
+                                           abs=6e-4)
+
+
+def test_the_yield_is_the_normal_closed_form(folded):
+    """sigma = t / z_t = 2.5 mrad per joint. The triangle: rz = dq1 + dq2, so P = 2 Phi(beta
+    / (sqrt 2 sigma)) - 1 = 0.9103, exactly, in both Monte Carlo columns; the sphere: the
+    2-D normal J dq's chance of the disc, by quadrature (tests/helpers.py `disc_yield`),
+    averaged over the grid (0.719). 10,000 draws: a standard error <= 0.45 %, 4.5 of them
+    allowed. Cp of rz is beta / (3 sqrt 2 sigma) = 0.5657 (4 digits). Caught: the Monte
+    Carlo drawing half the errors (the triangle at 99.8 %, the sphere at 99.9 %)."""
+    table = {row[0]: row for row in folded.tables["yield"][0][1:]}
+    sigma = RADIUS / L1  # the solved tolerance, read as 1 sigma
+    closed = {"[1] triangle about z_t, beta = 6 mrad": normal_within(BETA, np.sqrt(2) * sigma),
+              "[0] sphere R = 1 mm": disc_yield(planar_jacobian(folded_grid())[:, :2],
+                                                [sigma, sigma], RADIUS)}
+    for label, p in closed.items():
+        allowed = 4.5 * np.sqrt(p * (1 - p) / 10_000)
+        for column in (4, 6):  # linearised, nonlinear
+            assert number(table[label][column]) / 100 == pytest.approx(p, abs=allowed)
+    assert number(table["[1] triangle about z_t, beta = 6 mrad"][2]) / 100 == pytest.approx(
+        closed["[1] triangle about z_t, beta = 6 mrad"], abs=1e-6)
+    cp = BETA / (3 * np.sqrt(2) * sigma)
+    assert f"Cp {cp:.4f}" in "".join(folded.text)
+
+
+def test_the_domain_and_the_map_are_their_closed_forms(folded):
+    """One joint alone: t1 <= R / max |p| (at q2 = 140 deg) and t2 <= R / l2, the domain's
+    end vertices (5 significant digits: 1e-4); the map of t = R / l1: the sphere at l1 t / R
+    = 1 in every cell (the vertex (+, -): 441 of 441 cells its worst), the triangle 2t / beta
+    = 0.8333 (4 digits)."""
+    rows = folded.tables["domain"][0][1:]
+    tip = np.sqrt(L1**2 + L2**2 + 2 * L1 * L2 * np.cos(np.radians(140)))
+    assert number(rows[0][1]) * 1e-3 == pytest.approx(RADIUS / tip, rel=1e-4)
+    assert number(rows[0][2]) == 0
+    assert number(rows[-1][4]) * 1e-3 == pytest.approx(RADIUS / L2, rel=1e-4)
+    sphere, triangle = folded.tables["map"][0][1:]
+    assert number(sphere[1]) == pytest.approx(1.0, abs=1e-4) and sphere[4:] == ["0", "441"]
+    assert number(triangle[1]) == pytest.approx(2 * RADIUS / L1 / BETA, abs=1e-4)
 
 
 def test_problem_text_stays_text(tmp_path):
