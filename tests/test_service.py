@@ -305,6 +305,23 @@ def test_bad_input_gets_its_status_and_message(server):
     assert post(bundled(client), "analyze").status_code == 200
 
 
+def test_geometric_contributors_are_held_to_the_joint_cap(server):
+    """Nine geometric contributors on the 6-joint UR5e (under --max-joints 8 itself): 422
+    naming tolerances.geometric and the cap, before anything is built. Caught: the service
+    dropping that cap (the request is then solved, or times out: 200 or 503)."""
+    client, _, _ = server
+    data = bundled(client, "ur5e-tolerances")
+    data.pop("expect", None)
+    data["tolerances"]["geometric"] = [
+        {"joint": f"q{k}", "parameter": p, "name": f"{p}{k}"}
+        for k in range(1, 7) for p in ("a", "d")][:9]
+    response = client.post("/v1/solve", json=data, params={"samples": 50})
+    message = response.json()["message"]
+    assert response.status_code == 422, response.text
+    assert message.startswith("tolerances.geometric: 9 geometric contributors is more than "
+                              "8, this service's cap (--max-joints"), message
+
+
 def test_twenty_concurrent_solves_all_succeed(server):
     client, _, _ = server
     data = bundled(client)

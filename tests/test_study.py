@@ -223,6 +223,33 @@ def test_study_on_a_two_worker_local_cluster(tmp_path):
     assert [r["finished"] for r in again.records] == [r["finished"] for r in run.records]
 
 
+def test_a_rerun_with_certify_solves_again_rather_than_reusing(tmp_path):
+    """The same two points rerun with certify = true into the same folder: both solved
+    again (a certified solve is another result), each record certified; the points'
+    hashes differ from the uncertified ones. Caught: a point's hash that ignores the solve
+    options (the rerun would reuse the two uncertified results)."""
+    body = """\
+        problem = "planar2r"
+        certify = {certify}
+        [set]
+        "workspace.samples" = 30
+        [[axes]]
+        path = "envelopes[0].radius"
+        values = ["1 mm", "2 mm"]
+        """
+    out = tmp_path / "out"
+    plain = load_study(write(tmp_path, body.format(certify="false"), "plain.toml"))
+    first = run_study(plain, out, workers=1, figures=False)
+    assert (first.computed, first.reused) == (2, 0)
+    certified = load_study(write(tmp_path, body.format(certify="true"), "certified.toml"))
+    assert not {p.hash for p in plain.points} & {p.hash for p in certified.points}
+    second = run_study(certified, out, workers=1, figures=False)
+    assert (second.computed, second.reused) == (2, 0)
+    for record in second.records:
+        assert record["status"] == "ok" and record["options"]["certify"] is True
+        assert "certification" in record["solution"]["results"][0], record
+
+
 # --- killed midway, then resumed ----------------------------------------------------------
 
 KILLED = """\

@@ -103,6 +103,42 @@ def test_a_tilted_axis_is_the_rotation_it_stands_for():
     assert "[0, 0.29552, 0.955336]" in urdf.ets  # the axis shown as it is
 
 
+def _rot(axis: int, angle: float) -> np.ndarray:
+    """The rotation about coordinate axis 0, 1 or 2 (x, y, z) by `angle`."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[[1, 0, 0], [0, c, -s], [0, s, c]],
+                     [[c, 0, s], [0, 1, 0], [-s, 0, c]],
+                     [[c, -s, 0], [s, c, 0], [0, 0, 1]]][axis], dtype=float)
+
+
+def _origin(xyz, rpy) -> np.ndarray:
+    """URDF's origin (REP 103, urdfdom's `Rotation::setFromRPY`): Trans(xyz) then the
+    fixed-axis roll, pitch, yaw, R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    T = np.eye(4)
+    T[:3, :3] = _rot(2, rpy[2]) @ _rot(1, rpy[1]) @ _rot(0, rpy[0])
+    T[:3, 3] = xyz
+    return T
+
+
+def test_an_origin_turning_about_all_three_axes_is_rz_ry_rx():
+    """Origins with roll, pitch and yaw all nonzero (the DH test's turn about x alone and the
+    tilted axis's about one axis cannot tell the order apart): fk is the product, written
+    here with numpy, of Trans(xyz) Rz(y) Ry(p) Rx(r), the joint's Rz(q), and the fixed
+    joint's origin, to 1e-12 (entries ~1, a few products). Caught: the three angles composed
+    in another order (Rx Ry Rz is off by ~0.3 here), with no peer (Pinocchio) installed."""
+    first, second = ((0.1, -0.2, 0.3), (0.3, -0.5, 0.7)), ((0.2, 0.1, 0.05), (-0.4, 0.6, 1.1))
+    text = ('<robot name="rpy"><link name="base"/><link name="l1"/><link name="tip"/>'
+            + _joint("q1", "revolute", "base", "l1", first, (0, 0, 1), (-2.0, 2.0))
+            + _joint("flange", "fixed", "l1", "tip", second) + "</robot>")
+    robot = Robot.from_urdf(text, "base", "tip")
+    for q in (-1.3, 0.0, 0.4, 1.9):
+        turn = np.eye(4)
+        turn[:3, :3] = _rot(2, q)
+        expected = _origin(*first) @ turn @ _origin(*second)
+        np.testing.assert_allclose(robot.fk(np.array([[q]])).reshape(4, 4), expected,
+                                   rtol=0, atol=1e-12)
+
+
 TWO = ('<link name="base"/><link name="l1"/><link name="tip"/>'
        '<joint name="q1" type="{kind}"><parent link="base"/><child link="l1"/>'
        '<axis xyz="{axis}"/>{limit}{mimic}</joint>'
