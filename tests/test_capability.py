@@ -69,23 +69,37 @@ def overlap(a: tuple[float, float], b: tuple[float, float]) -> bool:
     return a[0] <= b[1] and b[0] <= a[1]
 
 
-def test_table_one_k1_as_three_sigma_normal_agrees_with_an_independent_sampler():
-    """The acceptance item: Table I's k = 1 allocation as printed (0.57 mm, 0.57 mrad), 3-sigma
-    normal. Each component's sigma is ~0.19 mm against 1 mm (5.2 sigma), so the yield is
-    1 - O(1e-6): both Monte Carlo yields and their intervals are reported, and the fk-only
-    sampler's Clopper-Pearson interval overlaps the code's Wilson one (200,000 draws each).
-    At a yield so near 1 both intervals hold 1 and overlap whatever the sampling does: this
-    is the issue's item as stated, weak by its nature; the z_t = 1.25 variant below, at a
-    yield of ~0.93, is the one that fails when the sampling is wrong."""
+def test_table_one_k1_as_three_sigma_normal_holds_the_closed_form_defect_rate():
+    """The acceptance item: Table I's k = 1 allocation as printed (0.57 mm, 0.57 mrad),
+    3-sigma normal. Each component's sigma is ~0.19 mm against 1 mm (~5 sigma), so the
+    defect rate is O(1e-6), too small for 200,000 draws to measure; what they can show is
+    held to the normal theory computed here, from finite-difference Jacobians of fk (not
+    the code's): each row's e_i = J_i dq ~ N(0, s_i^2), s_i = ||J_i * sigma||, so the
+    defect rate is mean_q sum_i 2 Phi(-c / s_i) to second order (Bonferroni; the rows'
+    joint exceedances are O(rate^2) ~ 1e-13):
+    - the code's RSS yield is 1 - that rate (1e-4 relative: the product over rows and the
+      sum differ by O(rate^2), the finite differences by ~1e-8);
+    - the defects both Monte Carlo runs count are a plausible Poisson count for the
+      expected lambda = 200,000 rate ~ 0.09: at most its 1 - 1e-6 quantile (4), and the
+      closed form inside both Wilson intervals.
+    Errors drawn 1.5x too wide give ~hundreds of defects and fail; errors drawn too narrow
+    cannot show at this yield (the z_t = 1.25 variant below, at ~0.93, catches those)."""
+    from helpers import fd_jacobian
+    from scipy.stats import poisson
+
     p = load_problem("benhabib1987")
     c = p.capability(TABLE_ONE_K1, precision=1e-6, max_draws=200_000, seed=1)
     assert (c.draws, c.reached) == (200_000, False)  # 1e-6 is out of reach at 2e5: the cap
+    sigma = p.tolerances(TABLE_ONE_K1) / 3
+    J = fd_jacobian(p.robot, p.configurations, "tool")[:, :3]  # the tool-frame cube's rows
+    s = np.sqrt((J**2) @ sigma**2)
+    rate = float(np.mean([sum(2 * (1 - phi(1e-3 / v)) for v in row) for row in s]))
+    assert 1e-7 < rate < 1e-5  # the regime the test is about
+    assert 1 - c.overall.rss == pytest.approx(rate, rel=1e-4)
+    most = poisson.isf(1e-6, 200_000 * rate)
     for y in (c.overall.nonlinear, c.overall.linear):
-        assert y.low <= y.fraction <= y.high and y.draws == 200_000
-    t = p.tolerances(TABLE_ONE_K1)
-    _, interval = independent_prism_yield(p, t, 3.0, 200_000, seed=7)
-    assert overlap((c.overall.nonlinear.low, c.overall.nonlinear.high), interval)
-    assert overlap((c.overall.linear.low, c.overall.linear.high), interval)
+        assert y.draws == 200_000 and y.low <= 1 - rate <= y.high
+        assert round((1 - y.fraction) * y.draws) <= most
     # the linearised worst case of the same tolerances: README's 1.0630 at sample 457 (the
     # box's worst signs leave the cube, though 3-sigma normal errors almost never do)
     assert c.overall.worst_case == pytest.approx(1.0630, abs=5e-5)
