@@ -44,18 +44,22 @@ def postgres():
 
 
 # Where TOLDESIGN_REQUIRE_POSTGRES is set (.ci/run sets it where the binaries are), a test
-# that needs PostgreSQL and was skipped all the same fails the session.
-_needs_postgres: set[str] = set()
+# that needs PostgreSQL and was skipped all the same fails the session. Under pytest-xdist
+# the workers collect and the controller sees only reports: the mark travels in the
+# report's user_properties.
+NEEDS_POSTGRES = ("needs", "postgres")
 _skipped_postgres: list[str] = []
 
 
 def pytest_collection_modifyitems(items):
-    _needs_postgres.update(item.nodeid for item in items
-                           if "postgres" in getattr(item, "fixturenames", ()))
+    for item in items:
+        if "postgres" in getattr(item, "fixturenames", ()):
+            item.user_properties.append(NEEDS_POSTGRES)
 
 
 def pytest_runtest_logreport(report):
-    if report.skipped and report.nodeid in _needs_postgres:
+    needs = NEEDS_POSTGRES in [tuple(p) for p in report.user_properties]
+    if report.skipped and needs and report.nodeid not in _skipped_postgres:
         _skipped_postgres.append(report.nodeid)
 
 

@@ -28,6 +28,7 @@ def paper_proof():
     return proof, json.loads(json.dumps(proof.file_dict()))
 
 
+@pytest.mark.slow
 def test_accepts_the_papers_proof(paper_proof):
     proof, data = paper_proof
     assert proof.status == "proved"
@@ -39,6 +40,7 @@ def test_accepts_the_papers_proof(paper_proof):
 
 
 @pytest.mark.parametrize("seed", [4, 6, 9, 11])
+@pytest.mark.slow
 def test_accepts_proofs_of_random_arms(seed):
     """Skewed URDF axes, prismatic joints, both frames, spheres, cones, pyramids and
     triangles (arms of 2 to 6 joints)."""
@@ -50,6 +52,7 @@ def test_accepts_proofs_of_random_arms(seed):
     assert check.passed, check.failure
 
 
+@pytest.mark.slow
 def test_accepts_a_pivoted_and_periodic_proof():
     """The PUMA's cube (q1 pivoted about z, q6 over one turn) and its cone (q1, q6 held)."""
     problem = load_problem("puma560-cost")
@@ -76,6 +79,7 @@ def _file(proof, robot, t):
     return out
 
 
+@pytest.mark.slow
 def test_a_lowered_leaf_is_refused(paper_proof):
     """The leaf that holds the worst configuration found has a true maximum of at least
     that lower bound: stored below it, the check fails on that leaf."""
@@ -130,6 +134,7 @@ def test_partition_round_trip(paper_proof):
 
 # --- the command lines ---------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_prove_and_check_proof_on_the_command_line(tmp_path):
     runner = CliRunner()
     proof_file = tmp_path / "paper.json"

@@ -62,6 +62,7 @@ def web_server():
     server.server_close()
 
 
+@pytest.mark.slow
 def test_a_web_server_is_refused_within_the_connect_timeout(web_server, tmp_path,
                                                             monkeypatch):
     """solve --scheduler and study --scheduler both end, exit 2 naming --scheduler, once
@@ -150,6 +151,7 @@ def _end(process: subprocess.Popen) -> None:
 KILLED = test_study.KILLED.replace("= 2500", "= 20000")
 
 
+@pytest.mark.slow
 def test_a_study_whose_scheduler_is_killed_resumes_on_a_new_cluster(tmp_path):
     """A real cluster (`dask scheduler`, `dask worker --nworkers 2`); the scheduler killed
     (SIGKILL) once 3 points are stored: one line, exit 2, and no point stored as failed.
@@ -225,6 +227,7 @@ def stored_study(tmp_path):
 NOT_RECORDS = ["null", "[1, 2]", "42", "no status", "ok without a solution"]
 
 
+@pytest.mark.slow
 def test_stored_files_that_are_not_records_are_solved_again(stored_study):
     """null, [1, 2], 42, a record without status and one 'ok' without its solution: each
     point solved again (a note names them), its row then the clean one; the sixth point,

@@ -39,6 +39,7 @@ def test_the_parts_are_every_chunk_once():
 @pytest.mark.parametrize("name, semantics", [("benhabib1987-fig10", None),
                                              ("puma560-cost", None),
                                              ("stanford", "statistical")])
+@pytest.mark.slow
 def test_a_spread_solve_is_the_single_process_one(address, name, semantics):
     problem = load_problem(name).with_samples(SAMPLES)
     assert problem.streamed
@@ -55,6 +56,7 @@ def test_a_spread_solve_is_the_single_process_one(address, name, semantics):
         np.testing.assert_allclose(a.tolerances, b.tolerances, rtol=1e-9, atol=0)
 
 
+@pytest.mark.slow
 def test_a_bad_scheduler_is_named():
     from toldesign.errors import InputError
 
@@ -64,6 +66,7 @@ def test_a_bad_scheduler_is_named():
     assert caught.value.field == "scheduler"
 
 
+@pytest.mark.slow
 def test_solve_on_a_scheduler_through_the_cli(address):
     import json
 
@@ -111,6 +114,7 @@ def test_a_study_runs_on_an_existing_cluster(address, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["puma560-cost", "benhabib1987-fig10"])
+@pytest.mark.slow
 def test_more_parts_than_chunks_leave_some_empty_and_change_nothing(name):
     """250,000 samples are 3 chunks: 5 parts leave two empty, which every pass must take
     (the spread run here in process, part by part, as workers would)."""
@@ -141,6 +145,7 @@ def _parts_run(client) -> int:
     return client.run_on_scheduler(probe)
 
 
+@pytest.mark.slow
 def test_a_studys_streamed_points_spread_their_passes(address, tmp_path):
     """A study of streamed workspaces (250,000 samples a point): each point is solved on the
     client with its passes on every worker (a ray's one pass: a run_part task per worker),
@@ -175,6 +180,7 @@ def test_a_studys_streamed_points_spread_their_passes(address, tmp_path):
             assert got == pytest.approx(expected, rel=1e-9, abs=0)
 
 
+@pytest.mark.slow
 def test_a_streamed_cell_spread_is_the_single_process_one(address):
     """The drilling cell at 13,000 poses (streamed: x 16 possible branches): each worker
     draws its part's pose chunks and solves their inverse kinematics itself."""

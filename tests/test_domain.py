@@ -71,6 +71,7 @@ def _radius(allocator, d):
     return lo
 
 
+@pytest.mark.slow
 def test_boundary_radius_along_1000_directions(case):
     allocator, domain = case
     scale = domain.vertices.max(axis=0)  # spread directions evenly in the domain's own scale

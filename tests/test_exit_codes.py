@@ -127,6 +127,7 @@ def test_check_a_folder_with_a_pass_and_a_fail(tmp_path):
     assert root.get("tests") == "2" and root.get("failures") == "1"
 
 
+@pytest.mark.slow
 def test_bundled_problems_pass_their_checks():
     result = run("check", str(PROBLEMS_DIR))
     assert result.exit_code == 0, result.output
@@ -173,6 +174,7 @@ def test_bad_expectations_name_the_field(tmp_path, table, message):
     assert message in result.stderr and result.stderr.count("\n") == 1, result.stderr
 
 
+@pytest.mark.slow
 def test_pre_commit_hook_runs_check_on_problem_files():
     import re
 

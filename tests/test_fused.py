@@ -171,6 +171,7 @@ def test_a_forked_child_still_splits_batches(problems):
 
 
 @pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.slow
 def test_in_memory_answers_are_unchanged(problems, monkeypatch, name):
     """The compiled kernels on both cores against the VM on one thread, at 1e5 samples."""
     problem = problems[name].with_samples(100_000)
@@ -204,6 +205,7 @@ def streamed(name, **allocation):
              groups={"arm": ["q1", "q2"], "q3": ["q3"], "wrist": ["q4", "q5", "q6"]},
              weights={"arm": 1.0, "q3": 2e2, "wrist": 3.0}),
 ], ids=["fig10", "cone", "puma-two-groups", "fixed", "stanford-statistical"])
+@pytest.mark.slow
 def test_one_pass_rays_equal_the_two_pass_pipeline(problem, monkeypatch):
     setup = problem.allocation
     semantics = problem.semantics(None)

@@ -29,6 +29,7 @@ def _virtual_machine(monkeypatch, tmp_path):
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                  HealthCheck.function_scoped_fixture])
 @given(cases())
+@pytest.mark.slow
 def test_every_case_ends_with_a_meaningful_exit(case):
     problem, _ = run(cli, case)
     assert problem is None, f"{problem}\nargs: {case[0]}\nfile:\n{case[1]['problem.toml']}"

@@ -720,6 +720,7 @@ def test_a_file_names_contributors_in_groups_fixed_bounds_costs_and_the_cli(file
         assert got["ratio"] == pytest.approx(1.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_a_held_contributor_brackets_the_domain(file):
     """`domain --hold shoulder_twist=10urad` (a twist held outside both groups; 40 samples:
     the bracketing bisects at every vertex): the inner polygon's vertices are boundary
@@ -820,6 +821,7 @@ links = {{ model = "reciprocal", a = 50.0, b = 1e-3 }}
 PANDA_LINKS = [("q2", "d"), ("q3", "d"), ("q4", "a"), ("q5", "a"), ("q5", "d"), ("q7", "a")]
 
 
+@pytest.mark.slow
 def test_a_seven_joint_arm_with_six_contributors_on_a_sphere(tmp_path):
     """The issue's case: 13 contributors on one sphere, 2**12 sign vertices per
     configuration. The certified min-cost answer, by brute force over all 4096 vertices at

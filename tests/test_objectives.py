@@ -112,6 +112,7 @@ def _costs(count, rng):
 
 
 @pytest.mark.parametrize("which", ["small", "stanford"])
+@pytest.mark.slow
 def test_min_cost_never_worse_than_slsqp_and_kkt(request, which):
     allocator = request.getfixturevalue(which)
     G = len(allocator.groups.names)

@@ -488,6 +488,7 @@ def wide_costs(which, alone):
 
 @pytest.mark.parametrize("which", list(WIDE))
 @pytest.mark.parametrize("robot", ["planar2r", "planar3r", "arm4", "stanford"])
+@pytest.mark.slow
 def test_min_cost_coefficients_over_many_orders(robot, which):
     s = setup(robot)
     judge_min_cost(s, wide_costs(which, s.requirements.alone))
@@ -577,6 +578,7 @@ MAX_VOLUME = [
 
 
 @pytest.mark.parametrize("robot, weights", MAX_VOLUME)
+@pytest.mark.slow
 def test_max_volume_lopsided_weights(robot, weights):
     judge_max_volume(setup(robot), weights)
 

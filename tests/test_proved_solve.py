@@ -4,6 +4,7 @@ configurations (an independent measure through fk(q + dq)), and the price report
 import json
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from toldesign import Problem, Robot, Workspace, load_problem, prism, revolute
@@ -33,6 +34,7 @@ def test_a_ray_is_shrunk_to_its_proved_scale():
     assert entry["proof"]["status"] == "proved" and entry["rounds"] >= 1
 
 
+@pytest.mark.slow
 def test_a_min_cost_optimum_is_shrunk_and_re_solved():
     """A 2R arm with a base-frame cube and reciprocal costs: the certified optimum's
     nonlinear error passes 1 by its second-order part; solve --prove shrinks the cube and

@@ -65,6 +65,7 @@ def _worst(problem, J, t):
 
 
 @pytest.mark.parametrize("which", ["cube", "cube_and_cone"])
+@pytest.mark.slow
 def test_ray_working_set_and_streaming_equal_all_rows(request, which):
     problem, sampler, allocator = request.getfixturevalue(which)
     Q, J = _regenerated(problem, sampler)
@@ -89,6 +90,7 @@ def test_ray_working_set_and_streaming_equal_all_rows(request, which):
 
 
 @pytest.mark.parametrize("which", ["cube", "cube_and_cone"])
+@pytest.mark.slow
 def test_min_cost_working_set_and_streaming_equal_all_rows(request, which):
     problem, sampler, allocator = request.getfixturevalue(which)
     every = min_cost(allocator, COSTS, NO_BOUNDS, working_set=False)

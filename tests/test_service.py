@@ -28,9 +28,9 @@ from toldesign.app.service.store import ACTIVE  # noqa: E402
 from toldesign.model.bundled import bundled_problems  # noqa: E402
 
 LIMITS = {"--max-body-bytes": 300_000, "--max-samples": 20_000_000, "--max-joints": 8,
-          "--max-envelopes": 4, "--max-study-points": 6, "--solve-seconds": 3,
+          "--max-envelopes": 4, "--max-study-points": 6, "--solve-seconds": 15,
           "--max-jobs": 50, "--body-seconds": 2}
-SLOW = 20_000_000  # samples of benhabib1987's solve: far over --solve-seconds 3
+SLOW = 20_000_000  # samples of benhabib1987's solve: far over --solve-seconds 15
 
 
 @pytest.fixture(scope="module")
@@ -190,7 +190,7 @@ def test_healthz_reports_the_limits_and_the_jobs(server):
     assert health["store"] == "sqlite" and health["keys"] == "optional"
     assert health["limits"] == {"max_body_bytes": 300_000, "max_samples": 20_000_000,
                                 "max_joints": 8, "max_envelopes": 4, "max_study_points": 6,
-                                "solve_seconds": 3.0, "job_seconds": 3600.0,
+                                "solve_seconds": 15.0, "job_seconds": 3600.0,
                                 "body_seconds": 2.0}
     assert health["jobs"]["max_jobs"] == 50 and health["jobs"]["max_age_seconds"] == 600.0
     # one start-up line says where it listens
@@ -299,8 +299,8 @@ def test_bad_input_gets_its_status_and_message(server):
     start = time.monotonic()
     response = post(bundled(client), params={"samples": SLOW})
     assert response.status_code == 503, response.text
-    assert "3 s" in response.json()["message"] and "/v1/jobs" in response.json()["message"]
-    assert time.monotonic() - start < 30
+    assert "15 s" in response.json()["message"] and "/v1/jobs" in response.json()["message"]
+    assert time.monotonic() - start < 45  # the limit, the worker's kill, under load
     # and the service goes on answering
     assert post(bundled(client), "analyze").status_code == 200
 

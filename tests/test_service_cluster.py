@@ -51,6 +51,7 @@ def close(a, b, path="") -> None:
         assert a == b, path
 
 
+@pytest.mark.slow
 def test_the_cluster_answers_what_the_local_pool_answers(servers):
     on, here, _ = servers
     health = on.get("/healthz").json()
@@ -74,6 +75,7 @@ def test_the_cluster_answers_what_the_local_pool_answers(servers):
                                    list(b["tolerances"].values()), rtol=1e-9, atol=0)
 
 
+@pytest.mark.slow
 def test_a_cancel_frees_the_clusters_workers(servers):
     """A streamed solve of 20,000,000 samples spread over both workers, its summed progress
     shown; DELETE: within 10 s no worker of the cluster runs a task."""

@@ -28,6 +28,7 @@ CHECKS = [checks.status_code_conformance, checks.content_type_conformance,
           checks.response_schema_conformance]
 
 
+@pytest.mark.slow
 def test_no_500_and_no_answer_outside_the_schema(tmp_path):
     from toldesign.app.service.store import Store
 

@@ -198,6 +198,7 @@ def serve(*args, store: str) -> subprocess.Popen:
                             text=True, env={**os.environ, "TOLDESIGN_SERVICE_WORKERS": "1"})
 
 
+@pytest.mark.slow
 def test_a_bad_start_is_one_line_and_exit_2(tmp_path):
     """Each refused before the server starts (nothing listens, no worker starts): the
     flag named, in one line."""

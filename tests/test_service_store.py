@@ -155,6 +155,7 @@ def test_a_queued_job_is_claimed_once(backend, request, tmp_path):
     store.close()
 
 
+@pytest.mark.slow
 def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_path, started,
                                                                         sqlite_url):
     """kill -9 of a one-worker server while a study runs (a finished solve before it, a
@@ -218,6 +219,7 @@ def test_a_killed_server_leaves_its_results_its_queue_and_a_studys_points(tmp_pa
     clean(log)
 
 
+@pytest.mark.slow
 def test_two_servers_on_one_postgresql_store(tmp_path, started, postgres_url):
     """A job submitted to one server is read, and cancelled, through the other: the
     server running it stops its worker; a finished job is the same through both."""

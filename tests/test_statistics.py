@@ -114,6 +114,7 @@ def test_euclidean_yield_meets_markov_not_the_component_bound(problems, z_e):
         assert report.worst.low > 1 - np.exp(-1.0) - 0.02  # near the isotropic 0.632
 
 
+@pytest.mark.slow
 def test_solve_problem_reports_a_yield_per_result(problems):
     """Fig. 10's cube and cone under the problem's statistical semantics, each result's
     yields against a count by hand at the worst configuration it names (50 000 draws):

@@ -151,6 +151,7 @@ def _pid(record) -> int:
     return int(record["worker"].rsplit(":", 1)[1])
 
 
+@pytest.mark.slow
 def test_study_on_a_two_worker_local_cluster(tmp_path):
     study = load_study(write(tmp_path, STUDY))
     before = {p.pid for p in psutil.Process().children(recursive=True)}
@@ -273,6 +274,7 @@ def _study(path: Path, out: Path, **kwargs) -> subprocess.Popen:
                             env=env, **kwargs)
 
 
+@pytest.mark.slow
 def test_a_study_killed_midway_resumes_with_every_point_once(tmp_path):
     path = write(tmp_path, KILLED)
     out = tmp_path / "out"
@@ -336,6 +338,7 @@ def test_which_points_are_streamed_is_the_problems_own_answer(workspace, streame
     assert problem_from_dict(point.problem).streamed is streamed
 
 
+@pytest.mark.slow
 def test_a_progress_bar_on_a_terminal_and_none_off_one(tmp_path):
     """`toldesign study` with stderr on a terminal (a 120-column pseudo-terminal) draws tqdm's bar
     up to every point; with stderr a pipe it writes no bar, only its two summary lines."""

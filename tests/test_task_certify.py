@@ -56,6 +56,7 @@ def certified():
     return problem, problem.solve(certify=True)
 
 
+@pytest.mark.slow
 def test_the_certified_cell_allocation_holds_at_fresh_poses_of_every_branch(certified):
     problem, solution = certified
     run = solution.certified[0]

@@ -344,6 +344,7 @@ def test_a_map_over_the_cell_is_the_worst_over_each_cells_branches():
             assert m.values[j, i] == pytest.approx(worst, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_a_streamed_cell_is_the_cell_held_at_once():
     """13,000 drilling poses (x 16 possible branches is more than 200,000 to hold) solved
     chunk by chunk: the same tolerances as a joint workspace listing every configuration."""

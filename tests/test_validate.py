@@ -201,6 +201,7 @@ def test_chunks_do_not_change_the_result(problems):
         np.testing.assert_array_equal(a.dq, b.dq)
 
 
+@pytest.mark.slow
 def test_table_one_k01_overruns_the_cube_in_the_exact_kinematics(problems):
     # Table I as printed at k = 0.1: dq_P = 0.42 mm on q1..q3, dq_R = 4.2 mrad on q4..q6. The
     # README's linearised worst case over 400,000 configurations is 1.317; on 20,000 the exact
