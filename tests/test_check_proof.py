@@ -128,6 +128,27 @@ def test_partition_round_trip(paper_proof):
     assert [leaf[3] for leaf in again.leaves()] == [leaf[3] for leaf in p.leaves()]
 
 
+def test_checking_leaves_the_callers_floating_point_alone(paper_proof, tmp_path):
+    """Importing Codac rounds the importing process upward and moves later results of other
+    code in their last bits (a certification run after it found another worst
+    configuration), so the checker loads Codac and mpmath's iv only in its workers: the
+    caller's process, a fresh one here, has neither module after a check, and adds as it did."""
+    import subprocess
+    import sys
+
+    _, data = paper_proof
+    (tmp_path / "proof.json").write_text(json.dumps(data))
+    script = ("import json, sys, numpy as np\n"
+              "from toldesign.analysis.check_proof import check_proof\n"
+              "assert check_proof(json.load(open(sys.argv[1])), sample=2, workers=1).passed\n"
+              "print(sorted({'codac', 'mpmath'} & set(sys.modules)),"
+              " bool(np.float64(1.0) + np.float64(1e-17) > 1.0))\n")
+    out = subprocess.run([sys.executable, "-c", script, str(tmp_path / "proof.json")],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["[]", "False"]
+
+
 # --- the command lines ---------------------------------------------------------------------
 
 def test_prove_and_check_proof_on_the_command_line(tmp_path):

@@ -252,7 +252,7 @@ def _check(data: dict, sample: int, progress, workers: int | None) -> ProofCheck
     chain = _Chain(data["robot"])
     t = np.array([float(data["tolerances"][name]) for name in chain.names])
     entries = data["envelopes"]
-    _Codac(), _Iv()  # both libraries present, or a clear error now
+    _require("codac", "Codac"), _require("mpmath", "mpmath")  # or a clear error now
     reports, failure = [], None
     timings = {"codac": 0.0, "iv": 0.0}
     total = sum(len(e["partition"]["bounds"]) for e in entries)
@@ -307,19 +307,28 @@ def _chunks(count: int, workers: int | None) -> list[range]:
     return [range(a, min(a + size, count)) for a in range(0, count, size)]
 
 
-def _run(work: list, shared: tuple, workers: int | None):
-    """Each chunk's (counts, seconds, failure): in forked processes when there are more
-    than one worker and chunk, else here."""
-    global _SHARED
-    from ..kinematics.parallel import workers as usable
+def _require(module: str, library: str) -> None:
+    """The library installed, or a clear error, without importing it here (see `_run`)."""
+    import importlib.util
 
-    _SHARED = shared
-    count = workers or usable()
-    if count <= 1 or len(work) <= 1:
-        return [_check_chunk(item) for item in work]
+    if importlib.util.find_spec(module) is None:
+        raise InputError("check-proof", f"needs {library}: pip install 'toldesign[prove]'")
+
+
+def _run(work: list, shared: tuple, workers: int | None):
+    """Each chunk's (counts, seconds, failure), always in forked processes (one at least):
+    importing Codac changes the floating point of the process that imports it (rounding
+    upward, and later results of other code in their last bits: measured, a certification
+    run after it found another worst configuration), and mpmath's iv context is global, so
+    neither is loaded into the caller's process."""
+    global _SHARED
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
+    from ..kinematics.parallel import workers as usable
+
+    _SHARED = shared
+    count = max(1, min(workers or usable(), len(work)))
     with ProcessPoolExecutor(count, mp_context=multiprocessing.get_context("fork")) as pool:
         return list(pool.map(_check_chunk, work))
 
@@ -327,13 +336,13 @@ def _run(work: list, shared: tuple, workers: int | None):
 def _check_chunk(item) -> tuple:
     """Check leaves `chunk` of envelope `index` with Codac (and those `chosen` with iv too):
     counts, seconds and the first failure (a dict) or None."""
+    libraries = {"codac": _Codac(), "iv": _Iv()}  # imported first: Codac's import rounds up
     with nearest():
-        return _check_leaves(*item)
+        return _check_leaves(libraries, *item)
 
 
-def _check_leaves(index: int, chunk: range, chosen: set) -> tuple:
+def _check_leaves(libraries: dict, index: int, chunk: range, chosen: set) -> tuple:
     chain, t, entry, leaves = _SHARED
-    libraries = {"codac": _Codac(), "iv": _Iv()}
     counts, seconds = [0, 0], [0.0, 0.0]
     for k in chunk:
         lo, hi, bound, method = leaves[k]
