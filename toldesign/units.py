@@ -54,6 +54,7 @@ _LENGTHS = {("m", "meter", "metre", "meters", "metres"): 1.0,
             ("nm", "nanometer", "nanometre"): 1e-9, ("km",): 1e3, ("inch", "in"): 0.0254}
 _ANGLES = {("rad", "radian", "radians"): 1.0, ("mrad", "milliradian", "milliradians"): 1e-3,
            ("urad", "µrad", "μrad", "microradian", "microradians"): 1e-6,
+           ("nrad", "nanoradian", "nanoradians"): 1e-9,
            ("deg", "degree", "degrees"): 0.017453292519943295,
            ("arcmin", "arcminute", "arcminutes"): 0.00029088820866572163,
            ("arcsec", "arcsecond", "arcseconds"): 4.84813681109536e-06}

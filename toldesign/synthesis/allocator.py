@@ -148,12 +148,15 @@ class Allocator:
         return best, self.active(*where)
 
     def solve_program(self, objective, x: "cp.Variable", T: np.ndarray, extra: list, what: str,
-                      working_set: bool = True) -> list[list["cp.Constraint"]]:
+                      working_set: bool = True, working: list[np.ndarray] | None = None
+                      ) -> list[list["cp.Constraint"]]:
         """Solve `objective` subject to every envelope at every configuration, t = t0 + T x.
 
-        With `working_set`, the program holds only a few configurations per envelope: solve,
-        check all M with the numeric utilisation, add the violated ones, repeat. Its optimum
-        is the all-rows optimum (the rows left out are satisfied). Returns, per envelope, the
+        With `working_set`, the program holds only a few configurations per envelope (each
+        envelope's `seeds`, or `working`, a list of index arrays grown in place: a caller
+        solving again over the same configurations starts where this ends): solve, check
+        all M with the numeric utilisation, add the violated ones, repeat. Its optimum is
+        the all-rows optimum (the rows left out are satisfied). Returns, per envelope, the
         constraints of the final program (their duals are the envelopes' shadow prices).
         """
         import cvxpy as cp
@@ -161,8 +164,10 @@ class Allocator:
         from .constraints import envelope_constraints
 
         M = len(self.Q)
-        working = [self._seeds(i, T) if working_set else np.arange(M)
-                   for i in range(len(self.envelopes))]
+        if not working_set:
+            working = [np.arange(M) for _ in self.envelopes]
+        elif working is None:
+            working = [self.seeds(i, T) for i in range(len(self.envelopes))]
         for _ in range(WORKING_SET_ROUNDS):
             per_envelope = [envelope_constraints(e, A[idx], self.semantics, T, self.t0, x)
                             for e, A, idx in zip(self.envelopes, self.rows, working, strict=True)]
@@ -187,7 +192,7 @@ class Allocator:
                 grown = True
         return grown
 
-    def _seeds(self, envelope: int, T: np.ndarray) -> np.ndarray:
+    def seeds(self, envelope: int, T: np.ndarray) -> np.ndarray:
         """Configurations where envelope `envelope` is worst along each column of T, and all."""
         e, A = self.envelopes[envelope], self.rows[envelope]
         directions = [T[:, c] for c in range(T.shape[1])] + [T.sum(axis=1)]

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import fmin_l_bfgs_b
 
 from ..errors import InputError, SolverError
 from ..kinematics import compiled, parallel
@@ -30,6 +30,11 @@ TOLERANCE = 1e-6  # a found configuration above 1 + this is a counterexample
 STARTS = 8  # worst samples per envelope to start from, and as many random starts
 SWITCHES = 6  # re-optimisations when another piece becomes the worst
 MAX_ROUNDS = 30
+# L-BFGS-B's stopping rules: a relative fall of f below 1e-15 (factr is in units of the
+# machine epsilon), a projected gradient below 1e-12, 200 iterations. Called as
+# fmin_l_bfgs_b, the same solver `minimize(method="L-BFGS-B")` calls, without its checks of
+# the arguments: a third less time per call, and the search makes some 1,000 calls.
+_LBFGSB = {"factr": 1e-15 / np.finfo(float).eps, "pgtol": 1e-12, "maxiter": 200}
 
 
 @dataclass(frozen=True)
@@ -127,12 +132,11 @@ def _climb(robot, envelope, t, semantics, q):
     value = _utilisation(robot, envelope, t, semantics, q)
     for _ in range(SWITCHES):
         L, S = _piece(robot, envelope, t, semantics, q)
-        res = minimize(_negated, q, args=(f, L, S, t), jac=True, method="L-BFGS-B",
-                       bounds=bounds, options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 200})
-        new_value = _utilisation(robot, envelope, t, semantics, res.x)
+        found = fmin_l_bfgs_b(_negated, q, args=(f, L, S, t), bounds=bounds, **_LBFGSB)[0]
+        new_value = _utilisation(robot, envelope, t, semantics, found)
         if new_value <= value * (1 + 1e-12):
             break
-        q, value = res.x, new_value
+        q, value = found, new_value
     return q, value
 
 

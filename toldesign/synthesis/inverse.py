@@ -142,7 +142,7 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
            progress: Progress | None, spread: Spread | None = None,
            cross_check: bool = False) -> Solution:
     setup = problem.allocation
-    solvers = _solvers(problem, cross_check)
+    solvers = _solvers(problem, cross_check, resume=certify)
     if certify:
         from .certify import certify as certify_box
 
@@ -198,9 +198,11 @@ def solve_optimal(problem: "Problem", semantics: Semantics | str | None = None
     return solve_problem(problem, semantics).results[0]
 
 
-def _solvers(problem: "Problem", cross_check: bool = False
+def _solvers(problem: "Problem", cross_check: bool = False, resume: bool = False
              ) -> list[Callable[[Allocator], "RayResult | OptimalResult"]]:
-    """One solve per result: each ratio's ray, the weighted ray, or the optimum."""
+    """One solve per result: each ratio's ray, the weighted ray, or the optimum. With
+    `resume` (certification's rounds, over configurations that only grow), each solve of an
+    optimum starts where its last one ended (`objectives.Warm`)."""
     setup = problem.allocation
     if setup.objective == "ray":
         if setup.ratios is None:
@@ -208,14 +210,15 @@ def _solvers(problem: "Problem", cross_check: bool = False
         return [Ray(np.array([r, 1.0]), ratio=r, cross_check=cross_check)
                 for r in setup.ratios]
     from .catalogue import catalogue_min_cost
-    from .objectives import max_volume, min_cost
+    from .objectives import Warm, max_volume, min_cost
 
     if setup.catalogues is not None:
         return [lambda a: catalogue_min_cost(a, list(setup.costs), list(setup.catalogues),
                                              setup.bounds)]
+    warm = Warm() if resume else None
     if setup.objective == "min-cost":
-        return [lambda a: min_cost(a, list(setup.costs), setup.bounds)]
-    return [lambda a: max_volume(a, setup.weights, setup.bounds)]
+        return [lambda a: min_cost(a, list(setup.costs), setup.bounds, warm=warm)]
+    return [lambda a: max_volume(a, setup.weights, setup.bounds, warm=warm)]
 
 
 def domain_allocator(problem: "Problem", x: str, y: str, held: np.ndarray | None = None,

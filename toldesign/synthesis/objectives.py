@@ -3,6 +3,11 @@
 The variable is one tolerance per group, t = t0 + P (d * tau), with d the largest tolerance
 each group could take alone, so the solver sees tau in (0, 1]. Every solution is checked
 against the numeric utilisation at every configuration.
+
+Certification solves the same program again and again over configurations it only appends
+to: a `Warm` carries one solve's end to the next (its working sets, its optimum as the
+objective's reference, the form that passed its certificate), so that each round compiles
+one or two cone programs where it compiled four.
 """
 
 import warnings
@@ -20,9 +25,35 @@ from .certificate import ACTIVE, Certificate, certify_optimum
 from .cost_expressions import casadi_cost_change, cost_expression
 from .log_program import FLOOR, solve_in_logs
 
-__all__ = ["EnvelopeShadow", "OptimalResult", "max_volume", "min_cost"]
+__all__ = ["EnvelopeShadow", "OptimalResult", "Warm", "max_volume", "min_cost"]
 
 RENORMALISE = 6  # re-solves with the objective rescaled at the last solution
+
+
+@dataclass
+class Warm:
+    """Where the last solve ended, for the next over the same configurations and more: its
+    configurations Q (a later solve resumes only if its own begin with them, so that indices
+    still name the same ones), each envelope's working set, the optimum's group tolerances x
+    and the form whose answer passed its certificate ("clarabel", "ipopt-log", "ipopt").
+
+    Resuming changes where the solve starts, not what it accepts: the working set still
+    grows until every configuration is met, the objective is still rescaled until its
+    reference sits at the optimum, and the answer must still pass its certificate."""
+
+    Q: np.ndarray | None = None
+    working: list[np.ndarray] | None = None
+    x: np.ndarray | None = None
+    form: str | None = None
+
+    def applies(self, allocator: Allocator) -> bool:
+        """Whether `allocator`'s configurations begin with the last solve's."""
+        Q = allocator.Q
+        return (self.x is not None and len(self.Q) <= len(Q)
+                and np.array_equal(Q[:len(self.Q)], self.Q))
+
+    def keep(self, allocator: Allocator, working, x: np.ndarray, form: str) -> None:
+        self.Q, self.working, self.x, self.form = allocator.Q, working, x, form
 
 
 @dataclass(frozen=True)
@@ -63,16 +94,19 @@ class OptimalResult:
 
 
 def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
-             working_set: bool = True) -> OptimalResult:
+             working_set: bool = True, warm: Warm | None = None) -> OptimalResult:
     """Minimise the sum over joints of C_g(t_g) subject to every envelope and the bounds.
 
     Solved as a cone program (Clarabel) with the objective in units of its slope; the answer
     must pass its certificate (`synthesis.certificate`: feasibility at every row, KKT to
     1e-6). One that does not is solved again in log variables (IPOPT); refused, with both
-    certificates' residuals, if neither passes.
+    certificates' residuals, if neither passes. With `warm` (updated in place), the solve
+    starts where the last one over the leading configurations ended.
     """
     sizes = np.array([len(m) for m in allocator.groups.members])
     d, tau, limits = _program(allocator, bounds)
+    last = warm if warm is not None and warm.applies(allocator) else Warm()
+    working = _working(allocator, allocator.P * d, last) if working_set else None
 
     def gradient(x):  # grad f
         with np.errstate(over="ignore", under="ignore", invalid="ignore"):
@@ -84,7 +118,7 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
             return float(np.sum(np.abs(x * gradient(x))))
 
     def cone_solve():
-        ref = _start(bounds, d)
+        ref = _start(bounds, d) if last.x is None else _resume(last.x, bounds, d)
         for _ in range(RENORMALISE):  # the solver sees the objective in units of its slope
             slope = slope_at(d * ref)
             if not np.isfinite(slope) or slope == 0:
@@ -95,7 +129,7 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
                      for g in range(len(costs))]
             objective = cp.Minimize(cp.sum(cp.hstack(terms)) / slope)
             per_envelope = allocator.solve_program(objective, tau, allocator.P * d, limits,
-                                                   "min-cost", working_set)
+                                                   "min-cost", working_set, working)
             found = np.clip(tau.value, 0.0, None)
             moved = np.abs(np.log(np.maximum(found, 1e-300) / ref))
             ref = np.maximum(found, 1e-12)
@@ -116,7 +150,9 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
         return objective, scale
 
     x, certificate, savings = _certified(allocator, "min-cost", cone_solve, log_objective,
-                                         gradient, d, bounds, zero_allowed=True)
+                                         gradient, d, bounds, True, last)
+    if warm is not None:
+        warm.keep(allocator, working, x, certificate.solver)
     result = _result("min-cost", allocator, x, bounds, certificate, savings)
     group_costs = np.array([float(costs[g].value(x[g])) for g in range(len(costs))])
     joint_costs = allocator.P @ group_costs
@@ -125,23 +161,26 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
 
 
 def max_volume(allocator: Allocator, weights: np.ndarray, bounds: Bounds,
-               working_set: bool = True) -> OptimalResult:
+               working_set: bool = True, warm: Warm | None = None) -> OptimalResult:
     """Maximise sum_j w_j log t_j: the largest (weighted) box of joint errors that fits.
 
     Solved as a weighted geometric mean (second-order cones), which has the same optimum and
     is robust where Clarabel's exponential cone is not; certified like `min_cost`, and solved
-    again in log variables, where the objective is linear, when the certificate fails.
+    again in log variables, where the objective is linear, when the certificate fails;
+    `warm` as for `min_cost`.
     """
     sizes = np.array([len(m) for m in allocator.groups.members])
     p = np.asarray(weights, dtype=float) * sizes
     d, tau, limits = _program(allocator, bounds)
+    last = warm if warm is not None and warm.applies(allocator) else Warm()
+    working = _working(allocator, allocator.P * d, last) if working_set else None
 
     def cone_solve():
         with warnings.catch_warnings():  # cvxpy notes that geo_mean uses SOCs: the point
             warnings.simplefilter("ignore", UserWarning)
             objective = cp.Maximize(cp.geo_mean(tau, p=list(p)))
             allocator.solve_program(objective, tau, allocator.P * d, limits, "max-volume",
-                                    working_set)
+                                    working_set, working)
         return d * np.clip(tau.value, 0.0, None), None
 
     def log_objective(at):  # linear in the log variables: one scale fits everywhere
@@ -153,51 +192,81 @@ def max_volume(allocator: Allocator, weights: np.ndarray, bounds: Bounds,
             return -p / x
 
     x, certificate, _ = _certified(allocator, "max-volume", cone_solve, log_objective,
-                                   gradient, d, bounds, zero_allowed=False)
+                                   gradient, d, bounds, False, last)
+    if warm is not None:
+        warm.keep(allocator, working, x, certificate.solver)
     return _result("max-volume", allocator, x, bounds, certificate, None)
 
 
+FORMS = ("clarabel", "ipopt-log", "ipopt")  # the program's solver forms, in the order tried
+_FORM_NAMES = {"clarabel": "the cone program", "ipopt-log": "IPOPT in log variables",
+               "ipopt": "IPOPT in linear variables"}
+
+
 def _certified(allocator, objective, cone_solve, log_objective, gradient, d, bounds,
-               zero_allowed):
+               zero_allowed, last: Warm):
     """The first answer that passes its certificate: the cone program's, else IPOPT's in log
     variables, else IPOPT's in linear ones (each re-solved with the objective rescaled at its
     last answer, as the cone program is): (group tolerances, certificate, first-order saving
-    per envelope loosened by 1 %)."""
+    per envelope loosened by 1 %). Resuming (`last`), the form that passed last is tried
+    first, from the last optimum: a problem whose cone answer misses its certificate (costs
+    flat over many orders of magnitude) goes to IPOPT at once in every later round."""
     tried = []
-    start = _start(bounds, d) * d
-    try:
-        x, savings = cone_solve()
-        certificate = certify_optimum(allocator, x, gradient(x), bounds, d, "clarabel",
-                                      zero_allowed)
-        if certificate.passed:
-            return x, certificate, savings
-        tried.append(certificate)
-        start = x
-    except (SolverError, InfeasibleError, UnboundedError) as exc:  # bounded and feasible
-        tried.append(exc)
-    for logs, name in ((True, "ipopt-log"), (False, "ipopt")):
-        x, last = np.maximum(start, d * FLOOR), None
+    order = sorted(FORMS, key=lambda form: form != last.form)  # stable: else as listed
+    start = _start(bounds, d) * d if last.x is None else last.x
+    for form in order:
+        if form == "clarabel":
+            try:
+                x, savings = cone_solve()
+            except (SolverError, InfeasibleError, UnboundedError) as exc:  # bounded, feasible
+                tried.append(exc)
+                continue
+            certificate = certify_optimum(allocator, x, gradient(x), bounds, d, form,
+                                          zero_allowed)
+            if certificate.passed:
+                return x, certificate, savings
+            tried.append(certificate)
+            start = x  # IPOPT from the cone's answer
+            continue
+        x, found = np.maximum(start, d * FLOOR), None
         for _ in range(RENORMALISE):
             builder, scale = log_objective(x)
             try:
-                found, multipliers = solve_in_logs(allocator, builder, d, bounds, x, logs)
+                answer, multipliers = solve_in_logs(allocator, builder, d, bounds, x,
+                                                    form == "ipopt-log")
             except SolverError as exc:
-                last = exc
+                found = exc
                 break
-            last = certify_optimum(allocator, found, gradient(found), bounds, d, name,
-                                   zero_allowed)
-            if last.passed:
-                return found, last, 0.02 * scale * multipliers
-            moved = float(np.max(np.abs(np.log(np.maximum(found, 1e-300) / x))))
-            x = np.maximum(found, d * FLOOR)
+            found = certify_optimum(allocator, answer, gradient(answer), bounds, d, form,
+                                    zero_allowed)
+            if found.passed:
+                return answer, found, 0.02 * scale * multipliers
+            moved = float(np.max(np.abs(np.log(np.maximum(answer, 1e-300) / x))))
+            x = np.maximum(answer, d * FLOOR)
             if moved < 1e-6:
                 break
-        tried.append(last)
+        tried.append(found)
         start = _start(bounds, d) * d  # the next form from the middle of the box
     reasons = "; ".join(t.describe() if isinstance(t, Certificate) else str(t) for t in tried)
+    forms = ", then ".join(_FORM_NAMES[form] for form in order)
     raise SolverError(f"no form of the {objective} program gives an answer that passes its "
-                      f"certificate (the cone program, then IPOPT in log and in linear "
-                      f"variables): {reasons}")
+                      f"certificate ({forms}): {reasons}")
+
+
+def _working(allocator: Allocator, T: np.ndarray, last: Warm) -> list[np.ndarray]:
+    """Each envelope's working set to start from: its seeds, and resuming, the last solve's
+    set and the configurations that its optimum violates (certification's new ones)."""
+    working = [allocator.seeds(i, T) for i in range(len(allocator.envelopes))]
+    if last.working is not None:
+        working = [np.union1d(w, old) for w, old in zip(working, last.working, strict=True)]
+        allocator.grow(working, allocator.t0 + allocator.P @ last.x)
+    return working
+
+
+def _resume(x: np.ndarray, bounds: Bounds, d: np.ndarray) -> np.ndarray:
+    """The objective's first reference when resuming: the last optimum, as tau, within the
+    bounds (and off 0, as each later reference is)."""
+    return np.maximum(np.clip(x / d, bounds.lower / d, bounds.upper / d), 1e-12)
 
 
 def _duals(per_envelope) -> np.ndarray:
