@@ -10,6 +10,7 @@ import argparse
 import functools
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -590,13 +591,22 @@ def load() -> str:
 
 def _wall(code: str, arguments: list[str], busy: bool) -> float:
     """Wall seconds of `python -c code ARGUMENTS`, beside a busy-looping process if `busy`."""
+    return _timed(code, arguments, busy)[0]
+
+
+def _timed(code: str, arguments: list[str], busy: bool = False) -> tuple[float, float]:
+    """Wall and CPU seconds (user + system, with the worker processes it reaped) of
+    `python -c code ARGUMENTS`, beside a busy-looping process if `busy`."""
     loop = (subprocess.Popen([sys.executable, "-c", BUSY.format(seconds=600)])
             if busy else None)
     try:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         subprocess.run([sys.executable, "-c", code, *arguments], check=True,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        return time.perf_counter() - start
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     finally:
         if loop is not None:
             loop.kill()
@@ -659,16 +669,21 @@ def bench_startup(args):
         for _ in range(max(1, args.repeats)):
             for name, arguments in STARTUP:
                 for label in code:
-                    times[label, name].append(_wall(code[label], arguments, False))
+                    times[label, name].append(_timed(code[label], arguments))
         loads.append(load())
     rows = []
     for name, _ in STARTUP:
-        now, old = (statistics.median(times[label, name]) for label in ("now", "before"))
-        rows.append([name, f"{old:.2f}", f"{now:.2f}", f"{old / now:.1f}x"])
+        (now, now_cpu), (old, old_cpu) = (
+            [statistics.median(t[k] for t in times[label, name]) for k in (0, 1)]
+            for label in ("now", "before"))
+        rows.append([name, f"{old:.2f}", f"{now:.2f}", f"{old / now:.1f}x", f"{old_cpu:.2f}",
+                     f"{now_cpu:.2f}"])
     notes = [f"Wall seconds, medians of {max(1, args.repeats)} fresh processes each, the kernels' "
              f"libraries cached; before: the tree at {args.before}, run with this environment. "
+             f"CPU: user + system seconds of the process and the workers it forked. "
              f"Load average before and after: {' and '.join(loads)}."]
-    return "Start-up", ["command", "before (s)", "now (s)", "faster"], rows, notes
+    headers = ["command", "before (s)", "now (s)", "faster", "before CPU (s)", "now CPU (s)"]
+    return "Start-up", headers, rows, notes
 
 
 SECTIONS = {"kernels": bench_kernels, "peers": bench_peers, "compile": bench_compile,

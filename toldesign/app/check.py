@@ -1,12 +1,19 @@
 """`toldesign check`: a problem file's expectations, evaluated, one line each; JUnit XML for CI.
 
 Solves are shared: one solve per semantics (all of a sweep's ratios at once), one certified
-solve per semantics, one analysis per expectation of given tolerances.
+solve per semantics, one analysis per expectation of given tolerances. Problems are
+independent, so `check_problems` spreads them over forked worker processes, one per core
+(`parallel.workers()`), and gives back what a serial run gives, in the same order.
 """
 
+import multiprocessing
+import signal
+import sys
 import time
 import tomllib
+import warnings
 import xml.etree.ElementTree as ET
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -24,8 +31,8 @@ from ..model.problem import Problem
 from . import report
 from .printable import printable
 
-__all__ = ["Outcome", "check_problem", "ensure_writable", "problem_files", "summary",
-           "write_junit"]
+__all__ = ["Outcome", "check_problem", "check_problems", "ensure_writable", "problem_files",
+           "summary", "write_junit"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +83,80 @@ def check_problem(problem: Problem) -> list[Outcome]:
     with the reason."""
     cache: dict = {}
     return [_evaluate(problem, e, cache) for e in problem.expectations]
+
+
+def check_problems(problems: list[Problem], processes: int = 1) -> list[Outcome]:
+    """Every expectation of every problem, in the problems' order, as `check_problem` gives
+    them one by one; with `processes` > 1 (on Linux), the problems that have expectations
+    are checked in that many forked processes at once, the dearest first (a certified
+    expectation: a search of the joint box). A worker inherits the built problems and the
+    libraries imported before the fork (nothing is pickled but the outcomes), runs on one
+    thread (`parallel.one_thread`, one BLAS thread), ignores Ctrl-C (the parent stops the
+    workers and exits 130), and hands back the warnings it caught; they are issued here,
+    each problem's in turn, so that notes show in the order and number a serial run shows.
+
+    Fork only from a process that has solved nothing yet (the command line's, as
+    `toldesign check` does): a child inherits no threads, and a native pool that an earlier
+    solve started (HiGHS's, for a catalogue's integer program) would keep it waiting for
+    ever; a test runner or a service that has solved before checks with `processes` = 1."""
+    todo = [i for i, p in enumerate(problems) if p.expectations]
+    processes = min(processes, len(todo))
+    if processes <= 1 or not sys.platform.startswith("linux"):
+        return [o for problem in problems for o in check_problem(problem)]
+    _import_shared([problems[i] for i in todo])
+    dearest_first = sorted(todo, key=lambda i: not any(
+        isinstance(e, CertifiedWithin) for e in problems[i].expectations))
+    global _FORKED
+    _FORKED = problems
+    sys.stdout.flush()  # a forked worker flushes what it inherits when it exits
+    sys.stderr.flush()
+    pool = ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("fork"),
+                               initializer=signal.signal,
+                               initargs=(signal.SIGINT, signal.SIG_IGN))
+    try:
+        futures = {i: pool.submit(_check_forked, i) for i in dearest_first}
+        checked = {i: futures[i].result() for i in todo}
+    except BaseException:  # interrupted (or a worker lost): no worker outlives the command
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in workers:
+            worker.terminate()
+        raise
+    finally:
+        _FORKED = []
+    pool.shutdown()
+    outcomes = []
+    for i in todo:
+        found, caught = checked[i]
+        for message, category, filename, lineno in caught:
+            warnings.warn_explicit(message, category, filename, lineno)
+        outcomes += found
+    return outcomes
+
+
+_FORKED: list[Problem] = []  # the problems that forked workers check, by index
+
+
+def _import_shared(problems: list[Problem]) -> None:
+    """Import, once before forking, the libraries that more than one worker would import
+    for itself (each half a second or more): the cone programs' (cvxpy) for problems with
+    an objective other than rays, and scipy's Sobol sequence for sobol workspaces."""
+    if sum(p.allocation.objective != "ray" for p in problems) > 1:
+        from ..synthesis import catalogue, objectives  # noqa: F401
+    if sum(getattr(p.workspace, "method", None) == "sobol" for p in problems) > 1:
+        from ..kinematics import workspace
+
+        workspace.import_sobol()
+
+
+def _check_forked(index: int):
+    """In a forked worker: problem `index`'s outcomes and the warnings raised meanwhile."""
+    from ..kinematics import parallel
+
+    with warnings.catch_warnings(record=True) as caught, parallel.one_thread(), \
+            parallel.one_blas_thread():
+        outcomes = check_problem(_FORKED[index])
+    return outcomes, [(w.message, w.category, w.filename, w.lineno) for w in caught]
 
 
 def _evaluate(problem: Problem, expectation: Expectation, cache: dict) -> Outcome:

@@ -466,14 +466,17 @@ def cache_command(clear, as_json):
               help="Also write the outcomes as JUnit XML (one testcase per expectation).")
 def check_command(targets, junit):
     """Hold every expectation ([[expect]]) of the problem files given (or found in folders,
-    recursively): one line each, exit 1 if any fails."""
+    recursively): one line each, exit 1 if any fails. Problems are checked side by side in
+    forked workers, one per core ($TOLDESIGN_WORKERS)."""
+    from ..kinematics import parallel
     from . import check
 
     files, skipped = check.problem_files(list(targets))
     if junit is not None:  # an output that cannot be written is found before any solve
         check.ensure_writable(junit)
     problems = [_load(path) for path in files]  # every file valid before any runs
-    outcomes = [o for problem in problems for o in check.check_problem(problem)]
+    # forked workers only from the command's own process, which has solved nothing yet
+    outcomes = check.check_problems(problems, parallel.workers() if _OWN_PROCESS else 1)
     _echo(check.summary(outcomes, len(files), len(skipped)))
     if junit is not None:
         check.write_junit(outcomes, junit)
@@ -713,7 +716,12 @@ def serve_command(host, port, **limits):
     service.serve(service.Settings.from_env(**limits), host=host, port=port)
 
 
+_OWN_PROCESS = False  # set by `main`: this process was started to run one command
+
+
 def main():
+    global _OWN_PROCESS
+    _OWN_PROCESS = True
     try:
         cli(prog_name="toldesign")
     except BrokenPipeError:  # e.g. `toldesign list | head -1`: the reader has gone

@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["CHUNK", "IN_MEMORY", "MAX_SAMPLES", "Method", "Sampler", "Workspace", "chunk_at",
-           "chunks", "sample"]
+           "chunks", "import_sobol", "sample"]
 
 Method = Literal["random", "sobol", "grid"]
 MAX_SAMPLES = 100_000_000
@@ -80,6 +80,12 @@ def chunk_at(limits: np.ndarray, count: int, method: Method, seed: int, start: i
                            for k in range(dof)], axis=1)
         unit = np.linspace(0.0, 1.0, per_axis)[digits]
     return _inside(limits, moving, unit)
+
+
+def import_sobol() -> None:
+    """Import scipy's Sobol sequence now (it imports all of scipy.stats, half a second and
+    more): for a caller about to fork workers that would each import it for themselves."""
+    from scipy.stats import qmc  # noqa: F401
 
 
 def _moving(limits: np.ndarray) -> np.ndarray:
