@@ -262,3 +262,47 @@ def test_strict_is_off_by_default_and_on_within_its_block(tmp_path):
     with strict(), pytest.raises(InputError, match="refused as strict") as refused:
         load_problem(path)
     assert refused.value.field.endswith("robot.joints[0].limits")
+
+
+def test_a_strict_study_makes_every_point_strict(tmp_path, monkeypatch):
+    """`toldesign study --strict`: the points are solved on workers, outside the command's
+    strictness, so each point's problem says `[options] strict = true` itself (and is stored
+    under another hash than the plain point's). Point 0's bare 0.1 m sphere on the 1 m arm
+    is then refused where it is solved; point 1's "1 mm" is solved as before."""
+    pytest.importorskip("distributed")
+    from click.testing import CliRunner
+
+    from toldesign.app import study as runner
+    from toldesign.app.cli import cli
+    from toldesign.app.study import solve_point
+    from toldesign.model.study import load_study
+
+    write_file(tmp_path, ONE_METRE, "arm.toml")
+    path = write_file(tmp_path, 'problem = "arm.toml"\n[[axes]]\npath = "envelopes[0].radius"\n'
+                                'values = [0.1, "1 mm"]\n', "study.toml")
+    plain = load_study(path)
+    with strict():
+        strict_study = load_study(path)
+    assert [p.problem.get("options", {}).get("strict") for p in plain.points] == [None, None]
+    assert [p.problem["options"]["strict"] for p in strict_study.points] == [True, True]
+    assert {p.hash for p in plain.points}.isdisjoint(p.hash for p in strict_study.points)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        noted = solve_point(plain.points[0].to_json(), "arm", False, None)
+    assert noted["status"] == "ok"
+    assert any("envelopes[0].radius" in str(w.message) for w in caught)
+    refused = solve_point(strict_study.points[0].to_json(), "arm", False, None)
+    assert refused["status"] == "error", refused
+    assert "envelopes[0].radius" in refused["error"] and "refused as strict" in refused["error"]
+    assert solve_point(strict_study.points[1].to_json(), "arm", False, None)["status"] == "ok"
+
+    seen = []  # the command line's --strict reaches the points it hands to the runner
+
+    def run_study(s, *args, **kwargs):
+        seen.append(s)
+        raise InputError("scheduler", "not started in this test")
+
+    monkeypatch.setattr(runner, "run_study", run_study)
+    result = CliRunner().invoke(cli, ["study", str(path), "--strict"])
+    assert result.exit_code == 2 and "--scheduler: not started" in result.stderr
+    assert [p.hash for p in seen[0].points] == [p.hash for p in strict_study.points]

@@ -14,7 +14,7 @@ import contextvars
 import warnings
 
 __all__ = ["InfeasibleError", "InputError", "Note", "SolverError", "ToldesignError",
-           "UnboundedError", "doubt", "strict"]
+           "UnboundedError", "doubt", "is_strict", "strict"]
 
 
 class ToldesignError(Exception):
@@ -64,6 +64,11 @@ def strict(on: bool = True):
         yield
     finally:
         _STRICT.reset(token)
+
+
+def is_strict() -> bool:
+    """Whether `doubt` refuses here (within `strict()`)."""
+    return _STRICT.get()
 
 
 def doubt(field: str, message: str) -> None:

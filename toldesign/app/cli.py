@@ -652,6 +652,7 @@ def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples
 @click.option("--retry-failed", is_flag=True,
               help="Solve again the points stored as failed (stored results are kept).")
 @click.option("--no-figures", is_flag=True, help="Write the tables only.")
+@strict_option
 def study_command(study_file, out, scheduler, workers, retry_failed, no_figures):
     """A design study: a base problem swept over its fields, every point solved on Dask;
     finished points are stored at once, so a rerun resumes where the last one stopped."""

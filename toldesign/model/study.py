@@ -24,7 +24,9 @@ With ``mode = "list"``, ``[[points]]`` tables give each point's fields instead
 (``{ "robot.tool.xyz[2]" = "0.1 m", "allocation.semantics" = "paper" }``).
 
 Every point's problem is validated through the problem-file schema when the study is read,
-so a bad path or value is refused with the point and the field named. No Dask here: the
+so a bad path or value is refused with the point and the field named. Read within
+`errors.strict()` (`toldesign study --strict`), every point's problem says `[options] strict =
+true`, so the worker that solves it refuses what would be a note. No Dask here: the
 runner (`toldesign.app.study`) sends each point's tables, as JSON, to a worker.
 """
 
@@ -42,7 +44,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..errors import InputError
+from ..errors import InputError, is_strict
 from . import bundled
 from .loader import _first_error, read_text_file, self_contained
 from .schema import ProblemFile
@@ -330,6 +332,8 @@ def build_study(data: dict, path: Path | None = None,
         base_path = _base_path(spec.problem, path)
         base, name = self_contained(base_path), base_path.stem
     base.pop("expect", None)  # a study solves; it holds no expectations
+    if is_strict():  # `study --strict`: every point's problem strict where it is solved
+        set_path(base, "options.strict", True)
     try:
         for key, value in spec.set.items():
             set_path(base, key, value)
