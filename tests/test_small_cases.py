@@ -33,6 +33,25 @@ def test_a_full_disk_for_stdout_is_one_line(args):
                            "device)\n")
 
 
+
+@pytest.mark.parametrize("args", [["list"], ["show", "planar2r", "--json"]])
+def test_a_reader_that_has_gone_is_exit_0_quietly(args):
+    """`toldesign list | head -1`: head exits after one line, and the next write meets a
+    closed pipe (EPIPE). It exited 1 when that write came inside the command (click takes
+    EPIPE for a failure), 0 when at the last flush. Here the read end is closed before the
+    command writes at all, so the first write fails inside it, every time; then a real
+    `| head -1` through the shell."""
+    proc = subprocess.Popen([sys.executable, "-m", "toldesign", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 0 and err == "", err
+    shell = subprocess.run(["bash", "-c", 'set -o pipefail; "$0" -m toldesign "$@" | head -1',
+                            sys.executable, *args], capture_output=True, text=True,
+                           timeout=120)
+    assert shell.returncode == 0 and shell.stderr == "", shell.stderr
+    assert len(shell.stdout.splitlines()) == 1
+
 CONTROL = (PLANAR.replace('title = "Planar 2R arm', 'title = "\\u001b[2J\\u0007Planar 2R arm')
            .replace('type = "sphere"', 'type = "sphere"\nname = "ball\\u001b[31m"')
            + '\n[allocation]\ngroups = { "g\\u001b[1m" = ["q1"], q2 = ["q2"] }\n\n'

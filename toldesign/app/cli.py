@@ -96,8 +96,10 @@ class _Group(click.Group):
         except ToldesignError as exc:
             click.echo(f"toldesign: error: {printable(str(_flag(exc)))}", err=True)
             ctx.exit(REFUSED)
-        except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError,
-                KeyboardInterrupt):
+        except BrokenPipeError:  # `toldesign list | head -1`: the reader has gone, quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+            ctx.exit(0)  # (click would take it for a failure, exit 1)
+        except (click.exceptions.Exit, click.ClickException, click.Abort, KeyboardInterrupt):
             raise
         except OSError as exc:
             if exc.errno not in UNWRITABLE:
