@@ -1,5 +1,7 @@
 """Fixtures. Shared test helpers (references, sample sets) live in tests/helpers.py."""
 
+import contextlib
+
 import pytest
 
 from toldesign.model.bundled import bundled_problems
@@ -10,3 +12,66 @@ from toldesign.model.loader import load_problem
 def problems():
     """Every bundled problem, loaded once."""
     return {name: load_problem(path) for name, path in bundled_problems().items()}
+
+
+@pytest.fixture(scope="session")
+def postgres():
+    """One PostgreSQL for the session (tests/helpers.py's `postgres_server`): its URL
+    without a database. Skipped where PostgreSQL or psycopg is missing, unless
+    TOLDESIGN_REQUIRE_POSTGRES is set (.ci/run sets it where the binaries are): then a
+    PostgreSQL that cannot be started fails the tests that need it."""
+    import os
+
+    from helpers import postgres_binaries, postgres_server
+
+    required = bool(os.environ.get("TOLDESIGN_REQUIRE_POSTGRES"))
+    try:
+        import psycopg  # noqa: F401
+    except ImportError:
+        if required:
+            raise
+        pytest.skip("psycopg is not installed (the test extra has it)")
+    if postgres_binaries() is None and not required:
+        pytest.skip("no PostgreSQL binaries (apt-get install postgresql; .ci/run does)")
+    with contextlib.ExitStack() as stack:
+        try:
+            url = stack.enter_context(postgres_server())
+        except RuntimeError as exc:
+            if required:
+                raise
+            pytest.skip(f"PostgreSQL did not start: {exc}")
+        yield url
+
+
+# Where TOLDESIGN_REQUIRE_POSTGRES is set (.ci/run sets it where the binaries are), a test
+# that needs PostgreSQL and was skipped all the same fails the session.
+_needs_postgres: set[str] = set()
+_skipped_postgres: list[str] = []
+
+
+def pytest_collection_modifyitems(items):
+    _needs_postgres.update(item.nodeid for item in items
+                           if "postgres" in getattr(item, "fixturenames", ()))
+
+
+def pytest_runtest_logreport(report):
+    if report.skipped and report.nodeid in _needs_postgres:
+        _skipped_postgres.append(report.nodeid)
+
+
+def _postgres_required() -> bool:
+    import os
+
+    return bool(os.environ.get("TOLDESIGN_REQUIRE_POSTGRES"))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if _postgres_required() and _skipped_postgres:
+        terminalreporter.write_line(
+            f"FAILED: TOLDESIGN_REQUIRE_POSTGRES is set, and {len(_skipped_postgres)} "
+            f"PostgreSQL test(s) were skipped: {', '.join(_skipped_postgres)}", red=True)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _postgres_required() and _skipped_postgres:
+        session.exitstatus = 1

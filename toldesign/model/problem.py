@@ -182,6 +182,10 @@ class Problem:
         """The same problem over another workspace."""
         return self._with(workspace=workspace)
 
+    def with_envelopes(self, envelopes: list[Envelope]) -> "Problem":
+        """The same problem with other envelopes."""
+        return self._with(envelopes=list(envelopes))
+
     def locate(self, index: int) -> dict | None:
         """A task workspace's configuration `index`: its pose, branch and task coordinates
         (SI); None for a joint workspace, a streamed one, or a configuration beyond the
@@ -293,7 +297,8 @@ class Problem:
 
     @_checked
     def solve(self, semantics: Semantics | str | None = None, certify: bool = False,
-              ratios=None, progress=None, spread=None, cross_check: bool = False):
+              ratios=None, progress=None, spread=None, cross_check: bool = False,
+              prove: bool = False, budget: float = 60.0, gap: float = 1e-2):
         """Inverse analysis: the largest tolerances the allocation admits (see `solve_problem`).
 
         Along a ray t = t0 + P k s (P: groups, k: ratios or weights) the largest s keeping
@@ -309,12 +314,14 @@ class Problem:
         ratios : sequence of float, optional
             k1/k2 to sweep instead of the allocation's (two groups, objective "ray").
         progress : callable, optional
-            ``progress(stage, done, total)`` while streaming.
+            ``progress(stage, done, total)`` while streaming, and during a certification.
         spread : callable, optional
             Run a streamed workspace's passes elsewhere (see `solve_problem`).
         cross_check : bool, default False
             Also solve each ray as a convex program (cvxpy), which must agree with its
             closed form to 1e-6 (see `solve_problem`).
+        prove, budget, gap : optional
+            Also prove each answer (certified first), shrunk until proved: ``.proved``.
 
         Returns
         -------
@@ -340,7 +347,8 @@ class Problem:
 
         problem = self if ratios is None else self.with_allocation(
             self.allocation.with_ratios(ratios))
-        return solve_problem(problem, semantics, certify, progress, spread, cross_check)
+        return solve_problem(problem, semantics, certify, progress, spread, cross_check,
+                             prove, budget, gap)
 
     @_checked
     def validate(self, tolerances, uniform: int = 0, seed: int = 0):
@@ -380,6 +388,53 @@ class Problem:
         from ..analysis.validate import validate_problem
 
         return validate_problem(self, self.tolerances(tolerances), uniform, seed)
+
+    @_checked
+    def prove(self, tolerances, budget: float = 60.0, gap: float = 1e-3,
+              semantics: Semantics | str = "worst-case", progress=None):
+        """Proved upper bounds of every envelope's utilisation over the whole joint box (a
+        listed workspace: at each configuration) x the whole joint-error box, through the
+        exact kinematics fk(q + dq), in outward-rounded interval arithmetic; the best lower
+        bound found, where, and the gap. See `synthesis.prove.prove`.
+
+        Parameters
+        ----------
+        tolerances : dict or array_like
+            As for `analyze`.
+        budget : float, default 60
+            Seconds for all the envelopes together.
+        gap : float, default 1e-3
+            Stop when every upper bound is within this fraction of its lower bound.
+        semantics : str, default "worst-case"
+            The only one proved: "paper" and "abs-bound" are defined on the linearised
+            errors, "statistical" is no worst case (each refused, saying so).
+        progress : callable, optional
+            ``progress({"envelope", "boxes", "upper", "lower", "seconds"})`` after each step.
+
+        Returns
+        -------
+        Proof
+            ``.status`` ("proved", "disproved" or "open"), ``.envelopes``: upper, lower, gap,
+            worst configuration and joint error, boxes; ``.file_dict()`` for a proof file.
+
+        Raises
+        ------
+        InputError
+            Bad tolerances, budget or gap; a semantics other than worst-case; a task-space
+            workspace; revolute tolerances adding up to pi/2 or more.
+
+        Examples
+        --------
+        >>> from toldesign import load_problem
+        >>> proof = load_problem("planar2r").prove({"q1": "0.5 mrad", "q2": "0.5 mrad"},
+        ...                                        budget=10, gap=1e-3)
+        >>> proof.status, round(proof.envelopes[1].lower, 6)  # the triangle: |dq1 + dq2| / 2 mrad
+        ('proved', 0.5)
+        """
+        from ..synthesis.prove import prove_problem
+
+        return prove_problem(self, self.tolerances(tolerances), budget, gap, semantics,
+                             progress)
 
     @_checked
     def capability(self, tolerances, precision: float = 1e-3,

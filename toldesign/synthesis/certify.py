@@ -63,8 +63,11 @@ class Certified:
 
 def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: Semantics,
             solve: Callable[[np.ndarray], object], seed: int = 0,
-            search: Callable | None = None) -> Certified:
-    """Solve on Q, then on Q plus every counterexample the search finds, until none is.
+            search: Callable | None = None,
+            progress: Callable[[str, int, int], None] | None = None) -> Certified:
+    """Solve on Q, then on Q plus every counterexample the search finds, until none is;
+    `progress("certification round R", envelopes searched, envelopes)` after each
+    envelope's search.
 
     `search(robot, Q, envelope, index, t, semantics, rng) -> WorstFound` looks for the
     worst configuration of the workspace: by default `worst_in_box`, the joint box; a task
@@ -75,17 +78,20 @@ def certify(robot: Robot, Q: np.ndarray, envelopes: list[Envelope], semantics: S
         raise InputError("semantics", f"certification supports worst-case, paper and "
                                       f"abs-bound semantics, not {semantics}")
     with parallel.one_blas_thread():
-        return _certify(robot, Q, envelopes, semantics, solve, seed, search)
+        return _certify(robot, Q, envelopes, semantics, solve, seed, search, progress)
 
 
-def _certify(robot, Q, envelopes, semantics, solve, seed, search) -> Certified:
+def _certify(robot, Q, envelopes, semantics, solve, seed, search, progress) -> Certified:
     rng = np.random.default_rng(seed)
     sampled = result = solve(Q)
     sampled_overrun = None
     added = []
     for round_ in range(1, MAX_ROUNDS + 1):
-        found = [search(robot, Q, envelope, i, result.tolerances, semantics, rng)
-                 for i, envelope in enumerate(envelopes)]
+        found = []
+        for i, envelope in enumerate(envelopes):
+            found.append(search(robot, Q, envelope, i, result.tolerances, semantics, rng))
+            if progress is not None:
+                progress(f"certification round {round_}", i + 1, len(envelopes))
         if sampled_overrun is None:
             sampled_overrun = found
         new = [f.configuration for f in found if f.utilisation > 1 + TOLERANCE]

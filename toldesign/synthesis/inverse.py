@@ -43,6 +43,7 @@ class Solution:
     semantics: Semantics
     results: list["RayResult | OptimalResult"]
     certified: list["Certified"] | None = None  # with certify: sampled beside certified
+    proved: list | None = None  # with prove: `proved_solve.Proved` per result
     scale: list[ScaleReport] | None = None  # streamed workspaces: screening and verification
     yields: list[YieldReport] | None = None  # statistical semantics: per result
 
@@ -58,6 +59,8 @@ class Solution:
                 entry["active"] = {**entry["active"], "pose": p.locate(r.active.configuration)}
             if self.certified:
                 entry["certification"] = self.certified[k].to_dict(names)
+            if self.proved:
+                entry["proved"] = self.proved[k].to_dict(names)
             if self.yields:
                 entry["yield"] = self.yields[k].to_dict()
             results.append(entry)
@@ -73,7 +76,8 @@ class Solution:
 
 def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
                   certify: bool = False, progress: Progress | None = None,
-                  spread: Spread | None = None, cross_check: bool = False) -> Solution:
+                  spread: Spread | None = None, cross_check: bool = False,
+                  prove: bool = False, budget: float = 60.0, gap: float = 1e-2) -> Solution:
     """Solve the problem's [allocation] over its workspace (what `Problem.solve` runs).
 
     The workspace is held in memory, or streamed when it is larger than
@@ -96,7 +100,8 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
         Search the joint box between the samples (a task workspace: its task coordinates,
         `certify_task.TaskSearch`), re-solve until nothing overruns 1 + 1e-6.
     progress : callable, optional
-        ``progress(stage, done, total)`` while streaming.
+        ``progress(stage, done, total)`` while streaming, and after each envelope's search
+        in each round of a certification.
     spread : callable, optional
         A streamed workspace's passes run elsewhere on its parts (`scale.solve_streaming`;
         `app.distributed.on_cluster` spreads them over a Dask cluster), with the same answer.
@@ -104,6 +109,10 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
         Also solve each ray as a convex program (cvxpy and Clarabel), which must agree with
         the closed form to 1e-6 (its s is then the result's ``scale``, ``cross_checked``
         True). Off by default: importing cvxpy alone takes longer than a 500-sample ray.
+    prove : bool, default False
+        Certify, then prove each answer over the whole joint and error boxes and shrink it
+        until proved (`proved_solve`): worst-case semantics only. `budget` (seconds) and
+        `gap` are each proof's.
 
     Returns
     -------
@@ -128,6 +137,19 @@ def solve_problem(problem: "Problem", semantics: Semantics | str | None = None,
     1.2339
     """
     semantics = problem.semantics(semantics)
+    if prove:
+        if semantics.name != "worst-case":
+            raise InputError("semantics", f"solve --prove proves worst-case allocations, not "
+                                          f"{semantics}")
+        if problem.task is not None:
+            raise InputError("workspace", "solve --prove proves joint workspaces; a task-space "
+                                          "one is certified (--certify), not proved")
+        from .proved_solve import prove_solution
+
+        solution = _solve(problem, semantics, True, progress, spread, cross_check)
+        proved = prove_solution(problem, solution, budget, gap,
+                                lambda p: _solve(p, semantics, True, None))
+        return replace(solution, proved=proved)
     solution = _solve(problem, semantics, certify, progress, spread, cross_check)
     if not isinstance(semantics, Statistical):
         return solution
@@ -154,7 +176,8 @@ def _solve(problem: "Problem", semantics: Semantics, certify: bool,
         search = _search(problem)
         runs = [certify_box(problem.robot, problem.configurations, problem.envelopes,
                             semantics, lambda Q, f=f: f(allocator(problem, semantics, Q)),
-                            search=search) for f in solvers]
+                            search=search, progress=_of_result(progress, k, len(solvers)))
+                for k, f in enumerate(solvers)]
         return Solution(problem, semantics, [c.certified for c in runs], certified=runs)
     if problem.streamed:
         if setup.catalogues is not None:
@@ -180,6 +203,14 @@ def _search(problem: "Problem"):
     from .certify_task import TaskSearch
 
     return TaskSearch(problem.task)
+
+
+def _of_result(progress: Progress | None, k: int, count: int) -> Progress | None:
+    """`progress` with its stage naming result k of `count` (when there are several)."""
+    if progress is None or count == 1:
+        return progress
+    return lambda stage, done, total: progress(f"result {k + 1} of {count}: {stage}", done,
+                                               total)
 
 
 def solve_rays(problem: "Problem", semantics: Semantics | str | None = None) -> list[RayResult]:
