@@ -97,8 +97,10 @@ class _Group(click.Group):
         except ToldesignError as exc:
             click.echo(f"toldesign: error: {printable(str(_flag(exc)))}", err=True)
             ctx.exit(REFUSED)
-        except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError,
-                KeyboardInterrupt):
+        except BrokenPipeError:  # `toldesign list | head -1`: the reader has gone, quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+            ctx.exit(0)  # (click would take it for a failure, exit 1)
+        except (click.exceptions.Exit, click.ClickException, click.Abort, KeyboardInterrupt):
             raise
         except OSError as exc:
             if exc.errno not in UNWRITABLE:
@@ -555,14 +557,17 @@ def cache_command(clear, as_json):
               help="Also write the outcomes as JUnit XML (one testcase per expectation).")
 def check_command(targets, junit):
     """Hold every expectation ([[expect]]) of the problem files given (or found in folders,
-    recursively): one line each, exit 1 if any fails."""
+    recursively): one line each, exit 1 if any fails. Problems are checked side by side in
+    forked workers, one per core ($TOLDESIGN_WORKERS)."""
+    from ..kinematics import parallel
     from . import check
 
     files, skipped = check.problem_files(list(targets))
     if junit is not None:  # an output that cannot be written is found before any solve
         check.ensure_writable(junit)
     problems = [_load(path) for path in files]  # every file valid before any runs
-    outcomes = [o for problem in problems for o in check.check_problem(problem)]
+    # forked workers only from the command's own process, which has solved nothing yet
+    outcomes = check.check_problems(problems, parallel.workers() if _OWN_PROCESS else 1)
     _echo(check.summary(outcomes, len(files), len(skipped)))
     if junit is not None:
         check.write_junit(outcomes, junit)
@@ -738,6 +743,7 @@ def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples
 @click.option("--retry-failed", is_flag=True,
               help="Solve again the points stored as failed (stored results are kept).")
 @click.option("--no-figures", is_flag=True, help="Write the tables only.")
+@strict_option
 def study_command(study_file, out, scheduler, workers, retry_failed, no_figures):
     """A design study: a base problem swept over its fields, every point solved on Dask;
     finished points are stored at once, so a rerun resumes where the last one stopped."""
@@ -909,7 +915,12 @@ def keys_remove(name, store):
     click.echo(f"removed key {name!r}", err=True)
 
 
+_OWN_PROCESS = False  # set by `main`: this process was started to run one command
+
+
 def main():
+    global _OWN_PROCESS
+    _OWN_PROCESS = True
     try:
         cli(prog_name="toldesign")
     except BrokenPipeError:  # e.g. `toldesign list | head -1`: the reader has gone
