@@ -201,7 +201,7 @@ def test_healthz_reports_the_limits_and_the_jobs(server):
     assert docs.status_code == 200 and "swagger" in docs.text.lower()
     paths = client.get("/openapi.json").json()["paths"]
     assert {"/v1/analyze", "/v1/solve", "/v1/validate", "/v1/domain", "/v1/yield",
-            "/v1/pareto", "/v1/map", "/v1/jobs",
+            "/v1/pareto", "/v1/map", "/v1/jobs", "/v1/prove",
             "/v1/jobs/{job_id}", "/v1/problems", "/v1/problems/{name}", "/healthz"} <= set(paths)
     solved = paths["/v1/solve"]["post"]["responses"]["200"]["content"]["application/json"]
     assert solved["schema"]["$ref"].endswith("/SolutionResponse")

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from schemathesis import checks  # noqa: E402
 
 EXAMPLES = int(os.environ.get("TOLDESIGN_FUZZ_EXAMPLES", "30"))
-LIMITS = {"--max-samples": 5000, "--solve-seconds": 2, "--max-jobs": 50,
+LIMITS = {"--max-samples": 5000, "--solve-seconds": 2, "--max-jobs": 50, "--job-seconds": 5,
           "--max-body-bytes": 200_000}
 # not schemathesis' not_a_server_error, which fails any 5xx: a 503 is the time limit, stated
 # in the document; a 500 (an internal error) is what must never come

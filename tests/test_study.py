@@ -345,3 +345,53 @@ def test_a_progress_bar_on_a_terminal_and_none_off_one(tmp_path):
     assert piped.returncode == 0, piped.stderr
     assert "3/3" not in piped.stderr and "%|" not in piped.stderr
     assert "3 points: 3 solved on 1 workers" in piped.stdout
+
+
+# --- proved answers -----------------------------------------------------------------------
+
+PROVED = """\
+    problem = "planar2r"
+    [prove]
+    budget = 5
+    gap = 1e-3
+    [[axes]]
+    path = "envelopes[0].radius"
+    values = ["1 mm", "2 mm"]
+    """
+
+
+def test_a_study_proves_every_answer(tmp_path):
+    """planar2r's ray at each sphere radius, proved: the columns bracket the exact worst
+    case, which has a closed form here. The sphere's is (l1 t1 + l2 |t1 + t2|) / R, the
+    stretched arm with the joint errors of one sign (|J dq| <= l1 |dq1| + l2 |dq1 + dq2|
+    by the triangle inequality, reached at q2 = 0); the triangle's (t1 + t2) / beta (the
+    planar orientation error is exactly dq1 + dq2). fk(q + dq) departs from J dq by a
+    relative O(t^2), below 1e-6 at these milliradians; so upper >= the worst of the two
+    x (1 - 1e-6), and lower within the gap 1e-3 of it."""
+    study = load_study(write(tmp_path, PROVED))
+    assert study.options["prove"] == {"budget": 5.0, "gap": 1e-3}
+    plain = load_study(write(tmp_path, PROVED.replace("[prove]\n    budget = 5\n    gap = "
+                                                      "1e-3\n", ""), "plain.toml"))
+    assert {p.hash for p in plain.points}.isdisjoint(p.hash for p in study.points)
+    run = run_study(study, tmp_path / "out", workers=1, figures=False)
+    table = list(csv.DictReader((tmp_path / "out" / "results.csv").open()))
+    assert len(table) == 2 and run.failed == 0
+    for row in table:
+        t1, t2, radius = float(row["t.q1"]), float(row["t.q2"]), float(
+            row["envelopes[0].radius"])
+        worst = max((0.4 * t1 + 0.3 * (t1 + t2)) / radius, (t1 + t2) / 2e-3)
+        upper, lower = float(row["prove.upper"]), float(row["prove.lower"])
+        assert worst * (1 - 1e-6) <= upper <= worst * (1 + 1e-3 + 1e-6), (upper, worst)
+        assert worst * (1 - 1e-3 - 1e-6) <= lower <= worst * (1 + 1e-6), (lower, worst)
+        assert float(row["prove.gap"]) == pytest.approx((upper - lower) / lower, rel=1e-9)
+        assert row["prove.status"] == ("proved" if upper <= 1 else "disproved"
+                                       if lower > 1 + 1e-9 else "open")
+
+
+def test_a_proved_study_of_a_task_space_workspace_is_refused(tmp_path):
+    path = write(tmp_path, 'problem = "ur5e-drilling"\n[prove]\n[[axes]]\n'
+                           'path = "allocation.semantics"\nvalues = ["worst-case"]\n')
+    with pytest.raises(InputError) as info:
+        load_study(path)
+    assert "point 0" in info.value.field and info.value.field.endswith("workspace")
+    assert "task-space" in info.value.message

@@ -54,13 +54,14 @@ def default_workers() -> int:
 # --- on a worker -------------------------------------------------------------------------
 
 def solve_point(problem_json: str, name: str, certify: bool, semantics: str | None,
-                spread=None, progress=None) -> dict:
+                spread=None, progress=None, prove: dict | None = None) -> dict:
     """Build the point's problem from its JSON and solve it (on a worker, or here with a
     streamed workspace's passes spread over the cluster; `progress` as `Problem.solve`'s,
     where an exception it raises ends the point: a cancel): the solution's `to_dict()`, each
-    result's group tolerances and envelope utilisations, and the time; or the error, never
-    raised (a failed point is a result too). Problems and robots are kept per process
-    (`workers.kept_problem`), so points on one robot build it once."""
+    result's group tolerances and envelope utilisations (and, with `prove` {budget, gap},
+    its proof: `proved`), and the time; or the error, never raised (a failed point is a
+    result too). Problems and robots are kept per process (`workers.kept_problem`), so
+    points on one robot build it once."""
     start = time.perf_counter()
     where = {"worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
@@ -78,6 +79,8 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
                 "groups": dict(zip(groups.names, map(float, r.group_tolerances),
                                    strict=True)),
                 "utilisations": [float(e.utilisation) for e in analysis.envelopes]})
+            if prove is not None:
+                results[-1]["proof"] = proved(problem, r.tolerances, prove, progress)
         return {"status": "ok", "error": None, "solution": solution.to_dict(),
                 "results": results, "group_units": units,
                 "time": time.perf_counter() - start, **where}
@@ -87,6 +90,21 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
         return _failed(f"{type(exc).__name__}: {exc}", start, where)
     except Exception as exc:  # a bug in one point must not stop the study
         return _failed(f"internal error ({type(exc).__name__}: {exc})", start, where)
+
+
+def proved(problem, tolerances, prove: dict, progress=None) -> dict:
+    """The proof of one answer as a study's columns: its status, the largest upper and
+    lower bounds over the envelopes (the largest utilisation lies between them), their
+    relative gap (None when the lower bound is 0) and the seconds it took. `progress`
+    (the solve's, a cancel check) is called after each step of the search."""
+    shown = None if progress is None else (lambda state: progress("proving", 0, 1))
+    with parallel.one_blas_thread():
+        proof = problem.prove(tolerances, prove["budget"], prove["gap"], progress=shown)
+    upper = max(e.upper for e in proof.envelopes)
+    lower = max(e.lower for e in proof.envelopes)
+    gap = max(0.0, upper - lower) / lower if lower > 0 else None
+    return {"status": proof.status, "upper": upper, "lower": lower, "gap": gap,
+            "seconds": proof.seconds}
 
 
 def _failed(message: str, start: float, where: dict) -> dict:
@@ -280,7 +298,8 @@ def _compute(study: Study, out: Path, todo: list[Point], records: dict, schedule
                 for point in whole:  # the problem as JSON: built on the worker
                     future = client.submit(solve_point, point.to_json(), study.name,
                                            study.spec.certify, study.spec.semantics,
-                                           key=f"toldesign-point-{point.hash}", pure=False)
+                                           prove=study.prove, pure=False,
+                                           key=f"toldesign-point-{point.hash}")
                     futures[future] = point
                 for future in as_completed(futures):
                     point = futures.pop(future)
@@ -297,7 +316,7 @@ def _compute(study: Study, out: Path, todo: list[Point], records: dict, schedule
                 for point in streamed:  # one at a time, each pass over every worker
                     spread = spreading(client, point.problem, None, address)
                     outcome = solve_point(point.to_json(), study.name, study.spec.certify,
-                                          study.spec.semantics, spread)
+                                          study.spec.semantics, spread, prove=study.prove)
                     records[point.index] = _store(out, point, study, outcome)
                     if bar is not None:
                         bar.update(1)
@@ -334,7 +353,7 @@ def run_here(study: Study, progress=None, check=None, skip=(), finished=None) ->
         if check is not None:
             check(point)
         outcome = solve_point(point.to_json(), study.name, study.spec.certify,
-                              study.spec.semantics)
+                              study.spec.semantics, prove=study.prove)
         records.append(_record(point, study, outcome))
         if finished is not None:
             finished(point, records[-1])
@@ -416,6 +435,8 @@ def point_rows(point: Point, swept: list[str], record: dict) -> list[dict]:
         row["active.envelope"] = active.get("envelope")
         row["active.component"] = active.get("component")
         row["active.configuration"] = active.get("configuration")
+        for key, value in (extra.get("proof") or {}).items():
+            row[f"prove.{key}"] = value
         row["status"] = record["status"]
         row["error"] = record["error"]
         row["time"] = record["time"]

@@ -24,6 +24,7 @@ file: the service refuses any path before a task is made.
 import contextlib
 import hashlib
 import json
+import math
 import os
 import time
 import traceback
@@ -38,7 +39,7 @@ __all__ = ["COMMANDS", "ROBOT_CACHE_SIZE", "Cancelled", "Reporter", "initialize"
            "kept_problem", "run", "run_on_cluster", "serve_tasks"]
 
 COMMANDS = ("analyze", "solve", "validate", "domain", "yield", "pareto", "map", "study",
-            "list")
+            "prove", "list")
 ROBOT_CACHE_SIZE = 16  # built robots kept per worker, least recently used out
 PROBLEM_CACHE_SIZE = 8  # whole problems (with their sampled workspaces) kept per worker
 
@@ -85,8 +86,11 @@ class Reporter:
     def __init__(self, send):
         self.send = send
 
-    def progress(self, stage: str, done: int, total: int) -> None:
-        self.send({"progress": {"stage": stage, "done": int(done), "total": int(total)}})
+    def progress(self, stage: str, done: int, total: int, **more) -> None:
+        """`done` of `total` at `stage`; `more`: what else the stage shows (a proof's
+        boxes and bounds, `proof_progress`)."""
+        self.send({"progress": {"stage": stage, "done": int(done), "total": int(total),
+                                **more}})
 
     def point(self, index: int, rows: list, ok: bool, done: int, total: int) -> None:
         """A study's point finished: its rows, and the points done of `total` with it (one
@@ -170,7 +174,8 @@ def run_on_cluster(command: str, data: dict, options: dict, limits: dict, progre
 
 
 def solve_point_on_cluster(problem_json: str, name: str, certify: bool,
-                           semantics: str | None, cancel: str, limits: dict) -> dict:
+                           semantics: str | None, cancel: str, limits: dict,
+                           prove: dict | None = None) -> dict:
     """A study job's point as a Dask task (`study.solve_point`), its passes checking the
     Event `cancel` (a cancelled point's outcome is dropped by the server); a point whose
     robot has more joints than the cap answers ``{"refused": {field, message}}`` (the job
@@ -186,7 +191,7 @@ def solve_point_on_cluster(problem_json: str, name: str, certify: bool,
     except ToldesignError:
         pass  # a point that cannot be built: solve_point records its error
     return solve_point(problem_json, name, certify, semantics,
-                       progress=cancel_check(cancel))
+                       progress=cancel_check(cancel), prove=prove)
 
 
 def serve_tasks(conn, parent: int) -> None:
@@ -322,6 +327,12 @@ def _run(command: str, data: dict, options: dict, limits: dict,
                 options.get("samples_per_cell"), options.get("seed", 0),
                 options.get("semantics") or "worst-case", options.get("x_range"),
                 options.get("y_range"))
+        elif command == "prove":
+            result = problem.prove(parse_assignments(options.get("t", []), "t"),
+                                   options["budget"], options["gap"],
+                                   options.get("semantics") or "worst-case",
+                                   None if report is None else proof_progress(report,
+                                                                              options["budget"]))
         elif command == "domain":
             result = problem.domain(options["x"], options["y"],
                                     parse_assignments(options.get("hold", []), "hold"),
@@ -331,6 +342,31 @@ def _run(command: str, data: dict, options: dict, limits: dict,
     except InputError as exc:
         raise _named(exc) from None
     return result.to_dict()
+
+
+def proof_progress(report: Reporter, budget: float):
+    """`Problem.prove`'s progress (one envelope's state after each step) as a job's: the
+    seconds of the budget, the leaf boxes of every envelope, and the largest upper and lower
+    bounds over the envelopes (the largest utilisation lies between them)."""
+    seen: dict[int, dict] = {}
+
+    def bound(x: float) -> float | None:
+        return float(x) if math.isfinite(x) else None
+
+    def show(state: dict) -> None:
+        seen[state["envelope"]] = {"envelope": int(state["envelope"]),
+                                   "boxes": int(state["boxes"]),
+                                   "upper": bound(state["upper"]),
+                                   "lower": bound(state["lower"])}
+        envelopes = [seen[k] for k in sorted(seen)]
+        uppers = [e["upper"] for e in envelopes]
+        lowers = [e["lower"] for e in envelopes if e["lower"] is not None]
+        report.progress("proving", min(state["seconds"], budget), math.ceil(budget),
+                        boxes=sum(e["boxes"] for e in envelopes),
+                        upper=None if None in uppers else max(uppers),
+                        lower=max(lowers, default=None), envelopes=envelopes)
+
+    return show
 
 
 def _study(data: dict, limits: dict, report: Reporter | None, skip=()) -> dict:

@@ -12,7 +12,8 @@ from pydantic import BaseModel, ConfigDict
 
 __all__ = ["RESPONSES", "AnalysisResponse", "CapabilityResponse", "ComparisonResponse",
            "DomainResponse",
-           "ParetoResponse", "ProblemListResponse", "ProblemResponse", "ReproductionResponse",
+           "ParetoResponse", "ProblemListResponse", "ProblemResponse", "ProofResponse",
+           "ReproductionResponse",
            "SolutionResponse", "UtilisationMapResponse", "ValidationResponse"]
 
 
@@ -587,6 +588,53 @@ class UtilisationMapResponse(Response):
     per_envelope: list[list[list[float | None]]]
     worst: MapWorstOut
     passed: bool
+
+
+class PivotOut(Response):
+    joint: str
+    axis: Literal["x", "y", "z"]
+
+
+class ReductionOut(Response):
+    """The box an envelope was proved over: the joints held (they do not change its
+    error), those proved over one period, and a base joint turned about an axis."""
+
+    box: list[list[float]]
+    held: list[str]
+    periodic: list[str]
+    pivot: PivotOut | None
+
+
+class EnvelopeProofOut(Response):
+    index: int
+    type: str
+    label: str
+    status: Literal["proved", "disproved", "open"]
+    upper: float  # proved: the utilisation is at most this over the whole box
+    lower: float  # reached at worst_configuration + worst_dq (fk in floating point)
+    gap: float | None  # (upper - lower) / lower; None when lower is 0 and upper is not
+    worst_configuration: list[float]
+    worst_dq: list[float]
+    worst_error: list[float]
+    boxes: int
+    evaluated: int
+    seconds: float
+    reduction: ReductionOut | None  # None: listed configurations
+    notes: list[str]
+
+
+class ProofResponse(Response):
+    """`toldesign prove --json`: each envelope's proved upper bound and best lower bound
+    over the whole joint box (or each listed configuration) x the whole joint-error box."""
+
+    problem: str
+    status: Literal["proved", "disproved", "open"]
+    tolerances: dict[str, float]
+    budget: float
+    gap_target: float
+    seconds: float
+    domain: str
+    envelopes: list[EnvelopeProofOut]
 
 
 RESPONSES = {"list": ProblemListResponse, "show": ProblemResponse, "analyze": AnalysisResponse,

@@ -11,6 +11,9 @@ problem = "benhabib1987"           # or "../problems/arm.toml", from this file's
 mode = "product"                   # every combination of the axes; "list": [[points]]
 certify = false                    # certified solves (the continuous joint box)
 
+[prove]                            # optional: every answer proved (columns prove.*)
+budget = 10                        # seconds per answer; gap = 1e-3: the proofs' gap
+
 [set]                              # optional: fields set at every point
 "allocation.ratios" = [0.1]
 
@@ -22,6 +25,11 @@ values = ["0.05 m", "0.1 m"]       # quantities as in problem files
 
 With ``mode = "list"``, ``[[points]]`` tables give each point's fields instead
 (``{ "robot.tool.xyz[2]" = "0.1 m", "allocation.semantics" = "paper" }``).
+
+With ``[prove]``, each answer of each point (each ray of a ratio sweep) is also proved over
+the whole joint box x its whole joint-error box through fk(q + dq) (`Problem.prove`, the
+worst case whatever semantics allocated it): columns ``prove.status``, ``prove.upper`` and
+``prove.lower`` (the largest upper and lower bounds over the envelopes) and ``prove.gap``.
 
 Every point's problem is validated through the problem-file schema when the study is read,
 so a bad path or value is refused with the point and the field named. No Dask here: the
@@ -101,6 +109,13 @@ class AxisSpec(_Strict):
         return [f"{x!r} {self.unit}" if self.unit else x for x in numbers]
 
 
+class ProveSpec(_Strict):
+    """`[prove]`: prove every answer, each within `budget` seconds and to `gap`."""
+
+    budget: float = Field(default=10.0, gt=0, le=86400)
+    gap: float = Field(default=1e-3, gt=0, le=1)
+
+
 class StudyFile(_Strict):
     """STUDY.toml, as read (see the module's docstring)."""
 
@@ -109,6 +124,7 @@ class StudyFile(_Strict):
     mode: Literal["product", "list"] = "product"
     certify: bool = False
     semantics: Literal[SEMANTICS] | None = None  # default: each point's allocation's
+    prove: ProveSpec | None = None  # every answer proved too
     set: dict[str, Any] = {}
     axes: list[AxisSpec] = []
     points: list[dict[str, Any]] = []
@@ -284,7 +300,21 @@ class Study:
 
     @property
     def options(self) -> dict:
-        return {"certify": self.spec.certify, "semantics": self.spec.semantics}
+        return _options(self.spec)
+
+    @property
+    def prove(self) -> dict | None:
+        """The proofs' budget and gap, or None: the answers are not proved."""
+        return None if self.spec.prove is None else self.spec.prove.model_dump()
+
+
+def _options(spec: StudyFile) -> dict:
+    """What the points are solved with (their hashes cover it; `prove` only when set, so
+    that the points of a study without it keep their stored results)."""
+    options = {"certify": spec.certify, "semantics": spec.semantics}
+    if spec.prove is not None:
+        options["prove"] = spec.prove.model_dump()
+    return options
 
 
 def point_hash(problem: dict, options: dict) -> str:
@@ -345,7 +375,7 @@ def build_study(data: dict, path: Path | None = None,
                   for values in itertools.product(*axes)]
     else:
         combos = [dict(p) for p in spec.points]
-    options = {"certify": spec.certify, "semantics": spec.semantics}
+    options = _options(spec)
     points, seen = [], {}
     for k, inputs in enumerate(combos):
         problem = copy.deepcopy(base)
@@ -361,6 +391,10 @@ def build_study(data: dict, path: Path | None = None,
             validated = ProblemFile.model_validate(problem)
         except ValidationError as exc:
             raise _first_error(exc, f"{label}: ") from None
+        if spec.prove is not None and validated.workspace.task is not None:
+            raise InputError(f"{label}: workspace", "[prove] bounds a joint box or listed "
+                                                    "configurations; a task-space workspace "
+                                                    "(poses solved by IK) is not proved")
         if check is not None:
             check(k, validated)
         resolved = validated.model_dump()

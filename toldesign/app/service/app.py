@@ -22,17 +22,17 @@ from ...model.schema import ProblemFile
 from ...model.study import StudyFile
 from .errors import ServiceError
 from .requestlog import RequestLog
-from .routers import commands, health, jobs, problems
+from .routers import commands, health, jobs, problems, proofs
 from .settings import Settings
 from .state import State
 
 __all__ = ["create_app"]
 
 DESCRIPTION = ("Joint-tolerance design for robot manipulators, over HTTP: the commands "
-               "analyze, solve, validate, domain, yield, pareto and map, and solves and "
-               "design studies as jobs kept in a store. Results are exactly the CLI's "
-               "`--json` (SI units). Send an API key as `Authorization: Bearer KEY` "
-               "(`toldesign keys add NAME`).")
+               "analyze, solve, validate, domain, yield, pareto and map, and solves, "
+               "design studies and proofs (POST /v1/prove) as jobs kept in a store. "
+               "Results are exactly the CLI's `--json` (SI units). Send an API key as "
+               "`Authorization: Bearer KEY` (`toldesign keys add NAME`).")
 
 
 class OwnHostOnly:
@@ -81,7 +81,8 @@ def create_app(settings: Settings | None = None, state: State | None = None) -> 
     app.state.toldesign = state
     app.add_middleware(OwnHostOnly, paths=("/docs", "/redoc"))
     app.add_middleware(RequestLog, metrics=state.metrics)
-    for router in (commands.router, jobs.router, problems.router, health.router):
+    for router in (commands.router, jobs.router, proofs.router, problems.router,
+                   health.router):
         app.include_router(router)
 
     @app.exception_handler(ServiceError)

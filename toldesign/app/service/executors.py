@@ -259,7 +259,8 @@ class _ClusterStudy:
             future = cluster.client.submit(
                 workers.solve_point_on_cluster, point.to_json(), self.study.name,
                 spec.certify, spec.semantics, self.flags.cancel, cluster.limits,
-                pure=False, key=f"toldesign-point-{point.hash}-{uuid.uuid4().hex[:8]}")
+                self.study.prove, pure=False,
+                key=f"toldesign-point-{point.hash}-{uuid.uuid4().hex[:8]}")
             self.futures[future.key] = future
             future.add_done_callback(lambda f, p=point: self._point(p, f))
         if not self.todo:

@@ -5,19 +5,37 @@ from typing import Any, Literal
 
 from pydantic import BaseModel
 
-from ...model.responses import SolutionResponse
+from ...model.responses import ProofResponse, SolutionResponse
 from .errors import ErrorResponse
 
-__all__ = ["HealthResponse", "JobResponse", "Progress", "StudyResponse"]
+__all__ = ["EnvelopeBounds", "HealthResponse", "JobResponse", "Progress", "StudyResponse"]
 
 STATUSES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
 Status = Literal[STATUSES]
 
 
+class EnvelopeBounds(BaseModel):
+    """A proof's search on one envelope so far: its leaf boxes and both bounds."""
+
+    envelope: int
+    boxes: int
+    upper: float | None
+    lower: float | None
+
+
 class Progress(BaseModel):
+    """How far a job has gone: `done` of `total` (samples, rounds, points; a proof's
+    seconds of its budget) at `stage`; a proof's also its boxes and bounds: `upper` the
+    largest upper bound and `lower` the largest lower bound over its envelopes (so the
+    largest utilisation is between them), and each envelope's."""
+
     stage: str
     done: int
     total: int
+    boxes: int | None = None
+    upper: float | None = None
+    lower: float | None = None
+    envelopes: list[EnvelopeBounds] | None = None
 
 
 class StudyResponse(BaseModel):
@@ -38,7 +56,7 @@ class StudyResponse(BaseModel):
 
 class JobResponse(BaseModel):
     id: str
-    command: Literal["solve", "study"]
+    command: Literal["solve", "study", "prove"]
     options: dict[str, Any]
     status: Status
     created: float
@@ -46,7 +64,7 @@ class JobResponse(BaseModel):
     finished: float | None
     worker_pid: int | None
     progress: Progress | None
-    result: SolutionResponse | StudyResponse | None
+    result: SolutionResponse | StudyResponse | ProofResponse | None
     error: ErrorResponse | None
 
 

@@ -23,18 +23,18 @@ from ..state import state_of
 from ..store import DELETED, Caller, QuotaReached, StoreFull
 from .common import ERRORS, JOB_BODY, Name, Samples, Semantics, Unknown, bundled, named
 
-__all__ = ["router"]
+__all__ = ["JOB_ERRORS", "queued", "router"]
 
 router = APIRouter(prefix="/v1", dependencies=[Depends(caller_of), Unknown])
 Who = Annotated[Caller, Depends(caller_of)]
 JobId = Annotated[str, InPath(max_length=64)]
+JOB_ERRORS = {**ERRORS, 429: {"model": ErrorResponse,
+                              "description": "the job store is full, or past the key's quota"}}
 NOT_FOUND = {404: {"model": ErrorResponse, "description": "no such job of this key's"}}
 
 
 @router.post("/jobs", response_model=JobResponse, status_code=202,
-             responses={**ERRORS, 429: {"model": ErrorResponse, "description":
-                                        "the job store is full, or past the key's quota"}},
-             openapi_extra=JOB_BODY,
+             responses=JOB_ERRORS, openapi_extra=JOB_BODY,
              summary="Start a solve, a certified solve or a design study as a job")
 async def create_job(request: Request, who: Who,
                      command: Annotated[Literal["solve", "study"], Query(
@@ -68,6 +68,15 @@ async def create_job(request: Request, who: Who,
         bodies.job_options_checked(data, semantics, certify, samples)
         options = {"semantics": semantics, "certify": certify, "samples": samples,
                    "name": named(name, problem)}
+    return await queued(request, who, command, options, data, header)
+
+
+async def queued(request: Request, who: Caller, command: str, options: dict, data: dict,
+                 header: dict | None = None) -> JSONResponse:
+    """The job added to the store (queued; any server sharing it may run it): its 202 and
+    ``Location``, or a 429 when the store is full or the key is at its quota."""
+    state = state_of(request)
+    settings = state.settings
     try:
         job = await run_in_threadpool(state.store.add_job, who, command, options, data, header,
                                       settings.max_jobs, settings.job_age_seconds)
