@@ -5,6 +5,7 @@ error, 130 interrupted: the same for every command. The reference for pass and f
 README's Table I k = 1 example (utilisation 1.0630 worst case, 0.9956 paper reading).
 """
 
+import math
 import re
 import shutil
 import xml.etree.ElementTree as ET
@@ -165,6 +166,10 @@ def test_expectations_are_not_inherited_through_extends():
     ('name = "x"', "expect[0]: each expectation needs a `check`"),
     ('check = "pass"\ntolerances = { q3 = "1 mrad" }',
      "expect[0].tolerances.q3: the robot has no joint 'q3'"),
+    ('check = "proved"\ntolerances = { q3 = "1 mrad" }',
+     "expect[0].tolerances.q3: the robot has no joint 'q3'"),
+    ('check = "proved"\ntolerances = { q1 = "1 mrad" }\nbudget = 0',
+     "expect[0].budget: Input should be greater than 0"),
 ])
 def test_bad_expectations_name_the_field(tmp_path, table, message):
     path = write_problem(tmp_path, "bad", f"\n[[expect]]\n{table}\n")
@@ -235,3 +240,35 @@ def test_empty_or_missing_targets_are_named(args, field):
     result = run(*args)
     assert result.exit_code == 2 and result.stderr.count("\n") == 1, result.output
     assert result.stderr.startswith(f"toldesign: error: {field}"), result.stderr
+
+
+def test_a_proved_expectation_passes_fails_and_is_left_open(tmp_path):
+    """benhabib1987's gantry with tolerances on its prismatic joints alone: the error is
+    exactly R^T (dq1, dq2, dq3) in the tool frame, so the worst over the whole box of its
+    1 mm tool-frame cube is sqrt 3 t / c (a tool axis along a diagonal of the base frame:
+    tests/test_prove.py), and t = c / sqrt 3 = 0.57735 mm is the limit. At 0.57 mm
+    (0.98727) it is proved; at 0.58 mm (1.00459) disproved, the envelope named with its
+    lower bound, the closed form to the 6 digits shown; at 0.5773 mm (0.99991) a 0.2 s
+    budget cannot close a gap of 1e-4 and the question is left open, both bounds shown."""
+    def proved(name, t, budget=10, gap=1e-2):
+        return (f'\n[[expect]]\nname = "{name}"\ncheck = "proved"\nbudget = {budget}\n'
+                f'gap = {gap}\ntolerances = {{ q1 = "{t}", q2 = "{t}", q3 = "{t}" }}\n')
+
+    path = tmp_path / "gantry.toml"
+    path.write_text(f'extends = "{PROBLEMS_DIR / "benhabib1987.toml"}"\n'
+                    + proved("inside", "0.57 mm") + proved("outside", "0.58 mm")
+                    + proved("at the limit", "0.5773 mm", budget=0.2, gap=1e-6))
+    result = run("check", str(path))
+    assert result.exit_code == 1, result.output
+    assert "1 passed, 2 failed" in result.stdout
+    lines = {name: line for line in result.stdout.splitlines()
+             for name in ("inside", "outside", "at the limit") if f" {name} " in line}
+    assert lines["inside"].startswith("pass") and "proved <= 0.9" in lines["inside"]
+    assert lines["outside"].startswith("FAIL")
+    assert "disproved: envelope 0 (prism" in lines["outside"]
+    assert f"reaches {math.sqrt(3) * 0.58:.6g}" in lines["outside"]
+    assert lines["at the limit"].startswith("FAIL") and "open after 0.2 s: envelope 0" in \
+        lines["at the limit"]
+    bounds = re.search(r"([\d.]+) <= utilisation <= ([\d.]+)", lines["at the limit"])
+    exact = math.sqrt(3) * 0.5773  # as printed, to 6 digits: 5e-6 relative
+    assert float(bounds[1]) <= exact * (1 + 5e-6) and exact <= float(bounds[2]) * (1 + 5e-6)

@@ -17,6 +17,7 @@ from ..model.expectations import (
     CertifiedWithin,
     Expectation,
     GroupTolerance,
+    Proved,
     Tolerates,
 )
 from ..model.loader import read_text_file
@@ -149,8 +150,27 @@ def _certified(problem: Problem, e: CertifiedWithin, cache: dict):
             f"within x{e.factor:g}")
 
 
+def _proved(problem: Problem, e: Proved, cache: dict):
+    """Proved when every envelope is; else the first disproved envelope (its lower bound,
+    reached at a configuration and joint error, is over 1), or the first left open (the
+    budget ended with 1 between its bounds)."""
+    proof = problem.prove(e.tolerances, e.budget, e.gap)
+    expected = "proved <= 1 over the whole joint and error boxes"
+    if proof.passed:
+        worst = max(proof.envelopes, key=lambda r: r.upper)
+        return True, f"proved <= {worst.upper:.6g} (envelope {worst.index})", expected
+    failed = [r for r in proof.envelopes if r.status == "disproved"] or [
+        r for r in proof.envelopes if r.status == "open"]
+    r = failed[0]
+    if r.status == "disproved":
+        return False, f"disproved: envelope {r.index} ({r.envelope.label}) reaches " \
+                      f"{r.lower:.6g} (and is at most {r.upper:.6g})", expected
+    return False, f"open after {e.budget:g} s: envelope {r.index} ({r.envelope.label}), " \
+                  f"{r.lower:.6g} <= utilisation <= {r.upper:.6g}", expected
+
+
 _MEASURE = {Tolerates: _tolerates, GroupTolerance: _group_tolerance, Budget: _budget,
-            CertifiedWithin: _certified}
+            CertifiedWithin: _certified, Proved: _proved}
 
 
 def summary(outcomes: list[Outcome], files: int, skipped: int = 0) -> str:

@@ -11,6 +11,8 @@ child that changes the envelopes would inherit checks that no longer apply).
 - `Budget`: the min-cost total stays at or under a budget.
 - `CertifiedWithin`: the certified answer (valid over the continuous joint box) stays within
   a factor of the sampled one.
+- `Proved`: given tolerances are proved to hold every envelope over the whole joint box x
+  the whole joint-error box through fk(q + dq) (`Problem.prove`) within a time budget.
 """
 
 from dataclasses import dataclass
@@ -23,7 +25,7 @@ from ..units import to_si
 from .allocation import Allocation
 from .tolerances import tolerance_vector
 
-__all__ = ["Budget", "CertifiedWithin", "Expectation", "GroupTolerance", "Tolerates",
+__all__ = ["Budget", "CertifiedWithin", "Expectation", "GroupTolerance", "Proved", "Tolerates",
            "build_expectations"]
 
 
@@ -63,6 +65,13 @@ class CertifiedWithin(Expectation):
     semantics: str | None
 
 
+@dataclass(frozen=True)
+class Proved(Expectation):
+    tolerances: np.ndarray  # (N,) SI
+    budget: float  # seconds
+    gap: float  # the proof's relative gap
+
+
 def build_expectations(specs, robot: Robot, allocation: Allocation) -> list[Expectation]:
     """The file's `[[expect]]` tables, resolved; `InputError` naming `expect[i]` otherwise."""
     out = []
@@ -74,6 +83,9 @@ def build_expectations(specs, robot: Robot, allocation: Allocation) -> list[Expe
             out.append(Tolerates(name, spec.why, t, spec.semantics, spec.check == "pass"))
         elif spec.check == "tolerance":
             out.append(_group_tolerance(spec, name, where, robot, allocation))
+        elif spec.check == "proved":
+            t = tolerance_vector(robot, spec.tolerances, field=f"{where}.tolerances")
+            out.append(Proved(name, spec.why, t, spec.budget, spec.gap))
         elif spec.check == "budget":
             if allocation.objective != "min-cost":
                 raise InputError(f"{where}.check", "a budget needs objective 'min-cost', not "
@@ -115,6 +127,8 @@ def _default_name(spec) -> str:
     on = f" ({semantics})" if semantics else ""
     if spec.check in ("pass", "fail"):
         return f"given tolerances {spec.check}{on}"
+    if spec.check == "proved":
+        return "given tolerances proved"
     if spec.check == "tolerance":
         ray = f" at k = {spec.ratio:g}" if spec.ratio is not None else ""
         return f"{spec.group}{ray}{on}"

@@ -468,9 +468,19 @@ class CertifiedSpec(ExpectSpec):
     semantics: Literal[SEMANTICS] | None = None
 
 
-ExpectationSpec = Annotated[ToleratesSpec | ToleranceSpec | BudgetSpec | CertifiedSpec,
-                            Field(discriminator="check")]
-CHECKS = ("pass", "fail", "tolerance", "budget", "certified")
+class ProvedSpec(ExpectSpec):
+    """Given tolerances proved to hold every envelope over the whole joint box x the whole
+    joint-error box through fk(q + dq) (`Problem.prove`), within `budget` seconds."""
+
+    check: Literal["proved"]
+    tolerances: dict[str, Any] = Field(min_length=1)
+    budget: Annotated[float, Field(gt=0, le=86400)] = 10.0
+    gap: Annotated[float, Field(gt=0, le=1)] = 1e-3
+
+
+ExpectationSpec = Annotated[ToleratesSpec | ToleranceSpec | BudgetSpec | CertifiedSpec
+                            | ProvedSpec, Field(discriminator="check")]
+CHECKS = ("pass", "fail", "tolerance", "budget", "certified", "proved")
 
 
 class GeometricSpec(Strict):
