@@ -133,3 +133,21 @@ def test_a_proof_whose_joint_is_unknown_fails_naming_it(client):
     done = poll_job(client, job["id"], lambda j: j["status"] not in ACTIVE, 60)
     assert done["status"] == "failed"
     assert done["error"]["error"] == "input" and "q9" in done["error"]["message"]
+
+
+def test_a_study_job_proves_its_answers(client):
+    """A study sent to the service with [prove]: each row carries its proof's columns,
+    bracketed as `toldesign study` brackets them (the sphere's closed form: test_study)."""
+    study = {"problem": "planar2r", "prove": {"budget": 5, "gap": 1e-3},
+             "axes": [{"path": "envelopes[0].radius", "values": ["1 mm"]}]}
+    job = client.post("/v1/jobs", params={"command": "study"}, json=study)
+    assert job.status_code == 202, job.text
+    done = poll_job(client, job.json()["id"], lambda j: j["status"] not in ACTIVE, 120)
+    assert done["status"] == "done", done["error"]
+    assert done["result"]["options"]["prove"] == {"budget": 5.0, "gap": 1e-3}
+    (row,) = done["result"]["rows"]
+    t1, t2 = row["t.q1"], row["t.q2"]
+    worst = max((0.4 * t1 + 0.3 * (t1 + t2)) / 1e-3, (t1 + t2) / 2e-3)
+    assert worst * (1 - 1e-6) <= row["prove.upper"] <= worst * (1 + 1e-3 + 1e-6)
+    assert row["prove.lower"] <= row["prove.upper"]
+    assert row["prove.status"] in ("proved", "disproved", "open")

@@ -80,7 +80,7 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
                                    strict=True)),
                 "utilisations": [float(e.utilisation) for e in analysis.envelopes]})
             if prove is not None:
-                results[-1]["proof"] = proved(problem, r.tolerances, prove, progress)
+                results[-1]["proof"] = _proof_columns(problem, r.tolerances, prove, progress)
         return {"status": "ok", "error": None, "solution": solution.to_dict(),
                 "results": results, "group_units": units,
                 "time": time.perf_counter() - start, **where}
@@ -92,7 +92,7 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
         return _failed(f"internal error ({type(exc).__name__}: {exc})", start, where)
 
 
-def proved(problem, tolerances, prove: dict, progress=None) -> dict:
+def _proof_columns(problem, tolerances, prove: dict, progress=None) -> dict:
     """The proof of one answer as a study's columns: its status, the largest upper and
     lower bounds over the envelopes (the largest utilisation lies between them), their
     relative gap (None when the lower bound is 0) and the seconds it took. `progress`

@@ -10,7 +10,6 @@ task-space workspace (its joint box would overstate it), malformed tolerances, a
 budget the job could not finish within (--job-seconds).
 """
 
-import math
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request
@@ -68,7 +67,7 @@ def checked(data: dict, t: list[str], budget: float, semantics: str,
                else "is defined on the linearised errors J dq, not the exact kinematics")
         raise refused("semantics", f"prove bounds the worst case through fk(q + dq); the "
                                    f"{semantics} semantics {why}", where="query")
-    if budget > job_seconds or not math.isfinite(budget):
+    if budget > job_seconds:
         raise refused("budget", f"{budget:g} s is more than {job_seconds:g} s, this "
                                 "service's limit on a job's run (--job-seconds, "
                                 "TOLDESIGN_JOB_SECONDS)", where="query")
