@@ -59,7 +59,7 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
     streamed workspace's passes spread over the cluster; `progress` as `Problem.solve`'s,
     where an exception it raises ends the point: a cancel): the solution's `to_dict()`, each
     result's group tolerances and envelope utilisations (and, with `prove` {budget, gap},
-    its proof: `proved`), and the time; or the error, never raised (a failed point is a
+    its proof: `proof`), and the time; or the error, never raised (a failed point is a
     result too). Problems and robots are kept per process (`workers.kept_problem`), so
     points on one robot build it once."""
     start = time.perf_counter()
