@@ -24,6 +24,7 @@ from click.testing import CliRunner  # noqa: E402
 
 from toldesign.app import distributed as cluster  # noqa: E402
 from toldesign.app import study as runner  # noqa: E402
+from toldesign.app import study_figures  # noqa: E402
 from toldesign.app.cli import cli  # noqa: E402
 from toldesign.errors import InputError, Note  # noqa: E402
 from toldesign.model.study import load_study  # noqa: E402
@@ -291,12 +292,12 @@ def test_figure_names_from_user_text_are_safe_and_unique(tmp_path, groups):
     run = runner.StudyRun(study, out, records, len(records), 0, 1, 0.0)
     figures = runner.write_results(run)[2:]
     files = sorted((out / "figures").iterdir())
-    drawn = runner.outputs(runner.rows(study, records))  # per group, and per envelope
+    drawn = study_figures.outputs(runner.rows(study, records))  # per group and envelope
     assert len(figures) == len(set(figures)) == len(files) == len(drawn) == len(groups) + 2
     assert all(len(f.name.encode()) <= 255 for f in files)
     if len(groups) == 1:
         (long,) = [f for f in files if "ggg" in f.name]
-        assert runner._digest("tolerance." + "g" * 300) in long.name
+        assert study_figures._digest("tolerance." + "g" * 300) in long.name
 
 
 def test_a_stored_record_is_held_to_its_shape():

@@ -119,7 +119,8 @@ def test_the_page_is_self_contained(page):
     assert not [t for t, _ in page.tags if t in ("script", "link", "img", "iframe", "object")]
     for tag, attrs in page.tags:
         for name, value in attrs.items():
-            assert "//" not in (value or ""), (tag, name, value)
+            raster = (value or "").startswith("data:image/png;base64,")  # "/" is base64's
+            assert raster or "//" not in (value or ""), (tag, name, value)
             if name.endswith("href") or name == "src":
                 assert value.startswith(("#", "data:image/png;base64,")), (tag, name)
     style = "".join(page.styles)

@@ -194,10 +194,14 @@ def test_study_on_a_two_worker_local_cluster(tmp_path):
         f"{p.hash}.json" for p in study.points)
     table = list(csv.DictReader((out / "results.csv").open()))
     assert [int(r["point"]) for r in table] == list(range(8))
-    assert {"envelopes[0].radius", "allocation.semantics", "allocation.fixed",
-            "tolerance.q1", "tolerance.q2", "t.q1", "t.q2", "cost", "utilisation",
-            "utilisation.0", "utilisation.1", "active.envelope", "active.component",
-            "active.configuration", "status", "error", "time"} <= set(table[0])
+    # values SI, each header with its unit (planar2r: two revolute joints, the radius a length)
+    units = {"envelopes[0].radius": "m", "tolerance.q1": "rad", "tolerance.q2": "rad",
+             "t.q1": "rad", "t.q2": "rad", "cost": "cost units", "utilisation": "1",
+             "utilisation.0": "1", "utilisation.1": "1", "time": "s"}
+    assert {f"{c} [{u}]" for c, u in units.items()} | {
+        "allocation.semantics", "allocation.fixed", "active.envelope", "active.component",
+        "active.configuration", "status", "error"} <= set(table[0])
+    table = [{k.split(" [")[0]: v for k, v in row.items()} for row in table]
     for row, (point, record) in zip(table, zip(study.points, run.records, strict=True),
                                     strict=True):
         assert float(row["envelopes[0].radius"]) == point.si["envelopes[0].radius"]
@@ -213,6 +217,7 @@ def test_study_on_a_two_worker_local_cluster(tmp_path):
     assert summary["points"] == 8 and summary["failed"] == 4
     assert [r["point"] for r in summary["rows"]] == list(range(8))
     assert summary["rows"][0]["allocation.fixed"] == {}
+    assert {k: summary["units"][k] for k in units} == units
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert "tolerance_q1--envelopes_0__radius.png" in figures
     assert "tolerance_q2--allocation_semantics.png" in figures

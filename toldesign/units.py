@@ -22,7 +22,9 @@ other unit, and every error, goes through pint.
 
 `read` keeps how a quantity was written, as a `Written`: its SI value and the unit the input
 used. Messages and notes echo a quantity in that unit (`Written.show`); a built problem keeps
-it per joint (`Joint.written`, its limits) and per envelope (`Envelope.written`, its limits).
+it per joint (`Joint.written`, its limits) and per envelope (`Envelope.written`, its limits);
+figures draw an axis in it (`Written.symbol`, `Written.number`), or in `unit_of` one a
+figure chooses (mm and mrad for tolerances) where the input wrote none.
 """
 
 import math
@@ -34,7 +36,7 @@ from typing import Literal
 
 from .errors import InputError
 
-__all__ = ["FACTORS", "Kind", "Written", "article", "read", "to_si"]
+__all__ = ["FACTORS", "SI_SYMBOL", "Kind", "Written", "article", "read", "to_si", "unit_of"]
 
 Kind = Literal["length", "angle"]
 _SI = {"length": "meter", "angle": "radian"}
@@ -100,13 +102,40 @@ class Written:
         """Written without a unit: a number taken as SI."""
         return not self.unit
 
+    @property
+    def symbol(self) -> str:
+        """The unit a value is shown in: as written ("deg", "mm", "arcminute" for a '),
+        the SI unit ("m", "rad") for a bare number.
+
+        >>> read("0.5 deg", "angle").symbol, read("1'", "angle").symbol, read(2, "length").symbol
+        ('deg', 'arcminute', 'm')
+        """
+        if self.bare:
+            return SI_SYMBOL[self.kind]
+        return MARKS.get(self.unit, self.unit)
+
+    def number(self, si):
+        """`si` (a float or an array, SI) as numbers of this unit: ``si / per_unit``."""
+        return si / self.per_unit
+
     def show(self, si: float | None = None) -> str:
         """`si` (default: this quantity's value) in the unit the input used, e.g. "170 deg";
         for a bare number in SI, "2.96706 rad"."""
         value = self.si if si is None else si
         if self.bare:
-            return f"{value:g} {_SI_SYMBOL[self.kind]}"
+            return f"{value:g} {SI_SYMBOL[self.kind]}"
         return f"{value / self.per_unit:g}{'' if self.unit in MARKS else ' '}{self.unit}"
+
+
+def unit_of(name: str, kind: Kind) -> Written:
+    """One `name` (a unit of `FACTORS`) as a `Written`: the unit a figure shows a quantity
+    in where the input wrote it in none (``unit_of("mrad", "angle").number(1e-3)`` is 1).
+
+    >>> unit_of("mm", "length").number(0.0025)
+    2.5
+    """
+    factor = FACTORS[kind][name]
+    return Written(factor, kind, name, factor)
 
 
 def to_si(value: object, kind: Kind) -> float:
@@ -140,7 +169,7 @@ def read(value: object, kind: Kind) -> Written:
     if not math.isfinite(written.si):
         raise InputError("", f"{kind} must be a finite number, got {value!r}")
     if 0 < abs(written.si) < sys.float_info.min:
-        raise InputError("", f"{value!r} is {written.si:g} {_SI_SYMBOL[kind]}, below "
+        raise InputError("", f"{value!r} is {written.si:g} {SI_SYMBOL[kind]}, below "
                          f"{sys.float_info.min:.3g}, the smallest double with all its digits: "
                          f"no robot's quantity is that small (write 0 if none is meant)")
     return written
@@ -180,7 +209,7 @@ def _parse(text: str, kind: Kind) -> Written:
         other = _units(slip, kind, ureg)
         if other is not None and _is(other, kind, ureg):
             over, instead = _SLIP[kind]
-            raise InputError("", f"{text!r} is {value:g} {_SI_SYMBOL[kind]}: {unit} is {units}s;"
+            raise InputError("", f"{text!r} is {value:g} {SI_SYMBOL[kind]}: {unit} is {units}s;"
                              f" did you mean {slip}? ({article(kind)} over {over} in a unit that "
                              f"differs from {slip} only by case is refused as a slip; write it "
                              f"in {instead} if it is meant)")
@@ -192,12 +221,12 @@ def _nonzero(text: str, number: float, value: float, kind: Kind, unit: str,
              per_unit: float) -> Written:
     """The quantity read, unless a nonzero number underflowed to 0 in SI."""
     if value == 0 and number != 0:
-        raise InputError("", f"{text!r} underflows to 0 {_SI_SYMBOL[kind]} in double "
+        raise InputError("", f"{text!r} underflows to 0 {SI_SYMBOL[kind]} in double "
                          "precision: write 0 if zero is meant")
     return Written(value, kind, unit, per_unit)
 
 
-_SI_SYMBOL = {"length": "m", "angle": "rad"}
+SI_SYMBOL = {"length": "m", "angle": "rad"}
 _SLIP = {"length": ("1 km", "km or m"), "angle": ("1000 rad", "rad or turns")}
 
 

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from ..model.problem import Problem
 
 __all__ = ["DEFAULT_GRID", "DEFAULT_SAMPLES", "MAX_CONFIGURATIONS", "MAX_GRID",
-           "UtilisationMap", "utilisation_map"]
+           "UtilisationMap", "joint_variation", "utilisation_map"]
 
 DEFAULT_GRID = 41  # cells per axis: 1681 cells, a smooth map in a fraction of a second
 MAX_GRID = 401
@@ -35,6 +35,8 @@ DEFAULT_SAMPLES = 16  # draws of the free joints per cell, when any joint is fre
 MAX_SAMPLES_PER_CELL = 10_000
 MAX_CONFIGURATIONS = 4_000_000  # cells x draws: about 1 s of Jacobians per million on 2 cores
 CHUNK = 100_000  # configurations whose Jacobians are held at once
+VARIATION_SAMPLES = 20_000  # workspace samples `joint_variation` ranks the joints on
+VARIATION_BINS = 10
 
 
 @dataclass(frozen=True)
@@ -180,6 +182,42 @@ def utilisation_map(problem: "Problem", tolerances: np.ndarray, x: str, y: str,
                           {names[k]: float(v) for k, v in fixed.items()},
                           tuple(names[k] for k in free), samples_per_cell, seed,
                           per_envelope.reshape(-1, ny, nx, samples_per_cell).max(axis=-1), Q)
+
+
+def joint_variation(problem: "Problem", tolerances: np.ndarray,
+                    semantics: Semantics | str = "worst-case") -> dict[str, float]:
+    """Each moving joint's share of the variance of the worst utilisation u(q) (over the
+    envelopes) of `tolerances` across the workspace samples (the first VARIATION_SAMPLES)
+    that the joint's coordinate explains on its own: the correlation ratio
+
+        eta_j^2 = Var(E[u | q_j]) / Var(u),
+
+    E[u | q_j] estimated as u's mean in each of VARIATION_BINS equal-count bins of q_j
+    (a first-order Sobol index). A joint that leaves u unchanged (a prismatic joint, which
+    moves no Jacobian; a base rotation under an envelope that turns with it) explains
+    about (bins - 1) / samples, sampling noise; the two largest are the axes along which
+    a map shows the most. Largest first; 0 for all when u does not vary.
+
+    >>> from toldesign import load_problem
+    >>> p = load_problem("planar2r")  # the sphere's u is sqrt(0.52 + 0.48 cos q2) / 0.7 ...
+    >>> shares = joint_variation(p, np.array([1e-3, 1e-6]))  # ... q1 changes nothing
+    >>> list(shares), shares["q2"] > 0.9 > 0.05 > shares["q1"]
+    (['q2', 'q1'], True)
+    """
+    robot = problem.robot
+    Q = problem.leading(VARIATION_SAMPLES)
+    u = _worst_per_cell(problem, Q, np.asarray(tolerances, dtype=float), semantics).max(axis=0)
+    total = float(np.var(u))
+    shares = {}
+    for k, joint in enumerate(robot.joints):
+        if joint.geometric or not joint.upper > joint.lower:
+            continue
+        edges = np.unique(np.quantile(Q[:, k], np.linspace(0, 1, VARIATION_BINS + 1)[1:-1]))
+        bins = np.searchsorted(edges, Q[:, k], side="right")
+        means = np.bincount(bins, weights=u) / np.maximum(np.bincount(bins), 1)
+        explained = float(np.mean((means[bins] - u.mean()) ** 2))
+        shares[joint.name] = explained / total if total > 1e-24 * max(u.max(), 1) ** 2 else 0.0
+    return dict(sorted(shares.items(), key=lambda kv: -kv[1]))
 
 
 def draws(samples_per_cell, free: bool, default: int) -> int:

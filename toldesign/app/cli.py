@@ -278,12 +278,12 @@ def show(problem, as_json):
 @json_option
 def analyze(problem, tolerances, semantics, samples, with_contributions, out, as_json):
     """Direct analysis: the worst task-space error of given joint tolerances."""
-    from . import contributions_view, plot
+    from . import contributions_view, style
 
     if out is not None:
         if not with_contributions:
             raise InputError("--out", "draws the contributions: add --contributions")
-        plot.check_target(out)  # refused now, not after the analysis
+        style.check_target(out)  # refused now, not after the analysis
     p = _load(problem, samples)
     result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics,
                        _progress(p.sampler.unit if p.streamed else "configurations"),
@@ -497,9 +497,9 @@ def domain(problem, x, y, held, semantics, out, as_json):
     """The exact feasible domain of two joint groups: vertices and active pieces."""
     p = _load(problem)
     if out is not None:
-        from . import figures, plot
+        from . import figures, style
 
-        plot.check_target(out)  # refused now, not after the domain is computed
+        style.check_target(out)  # refused now, not after the domain is computed
     result = p.domain(x, y, parse_assignments(held, "--hold"), semantics)
     if out is not None:
         figures.draw_domain(result, out)
@@ -516,15 +516,16 @@ def domain(problem, x, y, held, semantics, out, as_json):
 @problem_argument
 @tolerance_option
 @click.option("--certify", is_flag=True, help="Certify the solve (without --tolerance).")
-@click.option("--result", type=click.IntRange(0), default=0, show_default=True,
-              help="Which result of a ratio sweep the report is about.")
+@click.option("--result", type=click.IntRange(0), default=None,
+              help="Which result of a ratio sweep the report is about (default: the "
+                   "binding ray, where every group binds).")
 @click.option("--domain-x", default=None, metavar="GROUP",
               help="The domain's x group (default: the allocation's first).")
 @click.option("--domain-y", default=None, metavar="GROUP",
               help="The domain's y group (default: its second).")
 @click.option("--map-x", default=None, metavar="JOINT",
-              help="The map's x joint (default: of the two with the largest contributions, "
-                   "the first in the robot).")
+              help="The map's x joint (default: of the two along which the worst "
+                   "utilisation varies most over the samples, the first in the robot).")
 @click.option("--map-y", default=None, metavar="JOINT", help="The map's y joint.")
 @click.option("--grid", type=int, default=41, show_default=True,
               help="Map grid points per axis (2 to 401).")
@@ -560,7 +561,8 @@ def report_command(problem, tolerances, certify, result, domain_x, domain_y, map
 @click.option("--to", "stop", required=True, metavar="SIZE", help="The largest size.")
 @click.option("--steps", type=int, default=11, show_default=True,
               help="Sizes from --from to --to, both included (2 to 200).")
-@click.option("--log", "log_spacing", is_flag=True, help="Space the sizes geometrically.")
+@click.option("--log", "log_spacing", is_flag=True,
+              help="Space the sizes geometrically (and draw both axes on log scales).")
 @semantics_option_override
 @samples_option
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -571,15 +573,15 @@ def pareto_command(problem, envelope, start, stop, steps, log_spacing, semantics
     """The cost trade-off: the minimum cost of the [allocation] (min-cost) as one envelope's
     size sweeps, one program re-solved per size; which envelope binds along the way."""
     from ..synthesis.pareto import envelope_sizes
-    from . import pareto_view, plot
+    from . import pareto_view, style
 
     p = _load(problem, samples)
     if out is not None:
-        plot.check_target(out)  # refused now, not after the sweep
+        style.check_target(out)  # refused now, not after the sweep
     sizes = envelope_sizes(p, envelope, start, stop, steps, log_spacing)
     curve = p.pareto(envelope, sizes, semantics)
     if out is not None:
-        pareto_view.draw(curve, out)
+        pareto_view.draw(curve, out, log=log_spacing)
     if as_json:
         _print_json(curve.to_dict())
     else:
@@ -616,11 +618,11 @@ def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples
                 seed, semantics, out, as_json):
     """Where the envelopes bind: the worst utilisation of given tolerances over a grid of
     two joints, the others held or drawn; exit 1 if a cell overruns."""
-    from . import map_view, plot
+    from . import map_view, style
 
     p = _load(problem)
     if out is not None:
-        plot.check_target(out)  # refused now, not after the map
+        style.check_target(out)  # refused now, not after the map
     result = p.utilisation_map(parse_assignments(tolerances, "--tolerance"), x, y, grid,
                                parse_assignments(held, "--hold"), samples_per_cell, seed,
                                semantics, x_range, y_range)

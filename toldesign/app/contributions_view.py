@@ -8,16 +8,15 @@ tolerance takes about share x 10 % off the worst error (to first order, while th
 configuration stays where it is).
 """
 
-import textwrap
 from pathlib import Path
 
 import numpy as np
 
 from ..analysis.direct import Analysis, EnvelopeResult
-from . import plot
+from . import style
 from .report import percent, table
 
-__all__ = ["draw", "text"]
+__all__ = ["draw", "text", "title"]
 
 
 def text(a: Analysis) -> str:
@@ -47,39 +46,49 @@ def _advice(r: EnvelopeResult) -> str:
             f"tolerance takes about {share * 10:.1f} % off the error, to first order)")
 
 
-def draw(a: Analysis, out: Path) -> None:
-    """A group of bars per envelope, one bar per contributor: its share at the worst
-    configuration; a whisker from the workspace median (dot) to the largest share (bar)."""
-    plot.check_target(out)
-    import matplotlib.pyplot as plt  # check_target has made sure of it (Agg backend)
+def title(a: Analysis) -> str:
+    """The contributions figure's title."""
+    return (f"{a.problem.title}: each contributor's share of every envelope's worst error, "
+            f"{a.semantics} semantics")
 
+
+def draw(a: Analysis, out: Path) -> None:
+    """One panel per envelope, one bar per contributor (named under it): its share at the
+    worst configuration; a whisker from the workspace median (dot) to the largest share."""
+    style.check_target(out)
     names = a.envelopes[0].workspace.names
-    n, groups = len(names), len(a.envelopes)
-    width = 0.8 / n
+    n, count = len(names), len(a.envelopes)
+    cols = min(count, 3 if n <= 4 else 2 if n <= 8 else 1)
+    rows = -(-count // cols)
+    panel = max(3.2, 0.9 + 0.32 * n)
+    fig, axes = style.figure(min(12.0, max(7.0, cols * panel)), 1.6 + 3.0 * rows, rows, cols,
+                             squeeze=False, sharey=True)
     top = 100 * max(max(r.workspace.largest.max(), r.contributions.shares.max())
                     for r in a.envelopes)
     bottom = 100 * min(0.0, *(r.contributions.shares.min() for r in a.envelopes),
                        *(r.workspace.median.min() for r in a.envelopes))
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.2 + groups * (0.4 + 0.35 * n)), 4.8))
-    for j, name in enumerate(names):
-        x = np.arange(groups) - 0.4 + width * (j + 0.5)
-        worst = [100 * r.contributions.shares[j] for r in a.envelopes]
-        median = np.array([100 * r.workspace.median[j] for r in a.envelopes])
-        largest = np.array([100 * r.workspace.largest[j] for r in a.envelopes])
-        ax.bar(x, worst, width * 0.9, color=f"C{j % 10}", label=name)
-        ax.errorbar(x, median, yerr=[np.zeros(groups), largest - median], fmt="o", ms=3,
-                    color="k", capsize=2, lw=0.8, label="median to largest" if j == 0 else None)
-    ax.axhline(0, color="0.3", lw=0.6)
-    ax.set_ylim(bottom * 1.1, max(top, 1.0) * 1.3)  # room above the bars for the legend
-    ax.set_xticks(np.arange(groups))
-    # user text (labels, the title, joint names) drawn as typed: no "$" read as mathtext
-    ax.set_xticklabels([f"[{r.index}] {r.envelope.label}" for r in a.envelopes], fontsize=8,
-                       parse_math=False)
-    ax.set_ylabel("share of the error (%)")
-    ax.set_title(f"{textwrap.shorten(a.problem.title, 90)}\ncontributions, {a.semantics} "
-                 f"semantics\nbars: at the worst configuration; whiskers: median to largest "
-                 f"over {a.problem.size:,} configurations", fontsize=9, parse_math=False)
-    plot.legend(ax, fontsize=8, ncols=min(n + 1, 4), loc="upper center")
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    plot.save(fig, out)
+    x = np.arange(n)
+    for ax, r in zip(axes.ravel(), a.envelopes, strict=False):
+        worst = 100 * r.contributions.shares
+        median, largest = 100 * r.workspace.median, 100 * r.workspace.largest
+        ax.bar(x, worst, 0.7, color=style.PALETTE[0],
+               label="share at the worst configuration")
+        ax.errorbar(x, median, yerr=[np.zeros(n), np.maximum(largest - median, 0)], fmt="o",
+                    ms=3, color="k", capsize=2, lw=0.8,
+                    label=f"median to largest over {a.problem.size:,} configurations")
+        ax.axhline(0, color="0.3", lw=0.6)
+        ax.set_xticks(x, [str(v) for v in names], rotation=45 if n > 4 else 0,
+                      ha="right" if n > 4 else "center", fontsize=style.FONT - 0.5)
+        for text in ax.get_xticklabels():
+            text.set_parse_math(False)  # joint names as typed
+        ax.set_ylim(bottom * 1.1, max(top, 1.0) * 1.08)
+        ax.grid(axis="y", alpha=0.3)
+        style.title(fig, f"[{r.index}] {r.envelope.label}", ax=ax, size=style.FONT)
+        ax.set_xlabel("contributor", fontsize=style.FONT)
+    for ax in axes[:, 0]:
+        style.labels(ax, y=style.label("share of the error", "%"))
+    for ax in axes.ravel()[count:]:
+        ax.set_visible(False)
+    style.title(fig, title(a))
+    style.legend(fig, axes.ravel()[:1])
+    style.save(fig, out)

@@ -9,23 +9,31 @@ from ..errors import InputError
 from ..model.loader import load_problem
 from ..model.problem import Problem
 from ..synthesis.inverse import DomainResult, solve_rays
-from . import plot
+from . import plot, style
 from .reproduce import TABLE_I, TableTwoRow
 
-__all__ = ["domain_curves", "draw_domain", "prepare", "write"]
+__all__ = ["domain_curves", "domain_title", "draw_domain", "prepare", "write"]
 
 
 def draw_domain(result: DomainResult, out: Path) -> None:
-    """The domain, filled, with the ray sweep of the problem's ratios if it has any."""
+    """The domain, filled, with the ray sweep of the problem's ratios if it has any; each
+    axis in its group's tolerance unit (mm, mrad)."""
     p, solver = result.problem, result.allocator
-    units = tuple(p.robot.joints[m[0]].unit for m in solver.groups.members)
+    units = tuple(style.TOLERANCE[p.robot.joints[m[0]].quantity]
+                  for m in solver.groups.members)
     ratios = p.allocation.ratios or ()
     points = np.array([solver.ray(np.array([r, 1.0])).group_tolerances for r in ratios])
-    curve = (plot.Curve(result.domain, p.title, filled=True, points=points,
-                        points_label="ray sweep over [allocation].ratios")
-             if ratios else plot.Curve(result.domain, p.title, filled=True))
-    plot.draw([curve], units, f"{p.title}\nfeasible domain of {result.x} and {result.y}, "
-                              f"{solver.semantics}", out)
+    sweep = (f"ray sweep, k1/k2 = {ratios[0]:g} to {ratios[-1]:g} ([allocation].ratios)"
+             if len(ratios) > 1 else f"ray k1/k2 = {ratios[0]:g}" if ratios else "")
+    curve = plot.Curve(result.domain, f"feasible ({solver.semantics})", filled=True,
+                       points=points if ratios else None, points_label=sweep)
+    plot.draw([curve], units, domain_title(result), out)
+
+
+def domain_title(result: DomainResult) -> str:
+    """The domain figure's title (and the report's caption of it)."""
+    return (f"{result.problem.title}: feasible domain of {result.x} and {result.y}, "
+            f"{result.allocator.semantics} semantics")
 
 
 def domain_curves(problem: Problem, label: str, color: str, filled: bool = False,
@@ -59,22 +67,24 @@ def prepare(folder: Path) -> None:
     except OSError as exc:
         raise InputError("figures", f"cannot write into folder {str(folder)!r} "
                                     f"({exc.strerror or exc})") from None
-    plot.check_target(folder / "fig9.png", "figures")
+    style.check_target(folder / "fig9.png", "figures")
 
 
 def write(folder: Path, table_two: list[TableTwoRow]) -> list[str]:
     """Figs. 9 and 10 as PNG and SVG into `folder` (made if missing); what was written."""
     prepare(folder)
-    nine = (domain_curves(load_problem("benhabib1987"), "c = 1.0 mm", "C0", filled=True,
+    blue, green = style.PALETTE[0], style.PALETTE[2]
+    nine = (domain_curves(load_problem("benhabib1987"), "c = 1.0 mm", blue, filled=True,
                           printed=True)
-            + domain_curves(load_problem("benhabib1987-c05"), "c = 0.5 mm", "C2"))
+            + domain_curves(load_problem("benhabib1987-c05"), "c = 0.5 mm", green))
     cones = tuple((r.worst_case, f"cone alpha_e = {r.alpha_e * 1e3:.4g} mrad (Table II)")
                   for r in table_two)
     ten = domain_curves(load_problem("benhabib1987-fig10"),
-                        "c = 1.0 mm and alpha_e = 8.725 mrad", "C0", filled=True)
+                        "c = 1.0 mm and alpha_e = 8.725 mrad", blue, filled=True)
+    units = (style.TOLERANCE["length"], style.TOLERANCE["angle"])
     for suffix in (".png", ".svg"):
-        plot.draw(nine, ("m", "rad"), "Fig. 9: feasible joint-tolerance domains, exact",
+        plot.draw(nine, units, "Fig. 9: feasible joint-tolerance domains, exact",
                   folder / f"fig9{suffix}", levels=cones, field="figures")
-        plot.draw(ten, ("m", "rad"), "Fig. 10: c = 1.0 mm and alpha_e = 0.008725 rad, exact",
+        plot.draw(ten, units, "Fig. 10: c = 1.0 mm and alpha_e = 0.008725 rad, exact",
                   folder / f"fig10{suffix}", field="figures")
     return [f"{folder}/fig9.png", "fig9.svg", "fig10.png", "fig10.svg"]

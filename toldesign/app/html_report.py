@@ -18,9 +18,12 @@ to meet. The yield is the exception: it draws the joint errors of `[allocation.s
 and needs no semantics.
 
 Without tolerances the problem is solved and the report is about the answer (for a sweep of
-ratios, result `result`, the first by default). The domain takes the allocation's first two
-groups and the map the two joints with the largest share of any envelope's worst error,
-unless told otherwise.
+ratios, result `result`, by default the binding ray). The domain takes the allocation's
+first two groups and the map the two joints along which the worst utilisation varies most,
+unless told otherwise; what the report picks, and what it says in words (map cells over 1
+at tolerances that passed, constant maps, an uninformative yield), is `report_picks`'.
+Figures fill the page's width, each with its full title as caption; a print stylesheet
+lays the page on A4 or Letter without cutting a figure or a table.
 """
 
 import importlib.metadata
@@ -35,12 +38,12 @@ import numpy as np
 from ..analysis.direct import Analysis
 from ..errors import InputError
 from ..model.problem import Problem
-from . import capability_report, contributions_view, figures, map_view, plot, report
+from . import capability_report, contributions_view, figures, map_view, report, report_picks, style
 from .html_text import block
 from .printable import escape
 from .svg_inline import inline
 
-__all__ = ["Report", "build", "check_target", "command_line", "map_joints", "render", "write"]
+__all__ = ["Report", "build", "check_target", "command_line", "render", "write"]
 
 SECTIONS = (("problem", "Problem and robot"), ("allocation", "Allocation"),
             ("analysis", "Direct analysis"), ("contributions", "Contributions"),
@@ -62,6 +65,8 @@ class Report:
     command: str
     version: str
     date: str
+    result_reason: str = ""  # why the sections are about this result (`report_picks`)
+    map_reason: str = ""  # why the map is over these joints
 
 
 def check_target(out: Path) -> None:
@@ -71,33 +76,37 @@ def check_target(out: Path) -> None:
         raise InputError("--out", f"write an .html file, not {out.name!r}")
     if not out.parent.is_dir():
         raise InputError("--out", f"no folder {str(out.parent)!r} to write {out.name!r} into")
-    plot.check_target(out.with_suffix(".svg"), "--out")  # matplotlib is there
+    style.check_target(out.with_suffix(".svg"), "--out")  # matplotlib is there
 
 
 def build(problem: Problem, tolerances: dict | None = None, certify: bool = False,
-          result: int = 0, domain_axes=(None, None), map_axes=(None, None), grid: int = 41,
-          max_draws: int = 1_000_000, seed: int = 0, command: str = "toldesign report"
-          ) -> Report:
+          result: int | None = None, domain_axes=(None, None), map_axes=(None, None),
+          grid: int = 41, max_draws: int = 1_000_000, seed: int = 0,
+          command: str = "toldesign report") -> Report:
     """Run what the page shows: solve (unless `tolerances` are given), analyse, yield,
-    domain and map. Errors name the report's options (--result, --domain-x, --map-y, ...)."""
+    domain and map; `result` None: the binding ray (`report_picks.binding_result`). Errors
+    name the report's options (--result, --domain-x, --map-y, ...)."""
     if tolerances and certify:
         raise InputError("--certify", "certifies a solved allocation; not with --tolerance")
-    solution = None
+    solution, reason = None, ""
     if tolerances:
         t = problem.tolerances(tolerances)
     else:
         solution = problem.solve(certify=certify)
+        if result is None:
+            result, reason = report_picks.binding_result(problem, solution)
         if not 0 <= result < len(solution.results):
             raise InputError("--result", f"no result {result}; the solve has 0 to "
                                          f"{len(solution.results) - 1}")
         t = solution.results[result].tolerances
     # None: the allocation's semantics; the workspace's shares need every configuration held
     analysis = problem.analyze(t, semantics=None, contributions=not problem.streamed)
-    capability = problem.capability(t, max_draws=max_draws, seed=seed)
-    return Report(problem, t, solution, result, analysis, capability,
-                  _domain(problem, *domain_axes),
-                  _map(problem, analysis, t, *map_axes, grid, seed), command,
-                  _version(), datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"))
+    capability = problem.capability(t, relative_precision=report_picks.YIELD_PRECISION,
+                                    max_draws=max_draws, seed=seed)
+    chosen, why = _map(problem, t, *map_axes, grid, seed)
+    return Report(problem, t, solution, result or 0, analysis, capability,
+                  _domain(problem, *domain_axes), chosen, command, _version(),
+                  datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC"), reason, why)
 
 
 def _domain(problem: Problem, x: str | None, y: str | None):
@@ -111,36 +120,30 @@ def _domain(problem: Problem, x: str | None, y: str | None):
     return _renamed(lambda: problem.domain(x, y), {"x": "--domain-x", "y": "--domain-y"})
 
 
-def map_joints(analysis: Analysis) -> list[str]:
-    """The moving joints (with a span to draw) by their largest share of any envelope's
-    worst error, largest first; ties in the robot's order."""
-    robot = analysis.problem.robot
-    shares = np.max([e.contributions.shares for e in analysis.envelopes], axis=0)
-    movable = [k for k, j in enumerate(robot.joints) if not j.geometric and j.lower < j.upper]
-    return [robot.joint_names[k] for k in sorted(movable, key=lambda k: -shares[k])]
-
-
-def _map(problem: Problem, analysis: Analysis, t, x: str | None, y: str | None, grid: int,
-         seed: int):
-    """The map over joints x and y (default: the two of largest share, in the robot's
-    order; a cell's: its first two task coordinates); None when the robot has fewer than
-    two such joints and none were named."""
-    ranked = map_joints(analysis)
+def _map(problem: Problem, t, x: str | None, y: str | None, grid: int, seed: int):
+    """The map over joints x and y (default: the two along which the worst utilisation
+    varies most, in the robot's order; a cell's: its first two task coordinates), and why
+    those ('' when named); None when the robot has fewer than two such joints and none
+    were named."""
     cell = _cell_axes(problem)
+    why = ""
     if x is None and y is None and len(cell) >= 2:
         x, y = cell[:2]
-    elif x is None and y is None:
-        if len(ranked) < 2:
-            return None
-        names = problem.robot.joint_names
-        x, y = sorted(ranked[:2], key=names.index)
     elif x is None or y is None:
-        given = x if x is not None else y
-        other = next((n for n in ranked if n != given), given)
-        x, y = (given, other) if x is not None else (other, given)
+        ranked, why = report_picks.map_joints(problem, t, problem.semantics())
+        if x is None and y is None:
+            if len(ranked) < 2:
+                return None, ""
+            names = problem.robot.joint_names
+            x, y = sorted(ranked[:2], key=names.index)
+        else:
+            given = x if x is not None else y
+            other = next((n for n in ranked if n != given), given)
+            x, y = (given, other) if x is not None else (other, given)
+            why = ""
     return _renamed(lambda: problem.utilisation_map(t, x, y, grid=grid, seed=seed,
                                                     semantics=problem.semantics()),
-                    {"x": "--map-x", "y": "--map-y", "grid": "--grid"})
+                    {"x": "--map-x", "y": "--map-y", "grid": "--grid"}), why
 
 
 def _cell_axes(problem: Problem) -> list[str]:
@@ -235,7 +238,8 @@ def _contents(r: Report) -> list[str]:
             "<p>The joint errors drawn are those of [allocation.statistical], whatever the "
             "semantics; the worst-case column is over the box stated below the table.</p>\n"
             + block(capability_report.capability(r.capability), user=user)
-            + "".join(f'\n<p class="note">{escape(n)}</p>' for n in r.capability.notes),
+            + "".join(f'\n<p class="note">{escape(n)}</p>'
+                      for n in report_picks.yield_reading(r.capability)),
             _domain_section(r, user),
             _map_section(r, user)]
 
@@ -258,8 +262,8 @@ def _allocation(r: Report, user: list[str]) -> str:
     if r.solution is None:
         return ('<p>Not solved: the report analyses the tolerances given on the command '
                 f'line.</p>\n{block(report._tolerance_line(p, r.tolerances), user=user)}')
-    chosen = ""
-    if len(r.solution.results) > 1:
+    chosen = f'<p class="pick">{escape(r.result_reason)}</p>\n' if r.result_reason else ""
+    if len(r.solution.results) > 1 and not chosen:
         chosen = (f"<p>The sections below are about result {r.result} of "
                   f"{len(r.solution.results)} (k1/k2 = {r.solution.results[r.result].ratio:g}; "
                   "--result chooses another).</p>\n")
@@ -282,21 +286,27 @@ def _contributions(a: Analysis, user: list[str]) -> str:
             f"order, as that tolerance shrinks.</p>\n{block(text, user=user)}")
     if a.envelopes[0].workspace is None:  # a streamed workspace: no shares held for all
         return html
-    figure = inline(contributions_view.draw, a, prefix="contributions")
     return (html + "<p>Over the workspace (as <code>analyze --contributions</code> prints "
             "it): each contributor's median and largest share, and the one to tighten "
             "first.</p>\n"
-            + f'<figure id="contributions-figure">{figure}</figure>\n'
+            + _figure("contributions", inline(contributions_view.draw, a,
+                                              prefix="contributions"))
             + block(contributions_view.text(a), user=user))
+
+
+def _figure(key: str, drawn: tuple[str, str]) -> str:
+    """A figure at the page's width, its full title the caption."""
+    svg, title = drawn
+    return (f'<figure id="{key}-figure">{svg}\n<figcaption>{escape(title)}</figcaption>'
+            "</figure>\n")
 
 
 def _domain_section(r: Report, user: list[str]) -> str:
     if r.domain is None:
         return ("<p>The allocation has one group: a feasible domain needs two "
                 "(--domain-x and --domain-y name them).</p>")
-    figure = inline(figures.draw_domain, r.domain, prefix="domain")
     return (_semantics(r.domain.allocator.semantics)
-            + f'<figure id="domain-figure">{figure}</figure>\n'
+            + _figure("domain", inline(figures.draw_domain, r.domain, prefix="domain"))
             + block(report.domain(r.domain), omit_first=r.problem.title, user=user))
 
 
@@ -304,9 +314,16 @@ def _map_section(r: Report, user: list[str]) -> str:
     m = r.utilisation_map
     if m is None:
         return "<p>The robot has fewer than two moving joints: no map.</p>"
-    figure = inline(map_view.draw, m, prefix="map")
-    return (_semantics(m.semantics)
-            + f'<figure id="map-figure">{figure}</figure>\n'
+    said = "".join(f'<p class="pick">{escape(text)}</p>\n' for text in (
+        r.map_reason, report_picks.overrun(m, r.analysis.passed, bool(
+            r.solution is not None and r.solution.certified), r.problem.size)) if text)
+    if map_view.layers(m)[0] == [None] and style.constant(m.values):  # said, not drawn
+        drawn = (f"<p>Every cell of the map is {report.fixed(float(np.nanmax(m.values)))}: "
+                 f"the worst utilisation does not change over {escape(m.x)} and "
+                 f"{escape(m.y)}, so no map is drawn.</p>\n")
+    else:
+        drawn = _figure("map", inline(map_view.draw, m, prefix="map"))
+    return (_semantics(m.semantics) + said + drawn
             + block(map_view.text(m), omit_first=r.problem.title, user=user))
 
 
@@ -324,16 +341,32 @@ body { font: 15px/1.45 system-ui, sans-serif; margin: 0 auto; max-width: 72em;
 h1 { font-size: 1.6em; margin-bottom: 0.2em; }
 h2 { border-bottom: 1px solid #ccc; padding-bottom: 0.2em; margin-top: 1.8em; }
 nav a { white-space: nowrap; }
-p.cli { white-space: pre-wrap; font-family: ui-monospace, monospace; font-size: 0.9em;
-        margin: 0.25em 0; }
-p.source, p.note { color: #555; white-space: pre-wrap; }
+p.cli { white-space: pre-wrap; overflow-wrap: anywhere; font-family: ui-monospace, monospace;
+        font-size: 0.9em; margin: 0.25em 0; }
+p.source, p.note { color: #555; white-space: pre-wrap; overflow-wrap: anywhere; }
+p.pick { border-left: 3px solid #0072B2; padding-left: 0.6em; }
 table.cli { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em;
-            font-variant-numeric: tabular-nums; }
+            font-variant-numeric: tabular-nums; display: block; max-width: 100%;
+            overflow-x: auto; }
 table.cli th, table.cli td { border: 1px solid #ccc; padding: 0.2em 0.6em;
                              text-align: left; white-space: nowrap; }
 table.cli th { background: #f2f2f2; }
 figure { margin: 1em 0; }
-figure svg { max-width: 100%; height: auto; }
+figure svg { display: block; width: 100%; height: auto; }
+figcaption { color: #444; font-size: 0.9em; margin-top: 0.3em; }
 footer { margin-top: 3em; border-top: 1px solid #ccc; color: #555; font-size: 0.9em; }
-pre { white-space: pre-wrap; }
+pre { white-space: pre-wrap; overflow-wrap: anywhere; }
+@page { size: auto; margin: 12mm; }
+@media print {
+  body { font-size: 10pt; max-width: none; margin: 0; padding: 0; }
+  nav { display: none; }
+  h2 { break-after: avoid; margin-top: 1.2em; }
+  figure { break-inside: avoid; }
+  figure svg { max-height: 230mm; }
+  table.cli { display: table; width: 100%; font-size: 7.5pt; }
+  table.cli th, table.cli td { white-space: normal; overflow-wrap: anywhere;
+                               padding: 0.1em 0.3em; }
+  tr { break-inside: avoid; }
+  p.cli { font-size: 8pt; }
+}
 """

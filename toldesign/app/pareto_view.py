@@ -5,10 +5,11 @@ from pathlib import Path
 import numpy as np
 
 from ..synthesis.pareto import ParetoCurve
-from . import plot
+from ..units import Written
+from . import style
 from .report import quantity, table, where
 
-__all__ = ["draw", "text"]
+__all__ = ["draw", "size_unit", "text", "title"]
 
 SHOWN = {"m": ("mm", 1e3), "rad": ("mrad", 1e3)}
 
@@ -46,38 +47,64 @@ def text(curve: ParetoCurve) -> str:
     return "\n".join(lines)
 
 
-def draw(curve: ParetoCurve, out: Path) -> None:
+def size_unit(curve: ParetoCurve) -> Written:
+    """The unit the swept size is drawn in: as the envelope's largest limit was written,
+    else mm or mrad."""
+    e = curve.problem.envelopes[curve.envelope]
+    kind = "length" if curve.unit == "m" else "angle"
+    if e.written is not None:
+        written = e.written[int(np.argmax([w.si for w in e.written]))]
+        if not written.bare:
+            return written
+    return style.TOLERANCE[kind]
+
+
+def title(curve: ParetoCurve) -> str:
+    """The trade-off figure's title."""
+    p = curve.problem
+    return (f"{p.title}: minimum total cost against the size of envelope [{curve.envelope}] "
+            f"{p.envelopes[curve.envelope].label}, {curve.semantics} semantics")
+
+
+def draw(curve: ParetoCurve, out: Path, log: bool = False) -> None:
     """Total cost against the size, each point marked by the envelope most utilised there
     (hollow where it is not at its limit: a process bound binds instead); infeasible sizes
-    as crosses on the axis."""
-    plot.check_target(out)
-    import matplotlib.pyplot as plt  # check_target has made sure of it (Agg backend)
+    as crosses along the bottom of the axes. Log axes with `log` (sizes spaced
+    geometrically), or where the values span more than two decades."""
+    style.check_target(out)
+    from matplotlib.transforms import blended_transform_factory
 
     p = curve.problem
-    unit, factor = SHOWN[curve.unit]
+    unit = size_unit(curve)
     optimal = [q for q in curve.points if q.status == "optimal"]
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = style.figure(7.0, 5.0)
+    sizes = [unit.number(q.size) for q in optimal]
+    costs = [q.total_cost for q in optimal]
     if optimal:
-        ax.plot([q.size * factor for q in optimal], [q.total_cost for q in optimal], "-",
-                color="0.5", lw=1.2)
-    for e in sorted({q.active.envelope for q in optimal}):
+        ax.plot(sizes, costs, "-", color="0.5", lw=1.2)
+    for k, e in enumerate(sorted({q.active.envelope for q in optimal})):
+        color = style.PALETTE[k % len(style.PALETTE)]
         for binding, fill in ((True, None), (False, "none")):
             chosen = [q for q in optimal
                       if q.active.envelope == e and (e in q.binding) == binding]
             if chosen:
-                ax.plot([q.size * factor for q in chosen], [q.total_cost for q in chosen],
-                        "o", color=f"C{e}", mfc=fill, ms=6,
-                        label=f"[{e}] {p.envelopes[e].label}"
-                              + ("" if binding else " (most utilised, below 1)"))
-    failed = [q.size * factor for q in curve.points if q.status != "optimal"]
-    if failed:
+                ax.plot([unit.number(q.size) for q in chosen], [q.total_cost for q in chosen],
+                        "o", color=color, mfc=fill, ms=6,
+                        label=f"most utilised: [{e}] {p.envelopes[e].label}"
+                              + ("" if binding else " (below 1)"))
+    failed = [unit.number(q.size) for q in curve.points if q.status != "optimal"]
+    if failed:  # on the bottom of the axes, whatever its scale
         ax.plot(failed, np.zeros(len(failed)), "x", color="k", ms=7, clip_on=False,
+                transform=blended_transform_factory(ax.transData, ax.transAxes),
                 label="infeasible or failed")
-    ax.set_xlabel(f"size of envelope [{curve.envelope}] ({unit})", parse_math=False)
-    ax.set_ylabel("minimum total cost")
-    ax.set_title(f"{p.title}\ncost trade-off, {curve.semantics}", fontsize=10,
-                 parse_math=False)  # a title is user text: a $ in it is no maths
-    ax.grid(alpha=0.3)
-    plot.legend(ax, fontsize=8)
-    fig.tight_layout()
-    plot.save(fig, out)
+    everywhere = sizes + failed
+    if style.logarithmic(everywhere, log):
+        style.log_scale(ax, "x", everywhere)
+    if style.logarithmic(costs, log):
+        style.log_scale(ax, "y", costs)
+    style.labels(ax, style.label(f"size of envelope [{curve.envelope}]", unit),
+                 style.label("minimum total cost", p.allocation.cost_unit))
+    style.title(fig, title(curve))
+    ax.grid(alpha=0.3, which="both")
+    style.legend(fig)
+    style.save(fig, out)

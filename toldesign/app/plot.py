@@ -1,8 +1,5 @@
-"""Figures of feasible joint-tolerance domains (the paper's Figs. 9 and 10, exact).
-
-Matplotlib is an optional dependency (`pip install toldesign[plot]`), imported when a figure
-is drawn.
-"""
+"""Figures of feasible joint-tolerance domains (the paper's Figs. 9 and 10, exact), in the
+project's figure style (`style`)."""
 
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -10,13 +7,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import InputError
-from .printable import printable
+from ..units import Written
+from . import style
 
 if TYPE_CHECKING:
     from ..synthesis.domain import Domain
 
-__all__ = ["Curve", "check_target", "draw", "legend", "save"]
+__all__ = ["Curve", "draw"]
 
 
 @dataclass
@@ -33,33 +30,21 @@ class Curve:
     color: str | None = None
 
 
-def _pyplot(field: str):
-    try:
-        import matplotlib
-    except ImportError:
-        raise InputError(field, "figures need matplotlib: "
-                                  "pip install 'toldesign[plot]'") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
+def draw(curves: list[Curve], units: tuple[Written, Written], title: str, path: Path,
          levels: tuple[tuple[float, str], ...] = (), field: str = "out") -> None:
-    """Write the figure to `path` (.png or .svg): axes in mm / mrad; `levels` are horizontal
-    lines (y value SI, label), e.g. limits that do not depend on x."""
-    check_target(path, field)
-    plt = _pyplot(field)
-    factor = np.array([1e3, 1e3])  # m -> mm, rad -> mrad
-    shown = {"m": "mm", "rad": "mrad"}
-    fig, ax = plt.subplots(figsize=(7, 5.5))
-    extent = np.max([c.domain.vertices.max(axis=0) for c in curves], axis=0) * factor * 1.15
+    """Write the figure to `path` (.png or .svg): each axis in its display unit `units`
+    (`style.TOLERANCE`: mm, mrad); `levels` are horizontal lines (y value SI, label), e.g.
+    limits that do not depend on x. The legend sits below the axes, off the data."""
+    style.check_target(path, field)
+    fig, ax = style.figure(7.0, 5.6, field=field)
+    ux, uy = units
+    extent = np.max([c.domain.vertices.max(axis=0) for c in curves], axis=0)
+    extent = np.array([ux.number(extent[0]), uy.number(extent[1])]) * 1.15
     for k, curve in enumerate(curves):
-        boundary = curve.domain.boundary() * factor
-        color = curve.color or f"C{k}"
-        style = "--" if curve.dashed else "-"
-        ax.plot(boundary[:, 0], boundary[:, 1], style, color=color, lw=1.8, label=curve.label)
+        boundary = _shown(curve.domain.boundary(), units)
+        color = curve.color or style.PALETTE[k % len(style.PALETTE)]
+        ax.plot(boundary[:, 0], boundary[:, 1], "--" if curve.dashed else "-", color=color,
+                lw=1.8, label=curve.label)
         if curve.filled:
             region = np.vstack([[0, 0], boundary])
             ax.fill(region[:, 0], region[:, 1], color=color, alpha=0.25, lw=0)
@@ -68,57 +53,25 @@ def draw(curves: list[Curve], units: tuple[str, str], title: str, path: Path,
             ax.fill(outside[:, 0], outside[:, 1], fill=False, hatch="//", color="0.6", lw=0,
                     label="infeasible")
         if curve.points is not None:
-            p = curve.points * factor
+            p = _shown(curve.points, units)
             ax.plot(p[:, 0], p[:, 1], "o", color=color, ms=5, label=curve.points_label)
-        for label, points in curve.markers.items():
-            p = np.asarray(points) * factor
-            ax.plot(p[:, 0], p[:, 1], "x", color="k", ms=7, label=label)
-    for k, (value, label) in enumerate(levels):
-        ax.axhline(value * factor[1], color=f"C{5 + k}", lw=1.2, ls="-.", label=label)
+        for text, points in curve.markers.items():
+            p = _shown(np.asarray(points), units)
+            ax.plot(p[:, 0], p[:, 1], "x", color="k", ms=7, label=text)
+    for k, (value, text) in enumerate(levels):
+        ax.axhline(uy.number(value), color=style.PALETTE[(len(curves) + k) % 8], lw=1.2,
+                   ls="-.", label=text)
     ax.set_xlim(0, extent[0])
     ax.set_ylim(0, extent[1])
-    # user text (titles, group names, labels) is drawn as typed: a "$" is no mathtext
-    ax.set_xlabel(f"{curves[0].domain.groups[0]} tolerance ({shown[units[0]]})",
-                  parse_math=False)
-    ax.set_ylabel(f"{curves[0].domain.groups[1]} tolerance ({shown[units[1]]})",
-                  parse_math=False)
-    ax.set_title(title, fontsize=10, parse_math=False)
-    legend(ax, fontsize=8, loc="upper right")
+    x, y = curves[0].domain.groups
+    style.labels(ax, style.label(f"{x} tolerance", ux), style.label(f"{y} tolerance", uy))
+    style.title(fig, title)
+    style.legend(fig)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    save(fig, path, field)
+    style.save(fig, path, field)
 
 
-def legend(ax, **kwargs):
-    """`ax.legend(**kwargs)` with its labels drawn as typed: they hold user text (titles,
-    joint names), in which matplotlib would read a "$" as the start of mathtext."""
-    made = ax.legend(**kwargs)
-    for text in made.get_texts():
-        text.set_parse_math(False)
-    return made
-
-
-def save(fig, path: Path, field: str = "out") -> None:
-    """Write a finished figure to `path` and close it; InputError naming `field` if the
-    file cannot be written. An SVG's control characters (from user text in its labels) are
-    escaped (`printable`): XML admits none."""
-    plt = _pyplot(field)
-    try:
-        fig.savefig(path, dpi=130)
-        if path.suffix == ".svg":
-            path.write_text(printable(path.read_text(encoding="utf-8"), keep="\t\n\r"),
-                            encoding="utf-8")
-    except OSError as exc:
-        raise InputError(field, f"cannot write {str(path)!r} ({exc.strerror or exc})") from None
-    finally:
-        plt.close(fig)
-
-
-def check_target(path: Path, field: str = "out") -> None:
-    """Refuse, before anything is computed, a figure that cannot be written: a suffix
-    other than .png or .svg, a missing folder, no matplotlib."""
-    if path.suffix not in (".png", ".svg"):
-        raise InputError(field, f"write a .png or .svg file, not {path.name!r}")
-    if not path.parent.is_dir():
-        raise InputError(field, f"no folder {str(path.parent)!r} to write {path.name!r} into")
-    _pyplot(field)
+def _shown(points: np.ndarray, units: tuple[Written, Written]) -> np.ndarray:
+    """(K, 2) SI points in the axes' display units."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    return np.column_stack([units[0].number(points[:, 0]), units[1].number(points[:, 1])])

@@ -17,7 +17,6 @@ workers need toldesign installed.
 """
 
 import csv
-import hashlib
 import json
 import os
 import signal
@@ -32,8 +31,10 @@ from pathlib import Path
 from ..errors import InputError, Note, ToldesignError
 from ..kinematics import parallel
 from ..kinematics.workspace import IN_MEMORY
+from ..model.allocation import COST_UNIT
 from ..model.schema import ProblemFile
 from ..model.study import Point, Study
+from ..units import SI_SYMBOL
 from .distributed import SchedulerLost, connect, lost, quiet_logs, spreading, watching
 from .workers import kept_problem
 
@@ -78,6 +79,7 @@ def solve_point(problem_json: str, name: str, certify: bool, semantics: str | No
                 "utilisations": [float(e.utilisation) for e in analysis.envelopes]})
         return {"status": "ok", "error": None, "solution": solution.to_dict(),
                 "results": results, "group_units": units,
+                "joint_units": {j.name: j.unit for j in problem.robot.joints},
                 "time": time.perf_counter() - start, **where}
     except SchedulerLost:  # not the point's failure: the run ends, the point is not stored
         raise
@@ -413,29 +415,58 @@ def rows(study: Study, records: list[dict]) -> list[dict]:
 
 
 def summary(study: Study, records: list[dict]) -> dict:
-    """results.json (and a study job's result): the study, its options and every row."""
+    """results.json (and a study job's result): the study, its options, every row (SI) and
+    each column's unit (`units`)."""
+    table = rows(study, records)
     return {"study": None if study.path is None else str(study.path),
             "title": study.spec.title, "problem": study.name, "options": study.options,
             "swept": study.swept, "points": len(study.points),
             "failed": sum(r["status"] != "ok" for r in records),
-            "rows": rows(study, records)}
+            "units": units(study, records, table), "rows": table}
+
+
+def units(study: Study, records: list[dict], table: list[dict]) -> dict[str, str]:
+    """Each column's unit, SI as its values are: "m" or "rad" (a swept length or angle, a
+    tolerance), "1" (a ratio, a utilisation), the problem's cost unit, "s"; columns of
+    no quantity (point, status, a name) have none."""
+    groups = next((r["group_units"] for r in records if r.get("group_units")), {})
+    joints = next((r["joint_units"] for r in records if r.get("joint_units")), {})
+    cost = (ProblemFile.model_validate(study.points[0].problem).allocation.cost_unit
+            if study.points else COST_UNIT)
+    found: dict[str, str] = {}
+    for column in dict.fromkeys(k for row in table for k in row):
+        written = study.written(column) if column in study.swept else None
+        unit = (SI_SYMBOL[written.kind] if written is not None
+                else "1" if column in ("allocation.ratios", "ratio", "utilisation")
+                or column.startswith("utilisation.")
+                else groups.get(column.removeprefix("tolerance."))
+                if column.startswith("tolerance.")
+                else joints.get(column.removeprefix("t.")) if column.startswith("t.")
+                else cost if column == "cost" else "s" if column == "time" else None)
+        if unit:
+            found[column] = unit
+    return found
 
 
 def write_results(run: StudyRun, figures: bool = True) -> list[Path]:
-    """results.json, results.csv and (with matplotlib) figures/*.png in the output folder."""
+    """results.json, results.csv (values SI, each header with its unit: ``tolerance.q2
+    [rad]``) and (with matplotlib) figures/*.png in the output folder."""
     content = summary(run.study, run.records)
-    table = content["rows"]
+    table, column_units = content["rows"], content["units"]
     out = run.out
     columns = list(dict.fromkeys(key for row in table for key in row))
     written = [out / "results.json", out / "results.csv"]
     written[0].write_text(json.dumps(content, indent=1))
+    headers = {c: f"{c} [{column_units[c]}]" if c in column_units else c for c in columns}
     with written[1].open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=columns)
+        writer = csv.DictWriter(f, fieldnames=[headers[c] for c in columns])
         writer.writeheader()
         for row in table:
-            writer.writerow({k: _cell(v) for k, v in row.items()})
+            writer.writerow({headers[k]: _cell(v) for k, v in row.items()})
     if figures:
-        written += draw_figures(run, table)
+        from .study_figures import draw_figures
+
+        written += draw_figures(run.study, run.out, table, column_units)
     return written
 
 
@@ -443,144 +474,3 @@ def _cell(value):
     if isinstance(value, list | dict):
         return json.dumps(value)
     return "" if value is None else value
-
-
-def outputs(table: list[dict]) -> list[str]:
-    """The columns worth a figure: group tolerances, a cost, and envelope utilisations
-    when there are several envelopes (with one, a ray's is 1 at every point)."""
-    keys = list(dict.fromkeys(k for row in table for k in row))
-    chosen = [k for k in keys if k.startswith("tolerance.")]
-    if any(row.get("cost") is not None for row in table):
-        chosen.append("cost")
-    envelopes = [k for k in keys if k.startswith("utilisation.")]
-    if len(envelopes) > 1:
-        chosen += envelopes
-    return chosen
-
-
-def draw_figures(run: StudyRun, table: list[dict]) -> list[Path]:
-    """One figure per output and swept input: the output against that input, one line for
-    each value of the other inputs (and each ratio of a ratio sweep)."""
-    try:
-        import matplotlib
-    except ImportError:
-        return []
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from . import plot
-
-    folder = run.out / "figures"
-    folder.mkdir(exist_ok=True)
-    names: dict[str, tuple[str, str]] = {}  # file name -> the (output, input) drawn there
-    units = next((r["group_units"] for r in run.records if r.get("group_units")), {})
-    ok = [row for row in table if row["status"] == "ok"]
-    written = []
-    swept = run.study.swept
-    multi = len({row["result"] for row in ok}) > 1
-    for output in outputs(ok):
-        scale, unit = _unit(output, units)
-        for x in swept:
-            others = [p for p in swept if p != x]
-            lines: dict[tuple, list] = {}
-            for row in ok:
-                if row.get(output) is None:
-                    continue
-                key = tuple(_key(row.get(p)) for p in others) + (
-                    (row["ratio"],) if multi else ())
-                lines.setdefault(key, []).append((row.get(x), row[output] * scale))
-            if not lines:
-                continue
-            labels = sorted({_key(row.get(x)) for row in ok}, key=_order)
-            numeric = all(_scalar(v) is not None for v in labels)
-            fig, ax = plt.subplots(figsize=(6.4, 4.4))
-            for key, points in sorted(lines.items(), key=lambda kv: [_order(k) for k in kv[0]]):
-                points.sort(key=lambda p: _order(_key(p[0])))
-                xs = [_scalar(_key(p[0])) if numeric else labels.index(_key(p[0]))
-                      for p in points]
-                label = ", ".join([f"{p} = {_show(v)}" for p, v in zip(others, key,
-                                                                         strict=False)]
-                                  + ([f"k = {key[-1]:g}"] if multi else []))
-                ax.plot(xs, [p[1] for p in points], "o-", ms=3, lw=1.4, label=label or None)
-            if not numeric:
-                ax.set_xticks(range(len(labels)), [_show(v) for v in labels])
-            # user text (a title, a path, a value): a $ in it is no maths
-            ax.set_xlabel(f"{x} (SI)" if numeric else x, parse_math=False)
-            ax.set_ylabel(f"{output} ({unit})" if unit else output, parse_math=False)
-            ax.set_title(f"{run.study.spec.title or run.study.name}", fontsize=9,
-                         parse_math=False)
-            ax.grid(alpha=0.3)
-            if len(lines) > 1 or any(k for k in lines):
-                plot.legend(ax, fontsize=7, ncol=2 if len(lines) > 8 else 1)
-            fig.tight_layout()
-            path = folder / f"{_figure_name(output, x, names)}.png"
-            fig.savefig(path, dpi=120)
-            plt.close(fig)
-            written.append(path)
-    return written
-
-
-def _unit(output: str, units: dict) -> tuple[float, str]:
-    if output.startswith("tolerance."):
-        unit = units.get(output.removeprefix("tolerance."))
-        return {"m": (1e3, "mm"), "rad": (1e3, "mrad")}.get(unit, (1.0, unit or ""))
-    return 1.0, ""
-
-
-def _key(value):
-    """A hashable form of an input's value (a list becomes a tuple, a table its JSON)."""
-    if isinstance(value, dict):
-        return json.dumps(value, sort_keys=True)
-    return tuple(_key(v) for v in value) if isinstance(value, list) else value
-
-
-def _scalar(value):
-    """A number to plot an input at: itself, or a list's value when every entry is equal."""
-    if isinstance(value, bool):
-        return None
-    if isinstance(value, int | float):
-        return float(value)
-    if isinstance(value, tuple) and value and all(isinstance(v, int | float) for v in value) \
-            and len(set(value)) == 1:
-        return float(value[0])
-    return None
-
-
-def _order(value):
-    s = _scalar(value)
-    return (0, s, "") if s is not None else (1, 0.0, str(value))
-
-
-def _show(value) -> str:
-    if isinstance(value, float):
-        return f"{value:g}"
-    if isinstance(value, tuple):
-        return "[" + ", ".join(_show(v) for v in value) + "]"
-    return str(value)
-
-
-MAX_SLUG = 100  # characters of a file name's part made from user text
-
-
-def _slug(text: str) -> str:
-    """A file-name part from user text (a group, a path): ASCII letters, digits, - and _
-    (anything else becomes _), at most MAX_SLUG characters (a longer one is cut, and ends
-    with a hash of the whole text instead)."""
-    slug = "".join(c if (c.isascii() and c.isalnum()) or c in "-_" else "_"
-                   for c in text).strip("_")
-    return slug if len(slug) <= MAX_SLUG else f"{slug[:MAX_SLUG - 13]}-{_digest(text)}"
-
-
-def _digest(text: str) -> str:
-    return hashlib.sha256(text.encode()).hexdigest()[:12]
-
-
-def _figure_name(output: str, x: str, names: dict[str, tuple[str, str]]) -> str:
-    """The file name (without .png) of the figure of `output` against `x`, unique among
-    `names` (those already given, kept there): two that slug alike (groups `a.b` and `a_b`)
-    are told apart by a hash of their own text."""
-    name = f"{_slug(output)}--{_slug(x)}"
-    if names.get(name, (output, x)) != (output, x):
-        name = f"{name}-{_digest(output + chr(0) + x)}"
-    names[name] = (output, x)
-    return name

@@ -21,9 +21,10 @@ from .joint_errors import JointErrors, build_joint_errors
 from .semantics import Semantics, Statistical, as_semantics
 from .tolerances import tolerance_vector
 
-__all__ = ["OBJECTIVES", "Allocation", "build_allocation"]
+__all__ = ["COST_UNIT", "OBJECTIVES", "Allocation", "build_allocation"]
 
 OBJECTIVES = ("ray", "min-cost", "max-volume")
+COST_UNIT = "cost units"  # a cost's unit where the file names none
 Objective = Literal["ray", "min-cost", "max-volume"]
 
 
@@ -43,6 +44,7 @@ class Allocation:
     # a process's joint errors for `Problem.capability` (sigma, mean shift); default: t / z_t
     joint_errors: JointErrors | None = None
     catalogues: tuple[Catalogue | None, ...] | None = None  # per group, min-cost only
+    cost_unit: str = COST_UNIT  # what a cost is counted in, for figures and tables
 
     def with_ratios(self, ratios) -> "Allocation":
         """The same allocation swept along `ratios` k1/k2 (two groups, objective ray)."""
@@ -79,7 +81,7 @@ def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
                      bounds: Mapping[str, object] | None = None,
                      catalogues: Mapping[str, object] | None = None,
                      sigma: Mapping[str, object] | None = None, mean_shift: object = 0.0,
-                     field: str = "allocation") -> Allocation:
+                     cost_unit: str = COST_UNIT, field: str = "allocation") -> Allocation:
     """Resolve an allocation against `robot`; `InputError` naming `field`'s key otherwise.
 
     A group's joints share its tolerance g: t = t0 + P g (P: membership, t0: fixed). "ray":
@@ -111,6 +113,8 @@ def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
         The joint errors' standard deviations {joint: quantity} and mean shifts (fractions
         of the tolerance, one number or {joint: number}) of a yield analysis
         (`model.joint_errors`); solves do not read them.
+    cost_unit : str, default "cost units"
+        What the costs are counted in ("EUR", "h"): figures label a cost with it.
     field : str, default "allocation"
         The prefix of the field an `InputError` names.
 
@@ -171,10 +175,18 @@ def build_allocation(robot: Robot, *, semantics: Semantics | str = "worst-case",
     errors = build_joint_errors(robot, statistical, sigma, mean_shift, f"{field}.statistical")
     setup = Allocation(as_semantics(semantics, statistical), statistical, objective, group_set,
                        fixed_t, None, weight, models, _bounds(bounds, group_set, robot, field),
-                       errors)
+                       errors, cost_unit=_cost_unit(cost_unit, f"{field}.cost_unit"))
     setup = setup if options is None else replace(setup, catalogues=options)
     return setup if ratios is None else replace(setup, ratios=_ratios(ratios, setup,
                                                                        f"{field}.ratios"))
+
+
+def _cost_unit(unit, field: str) -> str:
+    """A cost's unit: a short name on one line ("EUR", "h", "cost units")."""
+    if not isinstance(unit, str) or not unit.strip() or len(unit) > 40 or not unit.isprintable():
+        raise InputError(field, f"a cost's unit is a name of 1 to 40 printable characters on "
+                                f"one line (\"EUR\", \"h\"), got {unit!r}")
+    return unit.strip()
 
 
 def _groups(robot: Robot, groups, field: str) -> Groups:

@@ -79,7 +79,8 @@ def problem_from_dict(data: dict, name: str = "problem", path: Path | None = Non
             fixed=a.fixed, costs={g: c.model_dump() for g, c in a.costs.items()},
             catalogues={g: c.model_dump(exclude_none=True) for g, c in a.catalogues.items()},
             bounds={g: b.model_dump() for g, b in a.bounds.items()},
-            sigma=a.statistical.sigma, mean_shift=a.statistical.mean_shift)
+            sigma=a.statistical.sigma, mean_shift=a.statistical.mean_shift,
+            cost_unit=a.cost_unit)
         expectations = build_expectations(spec.expect, robot, allocation)
         envelopes = [e.build(given[LIMIT_KEYS[e.type]])  # as written: their units kept
                      for e, given in zip(spec.envelopes, data["envelopes"], strict=True)]

@@ -28,12 +28,13 @@ from .semantics import SEMANTICS, Z_RANGE, Statistical, z_out_of_range
 __all__ = ["CHECKS", "ENVELOPE_TYPES", "LIMIT_KEYS", "AllocationSpec", "ConeSpec",
            "EnvelopeSpec", "ExpectationSpec", "GeometricSpec", "JointSpec", "OptionsSpec",
            "PrismSpec", "ProblemFile", "PyramidSpec", "RobotSpec", "SphereSpec",
-           "TolerancesSpec", "TriangleSpec", "WorkspaceSpec", "closest_key"]
+           "TolerancesSpec", "TriangleSpec", "WorkspaceSpec", "closest_key", "quantity_at"]
 
 
 def _si(kind):
     def convert(value):
         return to_si(value, kind)
+    convert.kind = kind  # what `quantity_at` reads back
     return convert
 
 
@@ -413,6 +414,7 @@ class AllocationSpec(Strict):
     costs: dict[str, CostSpec] = {}
     catalogues: dict[str, CatalogueSpec] = {}
     bounds: dict[str, BoundSpec] = {}
+    cost_unit: str = "cost units"  # what the costs count: figures label a cost with it
 
 
 class ExpectSpec(Strict):
@@ -531,6 +533,44 @@ def closest_key(model: type[BaseModel], loc: tuple, key: str) -> str | None:
     keys = [k for m in known for k in m.model_fields]
     found = difflib.get_close_matches(key, keys, n=1, cutoff=0.75)
     return found[0] if found else None
+
+
+def quantity_at(loc: list) -> str | None:
+    """What the field at `loc` (a path's tokens, `study.parse_path`; "[name]" an item of a
+    list by name) holds: "length" or "angle" (each entry, for a list of them), else None.
+
+    >>> quantity_at(["robot", "tool", "xyz", 2]), quantity_at(["envelopes", 0, "angle"])
+    ('length', 'angle')
+    >>> quantity_at(["allocation", "semantics"]) is None
+    True
+    """
+    annotations: list = [ProblemFile]
+    for part in loc:
+        part = 0 if isinstance(part, str) and part.startswith("[") else part
+        annotations = [a for a in (_field(m, part) for m in annotations
+                                   for m in _members(m)) if a is not None]
+    kinds = set()
+    while annotations:
+        annotation = annotations.pop()
+        origin = get_origin(annotation)
+        if origin is Annotated:
+            kinds |= {getattr(m.func, "kind", None) for m in get_args(annotation)[1:]
+                      if isinstance(m, BeforeValidator)}
+        elif origin in (list, tuple, Union, types.UnionType):
+            annotations += [a for a in get_args(annotation) if a is not Ellipsis]
+    kinds.discard(None)
+    return kinds.pop() if len(kinds) == 1 else None
+
+
+def _field(annotation, part):
+    """`_step`, with a model field's own validators (pydantic keeps them apart from its
+    annotation) put back on it."""
+    if isinstance(part, str) and isclass(annotation) and issubclass(annotation, BaseModel):
+        info = annotation.model_fields.get(part)
+        if info is not None:
+            return (Annotated[(info.annotation, *info.metadata)] if info.metadata
+                    else info.annotation)
+    return _step(annotation, part)
 
 
 def _members(annotation) -> list:

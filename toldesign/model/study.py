@@ -43,9 +43,10 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import InputError
+from ..units import Written, read
 from . import bundled
 from .loader import _first_error, read_text_file, self_contained
-from .schema import ProblemFile
+from .schema import ProblemFile, quantity_at
 from .semantics import SEMANTICS
 
 __all__ = ["MAX_POINTS", "Point", "Study", "StudyFile", "build_study", "get_path", "load_study",
@@ -285,6 +286,21 @@ class Study:
     @property
     def options(self) -> dict:
         return {"certify": self.spec.certify, "semantics": self.spec.semantics}
+
+    def written(self, path: str) -> Written | None:
+        """How the swept `path`'s values are written (`units.Written` of the first point's,
+        or its list's first entry: SI value and unit, a bare number SI), for tables and
+        figures; None for a field that holds no length or angle."""
+        kind = quantity_at(parse_path(path))
+        if kind is None or not self.points:
+            return None
+        value = self.points[0].inputs.get(path)
+        while isinstance(value, list) and value:
+            value = value[0]
+        try:
+            return read(value, kind)
+        except InputError:
+            return None
 
 
 def point_hash(problem: dict, options: dict) -> str:
