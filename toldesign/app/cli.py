@@ -9,6 +9,7 @@ import contextlib
 import errno
 import json
 import os
+import shlex
 import sys
 import warnings
 from pathlib import Path
@@ -262,6 +263,35 @@ def show(problem, as_json):
         _print_json(p.to_dict())
         return
     _echo(report.problem(p))
+
+
+@cli.command("init")
+@click.option("--dh", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              metavar="FILE.csv", help="A DH table: columns name, type, a, alpha, d, theta "
+              "(optionally lower, upper), units in the header: a [mm], alpha [deg].")
+@click.option("--convention", type=click.Choice(["standard", "modified"]),
+              default="standard", show_default=True, help="The DH table's convention.")
+@click.option("--ets", default=None, metavar="TEXT",
+              help='An ETS string, e.g. "rz(q1) tx(0.4 m) rz(q2) tx(0.3 m)".')
+@click.option("--urdf", "urdf_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, metavar="FILE", help="A URDF (with --base and --tip).")
+@click.option("--base", default=None, metavar="LINK", help="The URDF chain's base link.")
+@click.option("--tip", default=None, metavar="LINK", help="The URDF chain's tip link.")
+@click.option("--name", default=None, help="The robot's name (default: the file's).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              metavar="FILE.toml", help="The problem file to write.")
+@click.option("--force", is_flag=True, help="Replace --out if it exists.")
+def init_command(dh, convention, ets, urdf_file, base, tip, name, out, force):
+    """Write a commented problem file from a robot's kinematics, to edit and solve: a
+    0.1 mm sphere at the tool, 2000 Sobol samples, one tolerance per joint type; limits
+    the input lacks +-180 deg and +-0.5 m, said in a comment."""
+    from . import init_problem
+
+    init_problem.write(out, dh=dh, convention=convention, ets=ets, urdf_file=urdf_file,
+                       base=base, tip=tip, name=name, force=force,
+                       command=shlex.join(["toldesign", *sys.argv[1:]])
+                       if sys.argv[1:2] == ["init"] else "toldesign init")
+    click.echo(f"wrote {out}; next: toldesign solve {out} --strict", err=True)
 
 
 @cli.command()

@@ -13,8 +13,9 @@ from typing import Literal
 from ..errors import InputError
 from ..units import Written, article, read, to_si
 
-__all__ = ["AXES", "DH_PARAMETERS", "MAX_LENGTH", "POSE_PARAMETERS", "Elementary", "in_scale",
-           "modified_dh", "parse_ets", "pose", "standard_dh", "vary", "written_constants"]
+__all__ = ["AXES", "DH_PARAMETERS", "MAX_LENGTH", "POSE_PARAMETERS", "Elementary", "ets_joints",
+           "in_scale", "modified_dh", "parse_ets", "pose", "standard_dh", "vary",
+           "written_constants"]
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 # the largest length a robot's chain may have (m): "moves no envelope" is judged against the
@@ -127,16 +128,8 @@ _VALUE = re.compile(r"^\s*([A-Za-z_]\w*)\s*(?:([+-])\s*(.+?))?\s*$")
 def parse_ets(text: str, joint_names: list[str], prismatic: list[bool],
               field: str = "robot.ets") -> list[Elementary]:
     """Parse e.g. "tx(q1) rz(q4 + 90 deg) tz(100 mm)"; every joint appears once, in order."""
-    chain: list[Elementary] = []
-    position = 0
-    while position < len(text):
-        match = _TOKEN.match(text, position)
-        if not match:
-            raise InputError(field, f"cannot read {text[position:].strip()[:30]!r}; expected "
-                                    "transforms like tx(q1), rz(0.5 deg), tz(0.1)")
-        kind, axis, argument = match.groups()
-        chain.append(_element(kind, axis, argument, joint_names, prismatic, field))
-        position = match.end()
+    chain = [_element(kind, axis, argument, joint_names, prismatic, field)
+             for kind, axis, argument in _transforms(text, field)]
     used = [e.joint for e in chain if e.joint is not None]
     for index, name in enumerate(joint_names):
         if used.count(index) != 1:
@@ -145,6 +138,35 @@ def parse_ets(text: str, joint_names: list[str], prismatic: list[bool],
     if used != sorted(used):
         raise InputError(field, "joint variables must appear in the order of [[robot.joints]]")
     return chain
+
+
+def _transforms(text: str, field: str):
+    """Each transform of an ETS string: (kind "t" or "r", axis "x", "y" or "z", argument)."""
+    position = 0
+    while position < len(text):
+        match = _TOKEN.match(text, position)
+        if not match:
+            raise InputError(field, f"cannot read {text[position:].strip()[:30]!r}; expected "
+                                    "transforms like tx(q1), rz(0.5 deg), tz(0.1)")
+        yield match.groups()
+        position = match.end()
+
+
+def ets_joints(text: str, field: str = "robot.ets") -> list[tuple[str, str]]:
+    """The joint variables of an ETS string in order, each (name, "prismatic" for a
+    translation's, "revolute" for a rotation's): what `parse_ets` needs told, read off the
+    string (a name in a transform's argument, alone or with an offset, is a joint's).
+
+    >>> ets_joints("tz(d1) rz(q2 - 90 deg) tx(0.3 m)")
+    [('d1', 'prismatic'), ('q2', 'revolute')]
+    """
+    joints = [(value.group(1), "prismatic" if kind == "t" else "revolute")
+              for kind, _, argument in _transforms(text, field)
+              if (value := _VALUE.match(argument))]
+    if not joints:
+        raise InputError(field, "names no joint: write each joint's variable in its "
+                                "transform, e.g. rz(q1)")
+    return joints
 
 
 def written_constants(text: str) -> list[tuple[str, Written]]:
