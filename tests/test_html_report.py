@@ -14,6 +14,7 @@ Playwright's Python package; the browser test is skipped, saying why, when eithe
 import importlib.metadata
 import json
 import os
+import re
 import shlex
 import shutil
 import subprocess
@@ -21,6 +22,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -324,11 +326,11 @@ def test_ci_goes_on_without_root(tmp_path):
     assert "will be skipped" in ran.stderr
 
 
-def test_the_page_in_headless_chromium(made, tmp_path):
+def test_the_page_in_headless_chromium(made, tmp_path, figure_folder):
     """Loaded from file:// in a real browser: no console error, no page error, no request
     but the file itself; the headings in the DOM, both figures drawn with a size, the
-    closed-form tolerances on screen; a screenshot written (and copied to
-    $TOLDESIGN_SCREENSHOT_DIR when set)."""
+    closed-form tolerances on screen; a screenshot written (and copied to the run's
+    folder, `figure_folder`)."""
     if not CHROMIUM.exists():
         pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium; .ci/run does)")
     sync_api = pytest.importorskip("playwright.sync_api",
@@ -358,7 +360,104 @@ def test_the_page_in_headless_chromium(made, tmp_path):
         assert box is not None and box["width"] > 200 and box["height"] > 150, box
     assert "tolerances: q1 = 1 mrad, q2 = 1 mrad" in allocation
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 10_000
-    if os.environ.get("TOLDESIGN_SCREENSHOT_DIR"):
-        folder = Path(os.environ["TOLDESIGN_SCREENSHOT_DIR"])
-        folder.mkdir(parents=True, exist_ok=True)
-        shutil.copy(shot, folder / "report-planar2r.png")
+    shutil.copy(shot, figure_folder / "report-planar2r.png")
+
+
+# --- the paper's robot: what the report picks, and the page on screen and on paper ----------
+
+@pytest.fixture(scope="module")
+def benhabib(tmp_path_factory):
+    """The benhabib1987 report through the CLI (21 x 21 map, 10,000 yield draws) and its
+    page's text, one line per paragraph."""
+    out = tmp_path_factory.mktemp("report") / "benhabib1987.html"
+    run("report", "benhabib1987", *FAST, "--out", str(out))
+    page = Page(out.read_text(encoding="utf-8"))
+    return out, page, " ".join("".join(page.text).split())
+
+
+def test_the_paper_robots_report_maps_two_revolute_joints(benhabib):
+    """The map's joints are the two along which the worst utilisation varies most: on a PPP
+    + ZXZ-wrist robot the Jacobian does not depend on q1..q3 (checked here: the same to
+    1e-12 with them moved), so the prismatic joints explain only sampling noise of the
+    variance (about (10 bins - 1) / 500 samples = 2 %), and the map is over two wrist joints."""
+    _, page, text = benhabib
+    p = load_problem("benhabib1987")
+    Q = p.configurations[:50]
+    moved = Q.copy()
+    moved[:, :3] += np.array([0.3, -0.2, 0.1])
+    np.testing.assert_allclose(p.robot.jacobian(moved), p.robot.jacobian(Q), rtol=0,
+                               atol=1e-12)
+    found = re.search(r"The map is over (\w+) and (\w+): .*?\(share of its variance each "
+                      r"explains alone: \w+ ([\d.]+) %, \w+ ([\d.]+) %; the others at most "
+                      r"([\d.]+) %\)", text)
+    assert found, text
+    x, y = found[1], found[2]
+    types = {j.name: j.type for j in p.robot.joints}
+    assert types[x] == types[y] == "revolute"
+    assert float(found[5]) < 5.0 < float(found[4])  # the prismatic joints: noise
+    assert page.column("map", 0, "at " + x) and page.column("map", 0, "at " + y)
+
+
+def test_the_paper_robots_report_is_about_the_binding_ray(benhabib):
+    """The ray named is the one whose smaller group share of the limiting envelope's worst
+    error is largest, as `analyze --json` gives the shares for each ray's tolerances."""
+    _, _, text = benhabib
+    solved = json.loads(run("solve", "benhabib1987", "--json"))["results"]
+    smallest = []
+    for result in solved:
+        a = json.loads(run("analyze", "benhabib1987", *tolerance_args(result["tolerances"]),
+                           "--json"))
+        shares = a["envelopes"][result["active"]["envelope"]]["contributions"]
+        smallest.append(min(sum(shares[j] for j in ("q1", "q2", "q3")),
+                            sum(shares[j] for j in ("q4", "q5", "q6"))))
+    k = int(np.argmax(smallest))
+    assert solved[k]["ratio"] == 0.1  # the paper's k = 0.1: 55 % and 45 %
+    assert f"the binding ray, k1/k2 = 0.1 (result {k} of 6)" in text
+    q1 = solved[k]["tolerances"]["q1"] * 1e3
+    assert f"tolerances: q1 = {q1:.6g} mm" in text  # what the sections analyse
+
+
+def test_map_cells_over_1_at_a_pass_are_said_with_what_to_do(benhabib):
+    _, page, text = benhabib
+    assert page.column("analysis", 0, "utilisation")[0] <= "1.0000"  # passed on the samples
+    over = int(page.column("map", 0, "cells over 1")[0])
+    assert over > 0  # the 21 x 21 grid's draws reach between the 500 samples
+    assert f"{over} of 441 map cells exceed 1" in text
+    assert "--certify" in text and "--samples" in text
+
+
+@pytest.mark.parametrize("width, media, name", [
+    (1280, "screen", "screen-1280"),
+    (703, "print", "print-a4"),  # A4 210 mm less 2 x 12 mm margins, at 96 px per inch
+    (725, "print", "print-letter"),  # Letter 8.5 in less 2 x 12 mm
+])
+def test_the_report_fits_the_width_on_screen_and_on_paper(benhabib, figure_folder, width,
+                                                          media, name):
+    """No horizontal overflow: the page no wider than the window, every figure within it
+    and at the text's full width (not half of it); a screenshot into the run's folder."""
+    if not CHROMIUM.exists():
+        pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium; .ci/run does)")
+    sync_api = pytest.importorskip("playwright.sync_api",
+                                   reason="the test extra's playwright is not installed")
+    out = benhabib[0]
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": width, "height": 900})
+            page.emulate_media(media=media)
+            page.goto(out.as_uri(), wait_until="load")
+            sizes = page.evaluate("""() => ({
+                page: document.documentElement.scrollWidth, window: window.innerWidth,
+                body: document.body.getBoundingClientRect().width,
+                figures: [...document.querySelectorAll('figure svg')].map(f => {
+                    const box = f.getBoundingClientRect();
+                    return [box.left, box.right, box.width]; })})""")
+            page.screenshot(path=str(figure_folder / f"report-benhabib1987-{name}.png"),
+                            full_page=True)
+        finally:
+            browser.close()
+    assert sizes["page"] <= sizes["window"], sizes
+    assert len(sizes["figures"]) == 3, sizes  # contributions, domain, map
+    for left, right, figure in sizes["figures"]:
+        assert left >= 0 and right <= sizes["window"] and figure >= 0.9 * sizes["body"] - 40, \
+            sizes

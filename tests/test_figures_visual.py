@@ -1,0 +1,187 @@
+"""The visual test (issue 24): every figure kind drawn for every bundled problem it applies
+to, each checked on the drawn figure (`figure_audit.audit`: every text inside the canvas, no
+legend over data, every numeric axis "name (unit)"), the log option giving log axes; the
+check itself shown to fail on a clipped title and on a legend over data.
+
+Figures are drawn small (120 workspace samples, a 9 x 9 map of 2 draws per cell, three
+Pareto sizes) and written as small PNGs (50 dpi: the layout is in inches, the same at any
+resolution) to one folder that the run names in its summary
+(`toldesign figures: ...`; $TOLDESIGN_SCREENSHOT_DIR to choose it), to look at.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from figure_audit import audit
+
+from toldesign.app import contributions_view, figures, map_view, pareto_view, study_figures, style
+from toldesign.app import study as runner
+from toldesign.app.reproduce import table_two
+from toldesign.errors import InputError
+from toldesign.model import bundled
+from toldesign.model.bundled import bundled_problems
+from toldesign.model.loader import load_problem, problem_from_dict, read_problem_file
+from toldesign.model.study import load_study
+from toldesign.synthesis.pareto import envelope_sizes
+
+pytest.importorskip("matplotlib")
+
+SAMPLES = 120
+PROBLEMS = sorted(bundled_problems())
+STUDIES = sorted((bundled_problems()[PROBLEMS[0]].parent.parent / "studies").glob("*.toml"))
+
+
+@dataclasses.dataclass
+class Drawn:
+    """What the audit found in a figure, and its first axes' scales and labels."""
+
+    found: list[str]
+    scales: tuple[str, str]
+    labels: tuple[str, str]
+
+
+@pytest.fixture
+def audited(monkeypatch, figure_folder) -> dict[str, Drawn]:
+    """Every figure `style.save` would write is audited instead, and written small into
+    the run's folder (`figure_folder`) to look at: file name -> `Drawn`."""
+    drawn: dict[str, Drawn] = {}
+
+    def audited_save(fig, path, field="out"):
+        ax = fig.axes[0]
+        drawn[path.name] = Drawn(audit(fig), (ax.get_xscale(), ax.get_yscale()),
+                                 (ax.get_xlabel(), ax.get_ylabel()))
+        fig.savefig(figure_folder / path.with_suffix(".png").name, dpi=50)
+        style.pyplot().close(fig)
+
+    monkeypatch.setattr(style, "save", audited_save)
+    return drawn
+
+
+def faults(drawn: dict[str, Drawn]) -> dict[str, list[str]]:
+    return {name: d.found for name, d in drawn.items() if d.found}
+
+
+def _moving(p) -> list[str]:
+    return [j.name for j in p.robot.joints if not j.geometric and j.upper > j.lower]
+
+
+@pytest.mark.parametrize("name", PROBLEMS)
+def test_every_figure_of_a_bundled_problem(name, audited, tmp_path):
+    p = load_problem(name)
+    try:
+        p = p.with_samples(SAMPLES)
+    except InputError:  # a trajectory's poses are its own: drawn as they are
+        pass
+    t = p.solve().results[0].tolerances
+    contributions_view.draw(p.analyze(t, contributions=True), tmp_path / f"{name}-bars.png")
+    kinds = ["bars"]
+    moving = _moving(p)
+    if len(moving) >= 2:
+        m = p.utilisation_map(t, moving[0], moving[1], grid=9, samples_per_cell=2)
+        map_view.draw(m, tmp_path / f"{name}-map.png")
+        kinds.append("map")
+    groups = p.allocation.groups.names
+    if len(groups) >= 2:
+        figures.draw_domain(p.domain(groups[0], groups[1]), tmp_path / f"{name}-domain.png")
+        kinds.append("domain")
+    if p.allocation.objective == "min-cost" and p.allocation.catalogues is None:
+        size = max(p.envelopes[0].limits)
+        sizes = envelope_sizes(p, 0, size / 3, size * 3, 3, log=True)
+        pareto_view.draw(p.pareto(0, sizes), tmp_path / f"{name}-pareto.png", log=True)
+        kinds.append("pareto")
+    assert sorted(audited) == sorted(f"{name}-{k}.png" for k in kinds)
+    assert faults(audited) == {}
+
+
+def test_the_log_option_gives_log_axes(audited, tmp_path):
+    """`pareto --log`: both axes logarithmic, though the costs span under two decades; the
+    cost in the file's `cost_unit`."""
+    data = read_problem_file(bundled.resolve("puma560-cost"))
+    data["allocation"]["cost_unit"] = "EUR"
+    p = problem_from_dict(data, "puma560-cost").with_samples(SAMPLES)
+    curve = p.pareto(0, envelope_sizes(p, 0, "0.25 mm", "1 mm", 3, log=True))
+    for log in (True, False):
+        pareto_view.draw(curve, tmp_path / f"pareto-log-{log}.png", log=log)
+    costs = [q.total_cost for q in curve.points if q.status == "optimal"]
+    assert max(costs) / min(costs) < 100  # so linear axes unless asked
+    assert audited["pareto-log-True.png"].scales == ("log", "log")
+    assert audited["pareto-log-False.png"].scales == ("linear", "linear")
+    assert audited["pareto-log-True.png"].labels == ("size of envelope [0] (mm)",
+                                                     "minimum total cost (EUR)")
+    assert faults(audited) == {}
+
+
+@pytest.mark.parametrize("unit", ["", " ", "a\nb", "x" * 41, 3])
+def test_a_cost_unit_is_a_short_name(unit):
+    data = read_problem_file(bundled.resolve("puma560-cost"))
+    data["allocation"]["cost_unit"] = unit
+    with pytest.raises(InputError, match="allocation.cost_unit"):
+        problem_from_dict(data, "puma560-cost")
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=[p.stem for p in STUDIES])
+def test_a_bundled_studys_figures_show_units_and_log_ratios(path, audited, tmp_path):
+    """A bundled study (every fifteenth point, 120 samples): tolerances in mm and mrad,
+    the tool length in the study's unit, the ratios on a log axis."""
+    study = load_study(path)
+    points = [dataclasses.replace(pt, problem={**pt.problem, "workspace": {
+        **pt.problem["workspace"], "samples": SAMPLES}}) for pt in study.points[::15]]
+    study = dataclasses.replace(study, points=points)
+    records = runner.run_here(study)
+    table = runner.rows(study, records)
+    written = study_figures.draw_figures(study, tmp_path, table,
+                                         runner.units(study, records, table))
+    assert written and faults(audited) == {}
+    labels = {d.labels for d in audited.values()}
+    assert {"tolerance.prismatic (mm)", "tolerance.revolute (mrad)"} <= {y for _, y in labels}
+    ratio = [d for d in audited.values() if d.labels[0].startswith("allocation.ratios")]
+    assert ratio and all(d.scales[0] == "log" for d in ratio)
+    tool = {d.labels[0] for d in audited.values() if d.labels[0].startswith("robot.tool")}
+    assert tool == {"robot.tool.xyz[2] (m)"}  # as the study wrote it
+
+
+def test_the_reproduced_figures_9_and_10(audited, tmp_path):
+    cones = [load_problem(f"benhabib1987-cone-{a}deg") for a in ("0.1", "0.2", "0.5")]
+    figures.write(tmp_path, table_two(cones))
+    assert sorted(audited) == ["fig10.png", "fig10.svg", "fig9.png", "fig9.svg"]
+    assert faults(audited) == {}
+
+
+# --- the check fails where it must ---------------------------------------------------------
+
+def test_the_check_finds_a_clipped_title_and_a_legend_over_data():
+    """A plain matplotlib figure (no constrained layout): a title longer than the figure is
+    wide runs past both edges; a legend placed at the centre sits on the line it labels.
+    The same figure made in the style passes."""
+    plt = style.pyplot()
+    long = "A title far too long for a figure of this width, as the domain figure's was " * 2
+    xs = np.linspace(0, 1, 50)
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(xs, xs, label="data")
+    ax.set_title(long)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    found = audit(fig)
+    plt.close(fig)
+    assert len(found) == 1 and "outside the canvas" in found[0] and "A title" in found[0]
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(xs, xs, label="data")
+    ax.legend(loc="center")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y (mm)")
+    found = audit(fig)
+    plt.close(fig)
+    assert len(found) == 2 and "lies over Line2D 'data'" in found[0], found
+    assert "names no unit" in found[1]
+
+    fig, ax = style.figure(4, 3)
+    ax.plot(xs, xs, label="data")
+    style.title(fig, long)
+    style.labels(ax, "x (mm)", "y (mm)")
+    style.legend(fig)
+    found = audit(fig)
+    plt.close(fig)
+    assert found == []
