@@ -185,3 +185,73 @@ def test_the_check_finds_a_clipped_title_and_a_legend_over_data():
     found = audit(fig)
     plt.close(fig)
     assert found == []
+
+
+def test_many_lines_get_a_colour_bar_and_a_constant_is_drawn_flat(audited, tmp_path):
+    """A bundled study's points as rows made here (no solve), audited: against the
+    ratios, one line per tool length (more than eight); an output equal at every point to
+    1e-10 (rounding) in mm; ratios on a log axis."""
+    study = load_study(STUDIES[0])
+    table = []
+    for point in study.points:
+        length, (ratio,) = point.si["robot.tool.xyz[2]"], point.si["allocation.ratios"]
+        table.append({"point": point.index, "robot.tool.xyz[2]": length,
+                      "allocation.ratios": [ratio], "result": 0, "ratio": ratio,
+                      "tolerance.prismatic": 2e-3 * (1 + 1e-10 * point.index),
+                      "tolerance.revolute": 1e-3 / (1 + length / ratio), "status": "ok"})
+    units = {"robot.tool.xyz[2]": "m", "allocation.ratios": "1",
+             "tolerance.prismatic": "m", "tolerance.revolute": "rad"}
+    study_figures.draw_figures(study, tmp_path, table, units)
+    assert faults(audited) == {}
+    flat = audited["tolerance_prismatic--robot_tool_xyz_2.png"]
+    assert flat.labels[1] == "tolerance.prismatic (mm)"
+    assert audited["tolerance_revolute--allocation_ratios.png"].scales[0] == "log"
+
+
+def test_drawn_figures_of_the_study(tmp_path):
+    """The same rows, looked at on the figure objects: more than eight lines read off a
+    colour bar of the tool length (not a 10-colour cycle); a constant one flat line with
+    its value written on it, with no offset notation."""
+    plt = style.pyplot()
+    study = load_study(STUDIES[0])
+    table = [{"point": p.index, "robot.tool.xyz[2]": p.si["robot.tool.xyz[2]"],
+              "allocation.ratios": p.si["allocation.ratios"], "result": 0,
+              "ratio": p.si["allocation.ratios"][0], "status": "ok",
+              "tolerance.prismatic": 2e-3 * (1 + 1e-10 * p.index),
+              "tolerance.revolute": 1e-3 / (1 + p.index)} for p in study.points]
+    kept = []
+    original = style.save
+    style.save = lambda fig, path, field="out": kept.append((path.name, fig))
+    try:
+        study_figures.draw_figures(study, tmp_path, table, {"tolerance.prismatic": "m",
+                                                            "tolerance.revolute": "rad"})
+    finally:
+        style.save = original
+    figs = dict(kept)
+    lines = figs["tolerance_revolute--allocation_ratios.png"]
+    assert len(lines.axes[0].lines) > style.MAX_SERIES
+    assert [ax.get_ylabel() for ax in lines.axes] == ["tolerance.revolute (mrad)",
+                                                      "robot.tool.xyz[2] (m)"]  # its bar
+    assert lines.legends == []
+    against_ratio = figs["tolerance_prismatic--allocation_ratios.png"]
+    assert len(against_ratio.axes) == 1  # constant: flat, no colour bar needed
+    flat = figs["tolerance_prismatic--robot_tool_xyz_2.png"]
+    (line,) = flat.axes[0].lines
+    np.testing.assert_allclose(line.get_ydata(), 2.0, rtol=1e-9)  # mm: 2e-3 m to rounding
+    assert [t.get_text() for t in flat.axes[0].texts] == ["constant: 2 mm"]
+    assert flat.axes[0].yaxis.get_offset_text().get_text() == ""
+    for _, fig in kept:
+        plt.close(fig)
+
+
+def test_a_constant_envelope_is_said_not_drawn(audited, tmp_path):
+    """planar2r: the triangle's rz = dq1 + dq2 is the same at every configuration (a planar
+    arm's rotation), so its map is constant and said in words; the sphere's varies with q2
+    (sqrt(0.52 + 0.48 cos q2) m lever) and is the one drawn."""
+    p = load_problem("planar2r")
+    m = p.utilisation_map(p.tolerances({"q1": "1 mrad", "q2": "1 mrad"}), "q1", "q2", grid=9)
+    assert map_view.layers(m) == ([0], [1])
+    assert "Constant, not drawn: [1] triangle about z_t, beta = 2 mrad: 1.0000 in every " \
+           "cell" in map_view.title(m)
+    map_view.draw(m, tmp_path / "planar2r-map.png")
+    assert faults(audited) == {}

@@ -93,7 +93,8 @@ def _draw(study: Study, ok: list[dict], output: str, x: str, multi: bool, units:
                            + ([f"k = {key[-1]:g}"] if multi else []))
         ax.plot(xs, ys, "o-", ms=3, lw=1.4, color=colour,
                 label=series or None if len(ordered) <= style.MAX_SERIES else None)
-    if style.constant(ys_all):  # one value everywhere: a flat line, its value on it
+    flat = style.constant(ys_all)
+    if flat:  # one value everywhere: a flat line, its value on it
         for line in list(ax.lines):
             line.remove()
         style.flat(ax, sorted(set(xs_all)), ys_all[0],
@@ -109,7 +110,7 @@ def _draw(study: Study, ok: list[dict], output: str, x: str, multi: bool, units:
     elif style.logarithmic(xs_all, asked=ratio):
         style.log_scale(ax, "x", xs_all)
     style.labels(ax, x_label if numeric else x, y_label)
-    if len(ordered) > style.MAX_SERIES:
+    if len(ordered) > style.MAX_SERIES and not flat:
         _colour_bar(fig, ax, ordered, others, multi, study)
     style.title(fig, f"{study.spec.title or study.name}: {output} against {x}")
     ax.grid(alpha=0.3)
