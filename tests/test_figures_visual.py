@@ -4,8 +4,8 @@ legend over data, every numeric axis "name (unit)"), the log option giving log a
 check itself shown to fail on a clipped title and on a legend over data.
 
 Figures are drawn small (120 workspace samples, a 9 x 9 map of 2 draws per cell, three
-Pareto sizes) and written as small PNGs (50 dpi: the layout is in inches, the same at any
-resolution) to one folder that the run names in its summary
+Pareto sizes), audited as drawn at 60 dpi (the layout is in inches, the same at any
+resolution), and that drawing written as PNG to one folder that the run names in its summary
 (`toldesign figures: ...`; $TOLDESIGN_SCREENSHOT_DIR to choose it), to look at.
 """
 
@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 from figure_audit import audit
+from matplotlib import image
 
 from toldesign.app import contributions_view, figures, map_view, pareto_view, study_figures, style
 from toldesign.app import study as runner
@@ -49,9 +50,11 @@ def audited(monkeypatch, figure_folder) -> dict[str, Drawn]:
 
     def audited_save(fig, path, field="out"):
         ax = fig.axes[0]
+        fig.set_dpi(60)  # drawn once, small: the layout is in inches, the same at any dpi
         drawn[path.name] = Drawn(audit(fig), (ax.get_xscale(), ax.get_yscale()),
                                  (ax.get_xlabel(), ax.get_ylabel()))
-        fig.savefig(figure_folder / path.with_suffix(".png").name, dpi=50)
+        image.imsave(figure_folder / path.with_suffix(".png").name,
+                     np.asarray(fig.canvas.buffer_rgba()))  # the audit's own drawing
         style.pyplot().close(fig)
 
     monkeypatch.setattr(style, "save", audited_save)
