@@ -379,7 +379,8 @@ def test_a_study_proves_every_answer(tmp_path):
                                                       "1e-3\n", ""), "plain.toml"))
     assert {p.hash for p in plain.points}.isdisjoint(p.hash for p in study.points)
     run = run_study(study, tmp_path / "out", workers=1, figures=False)
-    table = list(csv.DictReader((tmp_path / "out" / "results.csv").open()))
+    table = [{k.split(" [")[0]: v for k, v in row.items()}  # the headers' units dropped
+             for row in csv.DictReader((tmp_path / "out" / "results.csv").open())]
     assert len(table) == 2 and run.failed == 0
     for row in table:
         t1, t2, radius = float(row["t.q1"]), float(row["t.q2"]), float(
