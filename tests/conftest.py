@@ -1,6 +1,8 @@
 """Fixtures. Shared test helpers (references, sample sets) live in tests/helpers.py."""
 
 import contextlib
+import os
+from pathlib import Path
 
 import pytest
 
@@ -69,7 +71,24 @@ def _postgres_required() -> bool:
     return bool(os.environ.get("TOLDESIGN_REQUIRE_POSTGRES"))
 
 
-def pytest_terminal_summary(terminalreporter):
+@pytest.fixture(scope="session")
+def figure_folder(tmp_path_factory, request):
+    """Where the visual tests write their figures and screenshots, to look at: named in
+    the run's summary ($TOLDESIGN_SCREENSHOT_DIR to choose it)."""
+    chosen = os.environ.get("TOLDESIGN_SCREENSHOT_DIR")
+    folder = Path(chosen) if chosen else tmp_path_factory.mktemp("figures")
+    folder.mkdir(parents=True, exist_ok=True)
+    request.config.stash[FIGURES] = folder
+    return folder
+
+
+FIGURES = pytest.StashKey[Path]()
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    folder = config.stash.get(FIGURES, None)
+    if folder is not None:
+        terminalreporter.write_line(f"toldesign figures and screenshots: {folder}")
     if _postgres_required() and _skipped_postgres:
         terminalreporter.write_line(
             f"FAILED: TOLDESIGN_REQUIRE_POSTGRES is set, and {len(_skipped_postgres)} "

@@ -195,10 +195,14 @@ def test_study_on_a_two_worker_local_cluster(tmp_path):
         f"{p.hash}.json" for p in study.points)
     table = list(csv.DictReader((out / "results.csv").open()))
     assert [int(r["point"]) for r in table] == list(range(8))
-    assert {"envelopes[0].radius", "allocation.semantics", "allocation.fixed",
-            "tolerance.q1", "tolerance.q2", "t.q1", "t.q2", "cost", "utilisation",
-            "utilisation.0", "utilisation.1", "active.envelope", "active.component",
-            "active.configuration", "status", "error", "time"} <= set(table[0])
+    # values SI, each header with its unit (planar2r: two revolute joints, the radius a length)
+    units = {"envelopes[0].radius": "m", "tolerance.q1": "rad", "tolerance.q2": "rad",
+             "t.q1": "rad", "t.q2": "rad", "cost": "cost units", "utilisation": "1",
+             "utilisation.0": "1", "utilisation.1": "1", "time": "s"}
+    assert {f"{c} [{u}]" for c, u in units.items()} | {
+        "allocation.semantics", "allocation.fixed", "active.envelope", "active.component",
+        "active.configuration", "status", "error"} <= set(table[0])
+    table = [{k.split(" [")[0]: v for k, v in row.items()} for row in table]
     for row, (point, record) in zip(table, zip(study.points, run.records, strict=True),
                                     strict=True):
         assert float(row["envelopes[0].radius"]) == point.si["envelopes[0].radius"]
@@ -214,6 +218,7 @@ def test_study_on_a_two_worker_local_cluster(tmp_path):
     assert summary["points"] == 8 and summary["failed"] == 4
     assert [r["point"] for r in summary["rows"]] == list(range(8))
     assert summary["rows"][0]["allocation.fixed"] == {}
+    assert {k: summary["units"][k] for k in units} == units
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert "tolerance_q1--envelopes_0__radius.png" in figures
     assert "tolerance_q2--allocation_semantics.png" in figures
@@ -375,3 +380,54 @@ def test_a_progress_bar_on_a_terminal_and_none_off_one(tmp_path):
     assert piped.returncode == 0, piped.stderr
     assert "3/3" not in piped.stderr and "%|" not in piped.stderr
     assert "3 points: 3 solved on 1 workers" in piped.stdout
+
+
+# --- proved answers -----------------------------------------------------------------------
+
+PROVED = """\
+    problem = "planar2r"
+    [prove]
+    budget = 5
+    gap = 1e-3
+    [[axes]]
+    path = "envelopes[0].radius"
+    values = ["1 mm", "2 mm"]
+    """
+
+
+def test_a_study_proves_every_answer(tmp_path):
+    """planar2r's ray at each sphere radius, proved: the columns bracket the exact worst
+    case, which has a closed form here. The sphere's is (l1 t1 + l2 |t1 + t2|) / R, the
+    stretched arm with the joint errors of one sign (|J dq| <= l1 |dq1| + l2 |dq1 + dq2|
+    by the triangle inequality, reached at q2 = 0); the triangle's (t1 + t2) / beta (the
+    planar orientation error is exactly dq1 + dq2). fk(q + dq) departs from J dq by a
+    relative O(t^2), below 1e-6 at these milliradians; so upper >= the worst of the two
+    x (1 - 1e-6), and lower within the gap 1e-3 of it."""
+    study = load_study(write(tmp_path, PROVED))
+    assert study.options["prove"] == {"budget": 5.0, "gap": 1e-3}
+    plain = load_study(write(tmp_path, PROVED.replace("[prove]\n    budget = 5\n    gap = "
+                                                      "1e-3\n", ""), "plain.toml"))
+    assert {p.hash for p in plain.points}.isdisjoint(p.hash for p in study.points)
+    run = run_study(study, tmp_path / "out", workers=1, figures=False)
+    table = [{k.split(" [")[0]: v for k, v in row.items()}  # the headers' units dropped
+             for row in csv.DictReader((tmp_path / "out" / "results.csv").open())]
+    assert len(table) == 2 and run.failed == 0
+    for row in table:
+        t1, t2, radius = float(row["t.q1"]), float(row["t.q2"]), float(
+            row["envelopes[0].radius"])
+        worst = max((0.4 * t1 + 0.3 * (t1 + t2)) / radius, (t1 + t2) / 2e-3)
+        upper, lower = float(row["prove.upper"]), float(row["prove.lower"])
+        assert worst * (1 - 1e-6) <= upper <= worst * (1 + 1e-3 + 1e-6), (upper, worst)
+        assert worst * (1 - 1e-3 - 1e-6) <= lower <= worst * (1 + 1e-6), (lower, worst)
+        assert float(row["prove.gap"]) == pytest.approx((upper - lower) / lower, rel=1e-9)
+        assert row["prove.status"] == ("proved" if upper <= 1 else "disproved"
+                                       if lower > 1 + 1e-9 else "open")
+
+
+def test_a_proved_study_of_a_task_space_workspace_is_refused(tmp_path):
+    path = write(tmp_path, 'problem = "ur5e-drilling"\n[prove]\n[[axes]]\n'
+                           'path = "allocation.semantics"\nvalues = ["worst-case"]\n')
+    with pytest.raises(InputError) as info:
+        load_study(path)
+    assert "point 0" in info.value.field and info.value.field.endswith("workspace")
+    assert "task-space" in info.value.message
