@@ -373,10 +373,24 @@ def same_branches(A, B, tolerance):
 
 # --- the HTTP service, started for real (tests/test_service.py, test_service_fuzz.py) -------
 
+# Each pytest-xdist worker (gw0, gw1, ...) draws from its own block of 1,000 ports below the
+# kernel's ephemeral range (32768-60999 on Linux): a port one worker found free cannot be
+# handed to the other between the check and the server's bind, nor taken by a client socket.
+_PORT_BLOCK = 10_000 + 1000 * (int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:]) % 22)
+_port_draws = itertools.count(os.getpid())  # two sessions side by side start apart
+
+
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    """A loopback port free now, from this worker's block."""
+    for _ in range(1000):
+        port = _PORT_BLOCK + next(_port_draws) % 1000
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:  # taken, or in TIME_WAIT
+                continue
+            return port
+    raise RuntimeError(f"no free port in {_PORT_BLOCK}..{_PORT_BLOCK + 999}")
 
 
 def descendants(pid: int) -> set[int]:

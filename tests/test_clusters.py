@@ -6,7 +6,6 @@ records, two studies on one folder, file names from user text."""
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import textwrap
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import test_study
+from helpers import free_port
 
 distributed = pytest.importorskip("distributed")
 
@@ -129,12 +129,6 @@ def test_a_scheduler_lost_during_a_solve_is_one_line(monkeypatch):
                              "another) and rerun\n")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _start(command: list[str]) -> subprocess.Popen:
     return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)  # its own group: ended as one
@@ -161,7 +155,7 @@ def test_a_study_whose_scheduler_is_killed_resumes_on_a_new_cluster(tmp_path):
     after the other in this process, `run_here`)."""
     path, out = write(tmp_path, KILLED), tmp_path / "out"
     study = load_study(path)
-    address = f"tcp://127.0.0.1:{_free_port()}"
+    address = f"tcp://127.0.0.1:{free_port()}"
     scheduler = _start([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
                         "127.0.0.1", "--port", address.rsplit(":", 1)[1], "--no-dashboard"])
     workers = _start([sys.executable, "-m", "distributed.cli.dask_worker", address,

@@ -69,6 +69,7 @@ def _moving(p) -> list[str]:
     return [j.name for j in p.robot.joints if not j.geometric and j.upper > j.lower]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", PROBLEMS)
 def test_every_figure_of_a_bundled_problem(name, audited, tmp_path):
     p = load_problem(name)
@@ -123,6 +124,7 @@ def test_a_cost_unit_is_a_short_name(unit):
         problem_from_dict(data, "puma560-cost")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", STUDIES, ids=[p.stem for p in STUDIES])
 def test_a_bundled_studys_figures_show_units_and_log_ratios(path, audited, tmp_path):
     """A bundled study (every fifteenth point, 120 samples): tolerances in mm and mrad,

@@ -58,7 +58,14 @@ def cli():
     return cli
 
 
-@pytest.mark.parametrize("name", list(golden.commands()))
+def _marked(name: str):
+    """Certified and statistical solves and the reproduced figures take seconds each (most
+    of this file's time): marked slow."""
+    slow = "certify" in name or "statistical" in name or name == "reproduce-figures"
+    return pytest.param(name, marks=pytest.mark.slow) if slow else name
+
+
+@pytest.mark.parametrize("name", [_marked(name) for name in golden.commands()])
 def test_output_unchanged(name, cli, monkeypatch):
     monkeypatch.setenv("COLUMNS", "100")
     args = golden.commands()[name]

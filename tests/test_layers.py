@@ -147,6 +147,7 @@ def test_loading_showing_and_analysing_do_not_import_cvxpy():
     assert run.stdout.strip() == "ok"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("call", ["load_problem('planar2r').solve(cross_check=True)",
                                   "load_problem('puma560-cost').with_samples(50).solve()"])
 def test_solving_does_import_cvxpy(call):

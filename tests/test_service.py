@@ -30,7 +30,7 @@ from toldesign.model.bundled import bundled_problems  # noqa: E402
 LIMITS = {"--max-body-bytes": 300_000, "--max-samples": 20_000_000, "--max-joints": 8,
           "--max-envelopes": 4, "--max-study-points": 6, "--solve-seconds": 15,
           "--max-jobs": 50, "--body-seconds": 2}
-SLOW = 20_000_000  # samples of benhabib1987's solve: far over --solve-seconds 15
+SLOW = 20_000_000  # samples of benhabib1987's solve: far over --solve-seconds 2
 
 
 @pytest.fixture(scope="module")
@@ -221,7 +221,7 @@ def nine_joints(data):
     data["allocation"] = {}
 
 
-def test_bad_input_gets_its_status_and_message(server):
+def test_bad_input_gets_its_status_and_message(server, tmp_path):
     client, _, _ = server
 
     def post(body=None, command="solve", **kwargs):
@@ -277,14 +277,11 @@ def test_bad_input_gets_its_status_and_message(server):
         data = edited(client, change)
         response = post(data)
         assert response.status_code == 422 and response.json()["error"] == kind, response.text
-        path = Path(os.environ.get("TMPDIR", "/tmp")) / f"toldesign-service-{kind}.toml"
-        try:
-            import tomli_w
+        import tomli_w
 
-            path.write_text(tomli_w.dumps(data))
-            assert response.json()["message"] == cli_error("solve", str(path))
-        finally:
-            path.unlink(missing_ok=True)
+        path = tmp_path / f"{kind}.toml"
+        path.write_text(tomli_w.dumps(data))
+        assert response.json()["message"] == cli_error("solve", str(path))
     # no file is ever read: extends, a URDF path
     response = post({"extends": "/etc/passwd", **bundled(client)})
     assert response.status_code == 422 and response.json()["message"].startswith("extends:")
@@ -295,14 +292,18 @@ def test_bad_input_gets_its_status_and_message(server):
     response = client.post("/v1/solve", content=toml,
                            headers={"content-type": "application/toml"})
     assert response.status_code == 422 and "can name no file" in response.json()["message"]
-    # the time limit on a synchronous solve: 503 naming it and pointing to /v1/jobs
-    start = time.monotonic()
-    response = post(bundled(client), params={"samples": SLOW})
-    assert response.status_code == 503, response.text
-    assert "15 s" in response.json()["message"] and "/v1/jobs" in response.json()["message"]
-    assert time.monotonic() - start < 45  # the limit, the worker's kill, under load
-    # and the service goes on answering
-    assert post(bundled(client), "analyze").status_code == 200
+    # the time limit on a synchronous solve: 503 naming it and pointing to /v1/jobs, from a
+    # server of its own whose limit (2 s) the slow solve is far over even on a quiet machine,
+    # while this module's server keeps 15 s, which its plain solves meet under load
+    with running_server(tmp_path / "limited.log", {**LIMITS, "--solve-seconds": 2}) as (
+            limited, _):
+        start = time.monotonic()
+        response = limited.post("/v1/solve", json=bundled(limited), params={"samples": SLOW})
+        assert response.status_code == 503, response.text
+        assert "2 s" in response.json()["message"] and "/v1/jobs" in response.json()["message"]
+        assert time.monotonic() - start < 30  # the limit, the worker's kill, under load
+        # and the service goes on answering
+        assert limited.post("/v1/analyze", json=bundled(limited)).status_code == 200
 
 
 def test_geometric_contributors_are_held_to_the_joint_cap(server):

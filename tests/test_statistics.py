@@ -147,3 +147,13 @@ def test_solve_problem_reports_a_yield_per_result(problems):
         assert y.worst.fraction == pytest.approx(both, abs=4 * sd(pooled, n, y.worst.draws))
         assert y.worst.fraction <= y.workspace.high  # the worst sample is no better than all
     assert solve_problem(problem).yields is None
+
+
+def test_the_statistical_semantics_says_its_parameters():
+    """What the JSON and the text output carry (mutation testing found neither held): the
+    parameters as given, and a uniform distribution without a z_t."""
+    normal, uniform = Statistical("normal", 2.0, 3.0), Statistical("uniform", z_e=2.5)
+    assert normal.to_dict() == {"name": "statistical", "distribution": "normal", "z_t": 2.0,
+                                "z_e": 3.0}
+    assert str(normal) == "statistical (normal, z_t = 2, z_e = 3)"
+    assert str(uniform) == "statistical (uniform, z_e = 2.5)"

@@ -314,3 +314,15 @@ def test_the_shipped_ur5_urdf_is_ur_s_dh_table_with_the_base_turned(problems):
     for frame in ("base", "tool"):
         np.testing.assert_allclose(urdf.jacobian(Q, frame), dh.jacobian(Q, frame), rtol=0,
                                    atol=1e-9)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_an_axis_within_rounding_of_a_coordinate_axis_is_made_it(sign):
+    """`_snap` (mutation testing found the negative axes untested): within 1e-15 of +-z the
+    axis is exactly +-z, its structural zeros kept; 1e-12 off, it is left as it is."""
+    from toldesign.kinematics.urdf import _snap
+
+    near = sign * np.array([4e-16, -3e-16, 1.0])
+    assert _snap(near).tolist() == [0.0, 0.0, sign]
+    off = sign * np.array([1e-12, 0.0, 1.0])
+    assert _snap(off).tolist() == off.tolist()
