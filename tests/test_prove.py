@@ -269,11 +269,14 @@ def test_cartesian_errors_closed_form():
     cube of c is max over the wrist's rotations of t sum_j |R_ji| / c: sqrt 3 t / c where
     a tool axis can lie along a diagonal (the Z-X-Z wrist over [0, pi]^3 puts x_t along
     (1, 1, 1) / sqrt 3), and t / c in the base frame, the errors untouched. The proof
-    brackets both within 1e-4 (its lower bound is the exact value)."""
+    brackets both within 1e-4 (its lower bound is the exact value). The search is
+    deterministic and ends at its gap; the budget is only a backstop (30 s ran out at load
+    8.5 on 2 cores with other suites beside it)."""
     problem = load_problem("benhabib1987")
     t = np.array([3e-4, 3e-4, 3e-4, 0.0, 0.0, 0.0])
     envelopes = [prism("1 mm", "tool"), prism("1 mm", "base")]
-    proof = prove(problem, problem.robot, envelopes, t, budget=30, gap=1e-4)
+    proof = prove(problem, problem.robot, envelopes, t, budget=600, gap=1e-4)
+    assert all(e.gap <= 1e-4 for e in proof.envelopes)
     for e, exact in zip(proof.envelopes, (math.sqrt(3) * 0.3, 0.3), strict=True):
         assert e.lower == pytest.approx(exact, rel=1e-9)
         assert exact <= e.upper <= exact * (1 + 1e-4)

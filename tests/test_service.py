@@ -28,9 +28,12 @@ from toldesign.app.service.store import ACTIVE  # noqa: E402
 from toldesign.model.bundled import bundled_problems  # noqa: E402
 
 LIMITS = {"--max-body-bytes": 300_000, "--max-samples": 20_000_000, "--max-joints": 8,
-          "--max-envelopes": 4, "--max-study-points": 6, "--solve-seconds": 3,
+          "--max-envelopes": 4, "--max-study-points": 6, "--solve-seconds": 60,
           "--max-jobs": 50, "--body-seconds": 2}
-SLOW = 20_000_000  # samples of benhabib1987's solve: far over --solve-seconds 3
+# The module's server allows a synchronous request 60 s: a loaded CI machine (load 9 on 2
+# cores) took over 3 s for the engineers' commands. The time limit itself is held on a
+# server of its own with 1 s (test_a_synchronous_solve_over_its_time_limit_is_503).
+SLOW = 20_000_000  # samples of benhabib1987's solve: several seconds even on a free machine
 
 
 @pytest.fixture(scope="module")
@@ -190,7 +193,7 @@ def test_healthz_reports_the_limits_and_the_jobs(server):
     assert health["store"] == "sqlite" and health["keys"] == "optional"
     assert health["limits"] == {"max_body_bytes": 300_000, "max_samples": 20_000_000,
                                 "max_joints": 8, "max_envelopes": 4, "max_study_points": 6,
-                                "solve_seconds": 3.0, "job_seconds": 3600.0,
+                                "solve_seconds": 60.0, "job_seconds": 3600.0,
                                 "body_seconds": 2.0}
     assert health["jobs"]["max_jobs"] == 50 and health["jobs"]["max_age_seconds"] == 600.0
     # one start-up line says where it listens
@@ -295,14 +298,21 @@ def test_bad_input_gets_its_status_and_message(server):
     response = client.post("/v1/solve", content=toml,
                            headers={"content-type": "application/toml"})
     assert response.status_code == 422 and "can name no file" in response.json()["message"]
-    # the time limit on a synchronous solve: 503 naming it and pointing to /v1/jobs
-    start = time.monotonic()
-    response = post(bundled(client), params={"samples": SLOW})
-    assert response.status_code == 503, response.text
-    assert "3 s" in response.json()["message"] and "/v1/jobs" in response.json()["message"]
-    assert time.monotonic() - start < 30
-    # and the service goes on answering
-    assert post(bundled(client), "analyze").status_code == 200
+
+
+def test_a_synchronous_solve_over_its_time_limit_is_503(tmp_path):
+    """The time limit on a synchronous solve: 503 naming it and pointing to /v1/jobs, its
+    worker stopped well before the solve would end (20M samples: several seconds even on a
+    free machine), and the service goes on answering."""
+    with running_server(tmp_path / "server.log", {**LIMITS, "--solve-seconds": 1}) as (
+            client, _):
+        data = client.get("/v1/problems/benhabib1987").json()
+        start = time.monotonic()
+        response = client.post("/v1/solve", json=data, params={"samples": SLOW})
+        assert response.status_code == 503, response.text
+        assert "1 s" in response.json()["message"] and "/v1/jobs" in response.json()["message"]
+        assert time.monotonic() - start < 30
+        assert client.post("/v1/analyze", json=data).status_code == 200
 
 
 def test_twenty_concurrent_solves_all_succeed(server):
