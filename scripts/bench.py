@@ -50,6 +50,8 @@ def machine() -> str:
         f"python: {platform.python_version()}  casadi: {ca.__version__}  numpy: {np.__version__}"
         f"  workers: {parallel.workers()}",
         f"C compiler: {banner}  flags: {' '.join(compiled.FLAGS)}",
+        f"load average at the start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+        "(1, 5, 15 min)",
     ])
 
 
@@ -869,11 +871,94 @@ def bench_startup(args):
     return "Start-up", ["command", "before (s)", "now (s)", "faster"], rows, notes
 
 
+def _tolerances(**values: str) -> list[str]:
+    return [item for joint, value in values.items() for item in ("-t", f"{joint}={value}")]
+
+
+TABLE_I_K1 = _tolerances(**{f"q{i}": "0.57mm" if i <= 3 else "0.57mrad" for i in range(1, 7)})
+UR5E_CERTIFIED = _tolerances(q1="0.0210894mrad", q2="0.0210894mrad", q3="0.0210894mrad",
+                             q4="0.059089mrad", q5="0.059089mrad", q6="0.059089mrad",
+                             a2="0.0153698mm", a3="0.0165722mm", d4="0.0197213mm",
+                             d5="0.0154463mm")
+PUMA_MAP = _tolerances(**{f"q{i}": "0.3mrad" if i <= 3 else "0.5mrad" for i in range(1, 7)})
+# the commands whose times the documentation states, as its pages run them
+COMMANDS = [
+    ("reproduce benhabib1987", ["reproduce", "benhabib1987"]),
+    ("solve benhabib1987", ["solve", "benhabib1987"]),
+    ("check problems/", ["check", str(ROOT / "problems")]),
+    ("analyze benhabib1987 (Table I k = 1) --contributions",
+     ["analyze", "benhabib1987", *TABLE_I_K1, "--contributions"]),
+    ("yield benhabib1987 (Table I k = 1), 2e6 draws at most",
+     ["yield", "benhabib1987", *TABLE_I_K1, "--max-draws", "2000000",
+      "--relative-precision", "0.5"]),
+    ("solve benhabib1987-catalogue", ["solve", "benhabib1987-catalogue"]),
+    ("solve puma560-cost", ["solve", "puma560-cost"]),
+    ("pareto puma560-cost, 4 sizes", ["pareto", "puma560-cost", "--envelope", "0", "--from",
+                                      "0.25mm", "--to", "1mm", "--steps", "4"]),
+    ("map puma560 q2 x q3, 41 x 41 x 8", ["map", "puma560", *PUMA_MAP, "--x", "q2", "--y", "q3",
+                                          "--hold", "q1=0", "--samples-per-cell", "8",
+                                          "--out", "map.png"]),
+    ("report benhabib1987", ["report", "benhabib1987", "--out", "report.html"]),
+    ("solve ur5e-tolerances", ["solve", "ur5e-tolerances"]),
+    ("solve ur5e-tolerances --certify", ["solve", "ur5e-tolerances", "--certify"]),
+    ("validate ur5e-tolerances (certified, 1024 vertices)",
+     ["validate", "ur5e-tolerances", *UR5E_CERTIFIED]),
+    ("solve ur5e-drilling --versus-joint-box --certify",
+     ["solve", "ur5e-drilling", "--versus-joint-box", "--certify"]),
+]
+
+
+def _command_seconds(arguments: list[str], workers: int, folder: str) -> float:
+    """Wall seconds of one fresh `toldesign ARGUMENTS` process with `workers` kernel threads
+    (TOLDESIGN_WORKERS), run in `folder` (where --out files land)."""
+    env = {**os.environ, "TOLDESIGN_WORKERS": str(workers)}
+    start = time.perf_counter()
+    run = subprocess.run([sys.executable, "-c", COMMAND_LINE, *arguments], cwd=folder, env=env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    seconds = time.perf_counter() - start
+    if run.returncode not in (0, 1):  # 1: a check that fails is still a full run
+        raise RuntimeError(f"toldesign {' '.join(arguments)}: exit {run.returncode}: "
+                           f"{run.stderr}")
+    return seconds
+
+
+def bench_commands(args):
+    """What a user waits for in the commands the documentation shows: each a fresh process,
+    on one kernel thread and on every usable core, the variants interleaved in each repeat,
+    the kernels' libraries cached (a warm-up run first)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    counts = sorted({1, cores})
+    loads = [load()]
+    with tempfile.TemporaryDirectory(prefix="toldesign-bench-") as folder:
+        for _, arguments in COMMANDS:
+            _command_seconds(arguments, cores, folder)
+        times = {(name, n): [] for name, _ in COMMANDS for n in counts}
+        for _ in range(max(1, args.repeats)):
+            for name, arguments in COMMANDS:
+                for n in counts:
+                    times[name, n].append(_command_seconds(arguments, n, folder))
+    loads.append(load())
+    rows = []
+    for name, _ in COMMANDS:
+        medians = [statistics.median(times[name, n]) for n in counts]
+        spread = [f"{min(times[name, n]):.2f}-{max(times[name, n]):.2f}" for n in counts]
+        rows.append([f"toldesign {name}", *(f"{m:.2f}" for m in medians),
+                     *spread, f"{medians[0] / medians[-1]:.2f}x"])
+    headers = ["command", *(f"{n} worker{'s' * (n > 1)} (s, median)" for n in counts),
+               *(f"{n} range" for n in counts), f"1 -> {cores}"]
+    notes = [f"Wall seconds of fresh processes (start, imports and printing included), medians "
+             f"of {max(1, args.repeats)}, the variants interleaved; workers: TOLDESIGN_WORKERS, "
+             f"the compiled kernels' threads (the BLAS pools stay at one thread in "
+             f"certification). Load average before and after: {' and '.join(loads)}."]
+    return "Commands as the documentation runs them", headers, rows, notes
+
+
 SECTIONS = {"kernels": bench_kernels, "peers": bench_peers, "compile": bench_compile,
             "solve": bench_solve, "pipeline": bench_pipeline, "wall": bench_wall,
             "certify": bench_certify, "redundant": bench_redundant, "vertices": bench_vertices,
             "distributed": bench_distributed, "busy": bench_busy, "startup": bench_startup,
-            "ik": bench_ik, "prove": bench_prove, "prove-sound": bench_prove_sound}
+            "ik": bench_ik, "prove": bench_prove, "prove-sound": bench_prove_sound,
+            "commands": bench_commands}
 
 
 def main(argv=None) -> None:

@@ -1,4 +1,5 @@
-"""The public Python API: the README's snippet, problems built without a file, errors.
+"""The public Python API: the documentation's snippet (docs/reference/python-api.md),
+problems built without a file, errors.
 
 References: the same problems loaded from their files (a different construction path, so
 the two must agree to round-off), the paper's Table I, and closed forms.
@@ -16,13 +17,13 @@ import pytest
 import toldesign as td
 from toldesign.model.semantics import SEMANTICS, as_semantics
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+API_PAGE = Path(__file__).resolve().parent.parent / "docs" / "reference" / "python-api.md"
 
 
 def readme_snippet() -> str:
-    text = README.read_text()
+    text = API_PAGE.read_text()
     match = re.search(r"<!-- snippet: table-one-ray .*?-->\n```python\n(.*?)```", text, re.S)
-    assert match, "the README lost its Python snippet"
+    assert match, "the Python API page lost its snippet"
     return match.group(1)
 
 
@@ -32,17 +33,17 @@ def test_readme_snippet_solves_table_one_in_python():
     assert "toml" not in code.lower()
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        exec(compile(code, "README.md", "exec"), {})
+        exec(compile(code, str(API_PAGE), "exec"), {})
     printed = out.getvalue().strip()
-    # what the README says it prints
-    assert printed in " ".join(README.read_text().split())
+    # what the page says it prints
+    assert printed in " ".join(API_PAGE.read_text().split())
     # the file route: benhabib1987.toml's k = 0.1 row, the same robot and samples
     (ray,) = td.load_problem("benhabib1987").solve(ratios=[0.1]).results
     dq_p, dq_r = (float(v) for v in re.findall(r"= ([\d.]+) m", printed))
     assert dq_p == pytest.approx(ray.group_tolerances[0] * 1e3, abs=5e-6)  # printed to 5 places
     assert dq_r == pytest.approx(ray.group_tolerances[1] * 1e3, abs=5e-6)
     # Table I prints 0.00042 / 0.00420 in the paper's reading; the exact worst case is
-    # tighter (README: 23.5 % at k = 0.1)
+    # tighter (docs/paper.md: 23.5 % at k = 0.1)
     assert dq_p / 0.42 == pytest.approx(1 - 0.235, abs=0.005)
 
 

@@ -5,6 +5,7 @@ concurrent solves all succeed, jobs run, show progress and cancel, a killed idle
 replaced, and every process it started ends with it."""
 
 import copy
+import importlib.metadata
 import json
 import os
 import signal
@@ -186,6 +187,8 @@ def test_healthz_reports_the_limits_and_the_jobs(server):
     client, process, log = server
     health = client.get("/healthz").json()
     assert health["status"] == "ok" and health["workers"] == 2
+    # the version as `toldesign --version` prints it, from the installed package's metadata
+    assert health["version"] == importlib.metadata.version("toldesign")
     assert health["pool"]["kind"] == "local" and health["pool"]["alive"] == 2
     assert health["store"] == "sqlite" and health["keys"] == "optional"
     assert health["limits"] == {"max_body_bytes": 300_000, "max_samples": 20_000_000,
@@ -241,7 +244,7 @@ def test_bad_input_gets_its_status_and_message(server):
     response = post(edited(client, lambda d: d["robot"].update(colour="red")))
     assert response.status_code == 422
     assert response.json()["message"] == "robot.colour: unknown key (check its spelling " \
-                                         "against the problem-file format in the README)"
+        "against the problem-file schema, docs/reference/problem-schema.md)"
     response = client.post("/v1/solve", content=b"{not json",
                            headers={"content-type": "application/json"})
     assert response.status_code == 422 and "invalid JSON" in response.json()["message"]

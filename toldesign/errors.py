@@ -14,7 +14,30 @@ import contextvars
 import warnings
 
 __all__ = ["InfeasibleError", "InputError", "Note", "SolverError", "ToldesignError",
-           "UnboundedError", "doubt", "strict"]
+           "UnboundedError", "doubt", "install_hint", "strict"]
+
+
+def install_hint(extra: str) -> str:
+    """The pip command that adds an extra to this installation, for a missing-extra message.
+
+    From a wheel or a release, ``pip install 'toldesign[plot]'``; installed from a checkout
+    (editable, as the README's set-up does; pip's ``direct_url.json`` says so), or not
+    installed at all, ``pip install -e '.[plot]'`` in that checkout: ``toldesign[plot]``
+    there would fetch another toldesign from the package index.
+    """
+    import json  # here, not at import: only a missing extra needs them
+    from importlib import metadata
+    from urllib.parse import unquote, urlparse
+
+    try:
+        direct = json.loads(metadata.distribution("toldesign").read_text("direct_url.json")
+                            or "{}")
+    except (metadata.PackageNotFoundError, ValueError):
+        direct = None  # not installed: run from a checkout
+    if direct is not None and not direct.get("dir_info", {}).get("editable"):
+        return f"pip install 'toldesign[{extra}]'"
+    where = unquote(urlparse(direct["url"]).path) if direct and direct.get("url") else ""
+    return f"pip install -e '.[{extra}]'" + (f" (in {where})" if where else " (in the checkout)")
 
 
 class ToldesignError(Exception):

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, install_hint
 from .intervals import nearest
 
 __all__ = ["ProofCheck", "check_proof"]
@@ -75,8 +75,7 @@ class _Codac:
         try:
             import codac
         except ImportError:
-            raise InputError("check-proof", "needs Codac: pip install 'toldesign[prove]'") \
-                from None
+            raise InputError("check-proof", f"needs Codac: {install_hint('prove')}") from None
         self.codac = codac
 
     def interval(self, lo, hi=None):
@@ -138,8 +137,7 @@ class _Iv:
         try:
             import mpmath
         except ImportError:
-            raise InputError("check-proof", "needs mpmath: pip install 'toldesign[prove]'") \
-                from None
+            raise InputError("check-proof", f"needs mpmath: {install_hint('prove')}") from None
         self.iv = mpmath.iv
         self.iv.prec = 80  # more than the doubles it starts from: a tighter, other opinion
 

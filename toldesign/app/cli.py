@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import click
 
-from ..errors import InputError, Note, ToldesignError
+from ..errors import InputError, Note, ToldesignError, install_hint
 from ..model import bundled
 from ..model.names import SEMANTICS
 from . import report
@@ -740,14 +740,18 @@ def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples
 @click.option("--no-figures", is_flag=True, help="Write the tables only.")
 def study_command(study_file, out, scheduler, workers, retry_failed, no_figures):
     """A design study: a base problem swept over its fields, every point solved on Dask;
-    finished points are stored at once, so a rerun resumes where the last one stopped."""
+    finished points are stored at once, so a rerun resumes where the last one stopped.
+    STUDY.toml is a study file or a bundled study's name (tool-length, tool-length-200)."""
+    from ..model.bundled import resolve_study
     from ..model.study import load_study
     from . import study as runner
 
     if scheduler is not None and workers is not None:
         raise click.UsageError("--workers sizes the local cluster; not with --scheduler")
-    s = load_study(study_file)  # every point validated before any is solved
-    out = out if out is not None else study_file.with_suffix("")
+    path, bundled = resolve_study(study_file)
+    s = load_study(path)  # every point validated before any is solved
+    # a bundled study's results go to the current folder, never into the package
+    out = out if out is not None else Path(study_file.name) if bundled else path.with_suffix("")
     try:
         run = runner.run_study(s, out, scheduler, workers, progress=sys.stderr.isatty(),
                                retry_failed=retry_failed, figures=not no_figures)
@@ -847,7 +851,7 @@ def _service():
         from .service import server  # noqa: F401 - its dependencies, now
     except ImportError as exc:
         raise InputError("serve", f"needs the service extra ({exc.name} is missing): "
-                                  "pip install 'toldesign[service]'") from None
+                                  f"{install_hint('service')}") from None
     return service
 
 

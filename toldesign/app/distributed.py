@@ -24,7 +24,7 @@ import os
 import threading
 import time
 
-from ..errors import InputError
+from ..errors import InputError, install_hint
 from ..kinematics import parallel
 from ..model import bundled, loader
 from ..synthesis import scale
@@ -111,7 +111,7 @@ def connect(address: str, timeout: float | None = None):
         from distributed import Client
     except ImportError as exc:
         raise InputError("scheduler", f"needs the studies extra ({exc.name} is missing): "
-                                      "pip install 'toldesign[studies]'") from None
+                                      f"{install_hint('studies')}") from None
     checked_address(address)
     identity = _identity(address, timeout)
     kind = identity.get("type") if isinstance(identity, dict) else None

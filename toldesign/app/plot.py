@@ -1,6 +1,6 @@
 """Figures of feasible joint-tolerance domains (the paper's Figs. 9 and 10, exact).
 
-Matplotlib is an optional dependency (`pip install toldesign[plot]`), imported when a figure
+Matplotlib is an optional dependency (the `plot` extra), imported when a figure
 is drawn.
 """
 
@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, install_hint
 from .printable import printable
 
 if TYPE_CHECKING:
@@ -37,8 +37,7 @@ def _pyplot(field: str):
     try:
         import matplotlib
     except ImportError:
-        raise InputError(field, "figures need matplotlib: "
-                                  "pip install 'toldesign[plot]'") from None
+        raise InputError(field, f"figures need matplotlib: {install_hint('plot')}") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

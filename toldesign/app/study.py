@@ -29,7 +29,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import InputError, Note, ToldesignError
+from ..errors import InputError, Note, ToldesignError, install_hint
 from ..kinematics import parallel
 from ..kinematics.workspace import IN_MEMORY
 from ..model.schema import ProblemFile
@@ -262,8 +262,8 @@ def _compute(study: Study, out: Path, todo: list[Point], records: dict, schedule
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
-        raise InputError("scheduler", "studies run on Dask: pip install "
-                                      "'toldesign[studies]'") from None
+        raise InputError("scheduler", f"studies run on Dask: {install_hint('studies')}") \
+            from None
     bar = _bar(len(todo), progress)
     marks = [_streamed(p, study.name) for p in todo]
     streamed = [p for p, m in zip(todo, marks, strict=True) if m]

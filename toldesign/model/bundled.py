@@ -9,17 +9,40 @@ from pathlib import Path
 from ..errors import InputError
 from .files import file_kind, read_problem_file
 
-__all__ = ["PROBLEMS_DIR", "bundled_problems", "file_kind", "resolve", "summaries"]
+__all__ = ["PROBLEMS_DIR", "STUDIES_DIR", "bundled_problems", "bundled_studies", "file_kind",
+           "resolve", "resolve_study", "summaries"]
 
 _HERE = Path(__file__).resolve().parent.parent
-# In a wheel the files are copied into the package; in a source checkout they sit beside it.
-PROBLEMS_DIR = next((d for d in (_HERE / "_problems", _HERE.parent / "problems") if d.is_dir()),
-                    _HERE.parent / "problems")
+
+
+def _shipped(name: str) -> Path:
+    """A folder of shipped files: copied into the package in a wheel (pyproject's
+    force-include: `_problems`, `_studies`), beside it in a source checkout."""
+    return next((d for d in (_HERE / f"_{name}", _HERE.parent / name) if d.is_dir()),
+                _HERE.parent / name)
+
+
+PROBLEMS_DIR = _shipped("problems")  # robots/ and data/ inside it, as the files name them
+STUDIES_DIR = _shipped("studies")
 
 
 def bundled_problems() -> dict[str, Path]:
     """Name -> path of every bundled problem file."""
     return {p.stem: p for p in sorted(PROBLEMS_DIR.glob("*.toml"), key=lambda p: p.stem)}
+
+
+def bundled_studies() -> dict[str, Path]:
+    """Name -> path of every bundled study file (`toldesign study tool-length`)."""
+    return {p.stem: p for p in sorted(STUDIES_DIR.glob("*.toml"), key=lambda p: p.stem)}
+
+
+def resolve_study(name_or_path: str | Path) -> tuple[Path, bool]:
+    """A study file's path, and whether it is a bundled study named by its name (a path
+    that is a file wins over a bundled name, as for problems)."""
+    path = Path(name_or_path)
+    if path.is_file() or str(name_or_path) not in bundled_studies():
+        return path, False
+    return bundled_studies()[str(name_or_path)], True
 
 
 def resolve(name_or_path: str) -> Path:

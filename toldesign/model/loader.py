@@ -284,7 +284,8 @@ def _first_error(exc: ValidationError, prefix: str) -> InputError:
         meant = (closest_key(ProblemFile, error["loc"][:-1], str(error["loc"][-1]))
                  if exc.title == ProblemFile.__name__ else None)
         message = (f"unknown key; did you mean {meant}?" if meant else "unknown key (check "
-                   "its spelling against the problem-file format in the README)")
+                   "its spelling against the problem-file schema, "
+                   "docs/reference/problem-schema.md)")
     elif error["type"] in ("union_tag_invalid", "union_tag_not_found"):
         message = _tag_message(error["loc"][0], error["type"] == "union_tag_invalid")
     elif error["type"] == "finite_number":

@@ -65,6 +65,8 @@ class Problem:
         refuses) a bare envelope length over a tenth of the robot's reach
         (`unit_notes.envelope_notes`).
 
+    Notes
+    -----
     How the file wrote its quantities (`units.Written`: SI value and unit) is kept per
     joint (``robot.joints[j].written``, its limits) and per envelope
     (``envelopes[i].written``, its sizes), for messages and displays in the file's units.

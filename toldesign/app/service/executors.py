@@ -17,7 +17,7 @@ import threading
 import uuid
 from concurrent.futures import Future
 
-from ...errors import InputError
+from ...errors import InputError, install_hint
 from .. import workers
 from .pool import Pool, reject, resolve
 
@@ -83,8 +83,7 @@ class Cluster:
             from distributed import Client
         except ImportError as exc:
             raise InputError("scheduler", f"needs the studies extra ({exc.name} is "
-                                          "missing): pip install 'toldesign[studies]'") \
-                from None
+                                          f"missing): {install_hint('studies')}") from None
         try:
             self.client = Client(address, timeout="10s")
         except (OSError, TimeoutError, ValueError) as exc:

@@ -88,9 +88,11 @@ class WorkersHealth(BaseModel):
 
 
 class HealthResponse(BaseModel):
-    """`ok` when the store answers and at least one worker is alive; else `degraded` (503)."""
+    """`ok` when the store answers and at least one worker is alive; else `degraded` (503);
+    `version` is the package's, as `toldesign --version` and a report's footer say it."""
 
     status: Literal["ok", "degraded"]
+    version: str
     workers: int  # alive
     pool: WorkersHealth
     store: Literal["sqlite", "postgresql", "other"]

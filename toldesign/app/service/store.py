@@ -45,7 +45,7 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.exc import ArgumentError, IntegrityError, OperationalError
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, sessionmaker
 
-from ...errors import InputError
+from ...errors import InputError, install_hint
 
 __all__ = ["ACTIVE", "ANONYMOUS", "Caller", "QuotaReached", "Store", "StoreFull"]
 
@@ -186,7 +186,7 @@ def _engine(url: str):
             return create_engine(parsed, pool_pre_ping=True)
         except ImportError as exc:
             raise InputError("store", f"a PostgreSQL store needs psycopg ({exc.name} is "
-                                      "missing): pip install 'toldesign[service]'") from None
+                                      f"missing): {install_hint('service')}") from None
     raise InputError("store", f"{backend} is not supported: sqlite:///PATH or "
                               "postgresql://USER@HOST/DATABASE")
 

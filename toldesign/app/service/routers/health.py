@@ -18,7 +18,7 @@ __all__ = ["router"]
 router = APIRouter(dependencies=[Unknown])
 
 
-def _health(state) -> tuple[dict, bool]:
+def _health(state, version: str) -> tuple[dict, bool]:
     pool = state.executor.health()
     try:
         counts, reachable = state.store.counts(), True
@@ -26,7 +26,8 @@ def _health(state) -> tuple[dict, bool]:
         counts, reachable = {}, False
     settings = state.settings
     ok = reachable and pool["alive"] > 0 and not state.stopping
-    return {"status": "ok" if ok else "degraded", "workers": pool["alive"], "pool": pool,
+    return {"status": "ok" if ok else "degraded", "version": version,
+            "workers": pool["alive"], "pool": pool,
             "store": state.store.kind, "keys": "required" if state.keys_required else "optional",
             "limits": {k: v for k, v in asdict(settings).items() if k in Limits.model_fields},
             "jobs": {"count": sum(counts.values()), "max_jobs": settings.max_jobs,
@@ -40,7 +41,7 @@ def _health(state) -> tuple[dict, bool]:
                              "description": "no worker alive, or the store does not answer"}},
             summary="Liveness: workers, store, limits and jobs")
 async def healthz(request: Request):
-    body, ok = await run_in_threadpool(_health, state_of(request))
+    body, ok = await run_in_threadpool(_health, state_of(request), request.app.version)
     return JSONResponse(body, status_code=200 if ok else 503)
 
 
