@@ -953,12 +953,42 @@ def bench_commands(args):
     return "Commands as the documentation runs them", headers, rows, notes
 
 
+def bench_study(args):
+    """A 200-point design study (studies/tool-length-200.toml) on a local cluster of one
+    and of every usable core's worker, a fresh process and a fresh --out each run (nothing
+    reused), cluster start included, figures off; kernels cached (a warm-up run first)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    counts = sorted({1, cores})
+    study = str(ROOT / "studies" / "tool-length-200.toml")
+    loads = [load()]
+    with tempfile.TemporaryDirectory(prefix="toldesign-study-") as folder:
+        def once(n: int, run: int) -> float:
+            out = str(Path(folder) / f"out-{n}-{run}")
+            return _command_seconds(["study", study, "--workers", str(n), "--no-figures",
+                                     "--out", out], n, folder)
+
+        once(cores, -1)
+        times = {n: [] for n in counts}
+        for run in range(max(1, args.repeats)):  # interleaved
+            for n in counts:
+                times[n].append(once(n, run))
+    loads.append(load())
+    rows = [[str(n), f"{statistics.median(times[n]):.2f}",
+             f"{min(times[n]):.2f}-{max(times[n]):.2f}",
+             f"{statistics.median(times[1]) / statistics.median(times[n]):.2f}x"]
+            for n in counts]
+    notes = [f"toldesign study studies/tool-length-200.toml --workers N --no-figures: 200 "
+             f"points of 500 samples; wall seconds of fresh processes, medians of "
+             f"{max(1, args.repeats)}. Load average before and after: {' and '.join(loads)}."]
+    return "A 200-point design study", ["workers", "seconds (median)", "range", "vs 1"], rows, notes
+
+
 SECTIONS = {"kernels": bench_kernels, "peers": bench_peers, "compile": bench_compile,
             "solve": bench_solve, "pipeline": bench_pipeline, "wall": bench_wall,
             "certify": bench_certify, "redundant": bench_redundant, "vertices": bench_vertices,
             "distributed": bench_distributed, "busy": bench_busy, "startup": bench_startup,
             "ik": bench_ik, "prove": bench_prove, "prove-sound": bench_prove_sound,
-            "commands": bench_commands}
+            "commands": bench_commands, "study": bench_study}
 
 
 def main(argv=None) -> None:
