@@ -69,6 +69,7 @@ nav:
   - Commands:
       - commands/index.md
       - list: commands/list.md
+      - init: commands/init.md
       - show: commands/show.md
       - analyze: commands/analyze.md
       - solve: commands/solve.md
@@ -90,6 +91,7 @@ nav:
       - The UR5e's encoders and link lengths: guides/ur5e-design.md
       - What tolerance engineers ask: guides/engineer-questions.md
       - Design studies: guides/studies.md
+      - Figures that read on their own: guides/figures.md
       - Bundled problems: guides/bundled-problems.md
       - The industrial arms: robots.md
       - Cost models of the UR5e design: costs.md

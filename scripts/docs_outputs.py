@@ -6,11 +6,13 @@
 Every fenced block of docs/**/*.md and README.md whose language is `console` holds one or
 more commands, each a line `$ toldesign ...`, followed by what it prints (stdout and stderr
 as a terminal shows them, 100 columns). `check` runs each command in-process (click's runner,
-as scripts/golden.py does) in a fresh folder that sees the checkout's `problems/`,
-`studies/` and `docs/`, and compares the text exactly (trailing spaces aside). A block whose output
-depends on time (a proof's budget, a progress line, the bench) is marked on the line above
-its fence with `<!-- measured: WHEN AND WHERE -->` and is not run; it must say when and on
-what machine it was measured. PATTERN limits the run to pages whose path contains it.
+as scripts/golden.py does) and compares the text exactly (trailing spaces aside); a block's
+commands run in order in one fresh folder that sees the checkout's `problems/`, `studies/`
+and `docs/`, so a later command reads the files an earlier one wrote (`init`, then
+`solve`). A block whose output depends on time (a proof's budget, a progress line, the
+bench) is marked on the line above its fence with `<!-- measured: WHEN AND WHERE -->` and
+is not run; it must say when and on what machine it was measured. PATTERN limits the run to
+pages whose path contains it.
 A bare fence (no language) is refused: a block says what it is (`console`, `toml`, `sh`,
 `text` for output that no command prints as shown, ...).
 """
@@ -74,18 +76,25 @@ def commands(body: list[str]) -> list[tuple[list[str], list[str]]]:
     return out
 
 
-def run(cli, args: list[str]) -> list[str]:
-    """What the command prints, in a fresh folder that sees problems/, studies/ and docs/."""
-    runner = CliRunner()
-    with tempfile.TemporaryDirectory() as folder:
-        for name in ("problems", "studies", "docs"):
-            os.symlink(ROOT / name, Path(folder) / name)
-        cwd = os.getcwd()
-        os.chdir(folder)
-        try:
-            result = runner.invoke(cli, args, catch_exceptions=False)
-        finally:
-            os.chdir(cwd)
+def folder() -> tempfile.TemporaryDirectory:
+    """A fresh folder that sees the checkout's problems/, studies/ and docs/."""
+    made = tempfile.TemporaryDirectory()
+    for name in ("problems", "studies", "docs"):
+        os.symlink(ROOT / name, Path(made.name) / name)
+    return made
+
+
+def run(cli, args: list[str], where: str | None = None) -> list[str]:
+    """What the command prints, run in `where` (a fresh `folder()` when None)."""
+    if where is None:
+        with folder() as fresh:
+            return run(cli, args, fresh)
+    cwd = os.getcwd()
+    os.chdir(where)
+    try:
+        result = CliRunner().invoke(cli, args, catch_exceptions=False)
+    finally:
+        os.chdir(cwd)
     return [line.rstrip() for line in result.output.rstrip("\n").split("\n")]
 
 
@@ -119,8 +128,9 @@ def main() -> int:
                 failures += 1
                 continue
             new = []
-            for args, expected in runs:
-                printed = run(cli, args)
+            with folder() as session:
+                printed_all = [run(cli, args, session) for args, _ in runs]
+            for (args, expected), printed in zip(runs, printed_all, strict=True):
                 ran += 1
                 new += ["$ " + shlex.join(["toldesign", *args]), *printed]
                 if [e.rstrip() for e in expected] != printed:

@@ -139,6 +139,28 @@ def test_the_output_check_fails_on_a_changed_number(tmp_path, monkeypatch):
     assert outputs.main() == 0
 
 
+def test_a_blocks_commands_run_in_one_folder(tmp_path, monkeypatch):
+    """A block is a session: `init` writes a file that the block's next command reads (the
+    README's path from a DH table to a report), and a later block starts in a fresh folder."""
+    page = tmp_path / "docs" / "page.md"
+    page.parent.mkdir()
+    (tmp_path / "README.md").write_text("")
+    for name in ("problems", "studies", "docs/examples"):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).symlink_to(ROOT / name)
+    session = ("```console\n$ toldesign init --dh docs/examples/kr6.csv --out kr6.toml\n"
+               "$ toldesign show kr6.toml\n```\n")
+    page.write_text(session + "\n```console\n$ toldesign show kr6.toml\n```\n")
+    monkeypatch.setattr(outputs, "ROOT", tmp_path)
+    monkeypatch.setattr(sys, "argv", ["docs_outputs.py", "record"])
+    assert outputs.main() == 0
+    first, second = page.read_text().split("```\n\n```console", 1)
+    assert "wrote kr6.toml" in first and "A1     revolute  -170 deg  170 deg" in first
+    assert "kr6.toml" in second and "A1" not in second  # not found: a fresh folder
+    monkeypatch.setattr(sys, "argv", ["docs_outputs.py", "check"])
+    assert outputs.main() == 0
+
+
 def test_the_readme_fits_and_keeps_its_two_set_up_commands():
     text = (ROOT / "README.md").read_text()
     assert len(text.splitlines()) <= 250
@@ -147,6 +169,17 @@ def test_the_readme_fits_and_keeps_its_two_set_up_commands():
                         'pip install -e ".[test]" && pytest']
     for link in re.findall(r"\]\(((?:docs/)?[\w./-]+\.(?:md|png))\)", text):
         assert (ROOT / link).is_file(), link
+
+
+def test_the_readme_shows_the_three_commands_from_a_dh_table_to_a_report():
+    """Issue 24's acceptance: init, solve, report, as one block that docs_outputs.py runs."""
+    text = (ROOT / "README.md").read_text()
+    for _, _, language, _, body, measured in outputs.blocks(text):
+        runs = [args[:1] for args, _ in outputs.commands(body)] if language == "console" else []
+        if runs == [["init"], ["solve"], ["report"]]:
+            assert not measured and "--dh" in body[0]
+            return
+    raise AssertionError("no init, solve, report block in the README")
 
 
 def test_every_install_line_names_a_real_extra_in_the_form_that_works():
@@ -177,7 +210,7 @@ def test_a_missing_extra_message_says_the_checkouts_line_here(monkeypatch):
     hint = install_hint("plot")
     assert hint.startswith("pip install -e '.[plot]'")
     plot = subprocess.run([sys.executable, "-c", "import sys; sys.modules['matplotlib'] = None;"
-                           "from toldesign.app.plot import _pyplot; _pyplot('out')"],
+                           "from toldesign.app.style import pyplot; pyplot('out')"],
                           capture_output=True, text=True)
     assert "figures need matplotlib: pip install -e '.[plot]'" in plot.stderr
 

@@ -30,9 +30,15 @@ VERSION = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["versi
 pytestmark = pytest.mark.slow
 
 
+def isolated() -> dict:
+    """This process's environment without PYTHONPATH: a checkout on it (as the tests run from
+    one) would be imported by the venv's python before the installed wheel."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+
+
 def run(command, cwd, timeout=900, check=True, env=None):
     result = subprocess.run([str(c) for c in command], cwd=cwd, capture_output=True, text=True,
-                            timeout=timeout, env={**os.environ, **(env or {})})
+                            timeout=timeout, env={**isolated(), **(env or {})})
     if check and result.returncode != 0:
         raise AssertionError(f"{command}: exit {result.returncode}\n{result.stdout}\n"
                              f"{result.stderr}")
@@ -130,7 +136,7 @@ def test_the_installed_wheel_serves_healthz_with_its_version(venv):
         process = subprocess.Popen(
             [bin_ / "toldesign", "serve", "--port", str(port := free_port()), "--workers", "1",
              "--store", f"sqlite:///{elsewhere / 'store.sqlite3'}"], cwd=elsewhere,
-            stdout=subprocess.DEVNULL, stderr=stderr)
+            stdout=subprocess.DEVNULL, stderr=stderr, env=isolated())
     client = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10)
     try:
         health, deadline = None, time.monotonic() + 120

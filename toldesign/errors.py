@@ -14,7 +14,7 @@ import contextvars
 import warnings
 
 __all__ = ["InfeasibleError", "InputError", "Note", "SolverError", "ToldesignError",
-           "UnboundedError", "doubt", "install_hint", "strict"]
+           "UnboundedError", "doubt", "install_hint", "is_strict", "strict"]
 
 
 def install_hint(extra: str) -> str:
@@ -87,6 +87,11 @@ def strict(on: bool = True):
         yield
     finally:
         _STRICT.reset(token)
+
+
+def is_strict() -> bool:
+    """Whether `doubt` refuses here (within `strict()`)."""
+    return _STRICT.get()
 
 
 def doubt(field: str, message: str) -> None:

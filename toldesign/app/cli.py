@@ -9,6 +9,7 @@ import contextlib
 import errno
 import json
 import os
+import shlex
 import sys
 import warnings
 from pathlib import Path
@@ -97,8 +98,10 @@ class _Group(click.Group):
         except ToldesignError as exc:
             click.echo(f"toldesign: error: {printable(str(_flag(exc)))}", err=True)
             ctx.exit(REFUSED)
-        except (click.exceptions.Exit, click.ClickException, click.Abort, BrokenPipeError,
-                KeyboardInterrupt):
+        except BrokenPipeError:  # `toldesign list | head -1`: the reader has gone, quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+            ctx.exit(0)  # (click would take it for a failure, exit 1)
+        except (click.exceptions.Exit, click.ClickException, click.Abort, KeyboardInterrupt):
             raise
         except OSError as exc:
             if exc.errno not in UNWRITABLE:
@@ -265,6 +268,35 @@ def show(problem, as_json):
     _echo(report.problem(p))
 
 
+@cli.command("init")
+@click.option("--dh", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              metavar="FILE.csv", help="A DH table: columns name, type, a, alpha, d, theta "
+              "(optionally lower, upper), units in the header: a [mm], alpha [deg].")
+@click.option("--convention", type=click.Choice(["standard", "modified"]),
+              default="standard", show_default=True, help="The DH table's convention.")
+@click.option("--ets", default=None, metavar="TEXT",
+              help='An ETS string, e.g. "rz(q1) tx(0.4 m) rz(q2) tx(0.3 m)".')
+@click.option("--urdf", "urdf_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, metavar="FILE", help="A URDF (with --base and --tip).")
+@click.option("--base", default=None, metavar="LINK", help="The URDF chain's base link.")
+@click.option("--tip", default=None, metavar="LINK", help="The URDF chain's tip link.")
+@click.option("--name", default=None, help="The robot's name (default: the file's).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              metavar="FILE.toml", help="The problem file to write.")
+@click.option("--force", is_flag=True, help="Replace --out if it exists.")
+def init_command(dh, convention, ets, urdf_file, base, tip, name, out, force):
+    """Write a commented problem file from a robot's kinematics, to edit and solve: a
+    0.1 mm sphere at the tool, 2000 Sobol samples, one tolerance per joint type; limits
+    the input lacks +-180 deg and +-0.5 m, said in a comment."""
+    from . import init_problem
+
+    init_problem.write(out, dh=dh, convention=convention, ets=ets, urdf_file=urdf_file,
+                       base=base, tip=tip, name=name, force=force,
+                       command=shlex.join(["toldesign", *sys.argv[1:]])
+                       if sys.argv[1:2] == ["init"] else "toldesign init")
+    click.echo(f"wrote {out}; next: toldesign solve {out} --strict", err=True)
+
+
 @cli.command()
 @strict_option
 @problem_argument
@@ -279,12 +311,12 @@ def show(problem, as_json):
 @json_option
 def analyze(problem, tolerances, semantics, samples, with_contributions, out, as_json):
     """Direct analysis: the worst task-space error of given joint tolerances."""
-    from . import contributions_view, plot
+    from . import contributions_view, style
 
     if out is not None:
         if not with_contributions:
             raise InputError("--out", "draws the contributions: add --contributions")
-        plot.check_target(out)  # refused now, not after the analysis
+        style.check_target(out)  # refused now, not after the analysis
     p = _load(problem, samples)
     result = p.analyze(parse_assignments(tolerances, "--tolerance"), semantics,
                        _progress(p.sampler.unit if p.streamed else "configurations"),
@@ -555,14 +587,17 @@ def cache_command(clear, as_json):
               help="Also write the outcomes as JUnit XML (one testcase per expectation).")
 def check_command(targets, junit):
     """Hold every expectation ([[expect]]) of the problem files given (or found in folders,
-    recursively): one line each, exit 1 if any fails."""
+    recursively): one line each, exit 1 if any fails. Problems are checked side by side in
+    forked workers, one per core ($TOLDESIGN_WORKERS)."""
+    from ..kinematics import parallel
     from . import check
 
     files, skipped = check.problem_files(list(targets))
     if junit is not None:  # an output that cannot be written is found before any solve
         check.ensure_writable(junit)
     problems = [_load(path) for path in files]  # every file valid before any runs
-    outcomes = [o for problem in problems for o in check.check_problem(problem)]
+    # forked workers only from the command's own process, which has solved nothing yet
+    outcomes = check.check_problems(problems, parallel.workers() if _OWN_PROCESS else 1)
     _echo(check.summary(outcomes, len(files), len(skipped)))
     if junit is not None:
         check.write_junit(outcomes, junit)
@@ -586,9 +621,9 @@ def domain(problem, x, y, held, semantics, out, as_json):
     """The exact feasible domain of two joint groups: vertices and active pieces."""
     p = _load(problem)
     if out is not None:
-        from . import figures, plot
+        from . import figures, style
 
-        plot.check_target(out)  # refused now, not after the domain is computed
+        style.check_target(out)  # refused now, not after the domain is computed
     result = p.domain(x, y, parse_assignments(held, "--hold"), semantics)
     if out is not None:
         figures.draw_domain(result, out)
@@ -605,15 +640,16 @@ def domain(problem, x, y, held, semantics, out, as_json):
 @problem_argument
 @tolerance_option
 @click.option("--certify", is_flag=True, help="Certify the solve (without --tolerance).")
-@click.option("--result", type=click.IntRange(0), default=0, show_default=True,
-              help="Which result of a ratio sweep the report is about.")
+@click.option("--result", type=click.IntRange(0), default=None,
+              help="Which result of a ratio sweep the report is about (default: the "
+                   "binding ray, where every group binds).")
 @click.option("--domain-x", default=None, metavar="GROUP",
               help="The domain's x group (default: the allocation's first).")
 @click.option("--domain-y", default=None, metavar="GROUP",
               help="The domain's y group (default: its second).")
 @click.option("--map-x", default=None, metavar="JOINT",
-              help="The map's x joint (default: of the two with the largest contributions, "
-                   "the first in the robot).")
+              help="The map's x joint (default: of the two along which the worst "
+                   "utilisation varies most over the samples, the first in the robot).")
 @click.option("--map-y", default=None, metavar="JOINT", help="The map's y joint.")
 @click.option("--grid", type=int, default=41, show_default=True,
               help="Map grid points per axis (2 to 401).")
@@ -649,7 +685,8 @@ def report_command(problem, tolerances, certify, result, domain_x, domain_y, map
 @click.option("--to", "stop", required=True, metavar="SIZE", help="The largest size.")
 @click.option("--steps", type=int, default=11, show_default=True,
               help="Sizes from --from to --to, both included (2 to 200).")
-@click.option("--log", "log_spacing", is_flag=True, help="Space the sizes geometrically.")
+@click.option("--log", "log_spacing", is_flag=True,
+              help="Space the sizes geometrically (and draw both axes on log scales).")
 @semantics_option_override
 @samples_option
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -660,15 +697,15 @@ def pareto_command(problem, envelope, start, stop, steps, log_spacing, semantics
     """The cost trade-off: the minimum cost of the [allocation] (min-cost) as one envelope's
     size sweeps, one program re-solved per size; which envelope binds along the way."""
     from ..synthesis.pareto import envelope_sizes
-    from . import pareto_view, plot
+    from . import pareto_view, style
 
     p = _load(problem, samples)
     if out is not None:
-        plot.check_target(out)  # refused now, not after the sweep
+        style.check_target(out)  # refused now, not after the sweep
     sizes = envelope_sizes(p, envelope, start, stop, steps, log_spacing)
     curve = p.pareto(envelope, sizes, semantics)
     if out is not None:
-        pareto_view.draw(curve, out)
+        pareto_view.draw(curve, out, log=log_spacing)
     if as_json:
         _print_json(curve.to_dict())
     else:
@@ -705,11 +742,11 @@ def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples
                 seed, semantics, out, as_json):
     """Where the envelopes bind: the worst utilisation of given tolerances over a grid of
     two joints, the others held or drawn; exit 1 if a cell overruns."""
-    from . import map_view, plot
+    from . import map_view, style
 
     p = _load(problem)
     if out is not None:
-        plot.check_target(out)  # refused now, not after the map
+        style.check_target(out)  # refused now, not after the map
     result = p.utilisation_map(parse_assignments(tolerances, "--tolerance"), x, y, grid,
                                parse_assignments(held, "--hold"), samples_per_cell, seed,
                                semantics, x_range, y_range)
@@ -738,6 +775,7 @@ def map_command(problem, tolerances, x, y, grid, x_range, y_range, held, samples
 @click.option("--retry-failed", is_flag=True,
               help="Solve again the points stored as failed (stored results are kept).")
 @click.option("--no-figures", is_flag=True, help="Write the tables only.")
+@strict_option
 def study_command(study_file, out, scheduler, workers, retry_failed, no_figures):
     """A design study: a base problem swept over its fields, every point solved on Dask;
     finished points are stored at once, so a rerun resumes where the last one stopped.
@@ -913,7 +951,12 @@ def keys_remove(name, store):
     click.echo(f"removed key {name!r}", err=True)
 
 
+_OWN_PROCESS = False  # set by `main`: this process was started to run one command
+
+
 def main():
+    global _OWN_PROCESS
+    _OWN_PROCESS = True
     try:
         cli(prog_name="toldesign")
     except BrokenPipeError:  # e.g. `toldesign list | head -1`: the reader has gone

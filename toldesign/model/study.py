@@ -11,6 +11,9 @@ problem = "benhabib1987"           # or "../problems/arm.toml", from this file's
 mode = "product"                   # every combination of the axes; "list": [[points]]
 certify = false                    # certified solves (the continuous joint box)
 
+[prove]                            # optional: every answer proved (columns prove.*)
+budget = 10                        # seconds per answer; gap = 1e-3: the proofs' gap
+
 [set]                              # optional: fields set at every point
 "allocation.ratios" = [0.1]
 
@@ -23,8 +26,15 @@ values = ["0.05 m", "0.1 m"]       # quantities as in problem files
 With ``mode = "list"``, ``[[points]]`` tables give each point's fields instead
 (``{ "robot.tool.xyz[2]" = "0.1 m", "allocation.semantics" = "paper" }``).
 
+With ``[prove]``, each answer of each point (each ray of a ratio sweep) is also proved over
+the whole joint box x its whole joint-error box through fk(q + dq) (`Problem.prove`, the
+worst case whatever semantics allocated it): columns ``prove.status``, ``prove.upper`` and
+``prove.lower`` (the largest upper and lower bounds over the envelopes) and ``prove.gap``.
+
 Every point's problem is validated through the problem-file schema when the study is read,
-so a bad path or value is refused with the point and the field named. No Dask here: the
+so a bad path or value is refused with the point and the field named. Read within
+`errors.strict()` (`toldesign study --strict`), every point's problem says `[options] strict =
+true`, so the worker that solves it refuses what would be a note. No Dask here: the
 runner (`toldesign.app.study`) sends each point's tables, as JSON, to a worker.
 """
 
@@ -42,10 +52,11 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..errors import InputError
+from ..errors import InputError, is_strict
+from ..units import Written, read
 from . import bundled
 from .loader import _first_error, read_text_file, self_contained
-from .schema import ProblemFile
+from .schema import ProblemFile, quantity_at
 from .semantics import SEMANTICS
 
 __all__ = ["MAX_POINTS", "Point", "Study", "StudyFile", "build_study", "get_path", "load_study",
@@ -101,6 +112,13 @@ class AxisSpec(_Strict):
         return [f"{x!r} {self.unit}" if self.unit else x for x in numbers]
 
 
+class ProveSpec(_Strict):
+    """`[prove]`: prove every answer, each within `budget` seconds and to `gap`."""
+
+    budget: float = Field(default=10.0, gt=0, le=86400)
+    gap: float = Field(default=1e-3, gt=0, le=1)
+
+
 class StudyFile(_Strict):
     """STUDY.toml, as read (see the module's docstring)."""
 
@@ -109,6 +127,7 @@ class StudyFile(_Strict):
     mode: Literal["product", "list"] = "product"
     certify: bool = False
     semantics: Literal[SEMANTICS] | None = None  # default: each point's allocation's
+    prove: ProveSpec | None = None  # every answer proved too
     set: dict[str, Any] = {}
     axes: list[AxisSpec] = []
     points: list[dict[str, Any]] = []
@@ -284,7 +303,36 @@ class Study:
 
     @property
     def options(self) -> dict:
-        return {"certify": self.spec.certify, "semantics": self.spec.semantics}
+        return _options(self.spec)
+
+    @property
+    def prove(self) -> dict | None:
+        """The proofs' budget and gap, or None: the answers are not proved."""
+        return None if self.spec.prove is None else self.spec.prove.model_dump()
+
+    def written(self, path: str) -> Written | None:
+        """How the swept `path`'s values are written (`units.Written` of the first point's,
+        or its list's first entry: SI value and unit, a bare number SI), for tables and
+        figures; None for a field that holds no length or angle."""
+        kind = quantity_at(parse_path(path))
+        if kind is None or not self.points:
+            return None
+        value = self.points[0].inputs.get(path)
+        while isinstance(value, list) and value:
+            value = value[0]
+        try:
+            return read(value, kind)
+        except InputError:
+            return None
+
+
+def _options(spec: StudyFile) -> dict:
+    """What the points are solved with (their hashes cover it; `prove` only when set, so
+    that the points of a study without it keep their stored results)."""
+    options = {"certify": spec.certify, "semantics": spec.semantics}
+    if spec.prove is not None:
+        options["prove"] = spec.prove.model_dump()
+    return options
 
 
 def point_hash(problem: dict, options: dict) -> str:
@@ -330,6 +378,8 @@ def build_study(data: dict, path: Path | None = None,
         base_path = _base_path(spec.problem, path)
         base, name = self_contained(base_path), base_path.stem
     base.pop("expect", None)  # a study solves; it holds no expectations
+    if is_strict():  # `study --strict`: every point's problem strict where it is solved
+        set_path(base, "options.strict", True)
     try:
         for key, value in spec.set.items():
             set_path(base, key, value)
@@ -345,7 +395,7 @@ def build_study(data: dict, path: Path | None = None,
                   for values in itertools.product(*axes)]
     else:
         combos = [dict(p) for p in spec.points]
-    options = {"certify": spec.certify, "semantics": spec.semantics}
+    options = _options(spec)
     points, seen = [], {}
     for k, inputs in enumerate(combos):
         problem = copy.deepcopy(base)
@@ -361,6 +411,10 @@ def build_study(data: dict, path: Path | None = None,
             validated = ProblemFile.model_validate(problem)
         except ValidationError as exc:
             raise _first_error(exc, f"{label}: ") from None
+        if spec.prove is not None and validated.workspace.task is not None:
+            raise InputError(f"{label}: workspace", "[prove] bounds a joint box or listed "
+                                                    "configurations; a task-space workspace "
+                                                    "(poses solved by IK) is not proved")
         if check is not None:
             check(k, validated)
         resolved = validated.model_dump()
