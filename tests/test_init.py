@@ -6,7 +6,8 @@ offset 25 mm at height 400 mm, upper arm 455 mm, A3 to A4 offset 35 mm, forearm 
 flange 80 mm) and its working range; the test needs a realistic six-axis table, not these
 exact numbers. What the file's robot computes is held to the standard DH product written
 out here in numpy (Craig's A_i = Rz(theta) Tz(d) Tx(a) Rx(alpha)), at the zero pose and at
-one other, to 1e-12 m: the units of the header (mm, deg) reach the robot as SI.
+one other, to 1e-12 m: the units of the header (mm, deg) reach the robot as SI. The table is
+the one the README and the site take to a report (docs/examples/kr6.csv).
 """
 
 import tomllib
@@ -20,15 +21,7 @@ from toldesign.app.cli import cli
 from toldesign.model.bundled import PROBLEMS_DIR
 from toldesign.model.loader import load_problem
 
-KR6 = """\
-name,type,a [mm],alpha [deg],d [mm],theta [deg],lower [deg],upper [deg]
-A1,R,25,-90,400,0,-170,170
-A2,R,455,0,0,-90,-190,45
-A3,R,35,-90,0,0,-120,156
-A4,R,0,90,420,0,-185,185
-A5,R,0,-90,0,0,-120,120
-A6,R,0,0,80,0,-350,350
-"""
+KR6 = (Path(__file__).resolve().parent.parent / "docs" / "examples" / "kr6.csv").read_text()
 URDF = """<robot name="slider">
   <link name="base"/><link name="carriage"/><link name="arm"/><link name="tip"/>
   <joint name="rail" type="prismatic"><parent link="base"/><child link="carriage"/>
