@@ -19,7 +19,7 @@
   deficiencies), maps `viridis`; more than `MAX_SERIES` series get a colour map and a
   labelled colour bar (`series_colours`), or small multiples, not a repeating cycle.
 
-Matplotlib is an optional dependency (`pip install toldesign[plot]`), imported when a figure
+Matplotlib is an optional dependency (the `plot` extra), imported when a figure
 is drawn (`pyplot`).
 """
 
@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, install_hint
 from ..units import Written, unit_of
 from .printable import printable
 
@@ -57,8 +57,7 @@ def pyplot(field: str = "out"):
     try:
         import matplotlib
     except ImportError:
-        raise InputError(field, "figures need matplotlib: "
-                                "pip install 'toldesign[plot]'") from None
+        raise InputError(field, f"figures need matplotlib: {install_hint('plot')}") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
