@@ -220,7 +220,6 @@ def _check_sound(robot, envelopes, t, budget, samples, starts, seed):
 
 
 @pytest.mark.parametrize("name", BUNDLED)
-@pytest.mark.slow
 def test_sound_on_every_bundled_problem(name, problems):
     """On every bundled problem, tolerances of a third of its envelopes' scale: the proved
     bound holds against 10^4 fresh configurations x every sign vertex (fewer where the
@@ -240,7 +239,6 @@ def test_sound_on_every_bundled_problem(name, problems):
 
 
 @pytest.mark.parametrize("seed", range(4))
-@pytest.mark.slow
 def test_sound_on_random_robots(seed):
     """Random arms (2-7 joints, skewed URDF axes, prismatic joints, tool offsets) with
     random tolerances: sound against 10^4 configurations and 100 local searches (20 arms
@@ -251,7 +249,6 @@ def test_sound_on_random_robots(seed):
 
 
 @pytest.mark.parametrize("scale", [1e-6, 1e3])
-@pytest.mark.slow
 def test_sound_at_extreme_scales(scale):
     """A micro-arm (1e-6 m) and a kilometre one (1e3 m), with envelopes and prismatic
     tolerances scaled alike: sound, and bracketing the same maximum as the metre-sized arm
@@ -266,19 +263,20 @@ def test_sound_at_extreme_scales(scale):
         assert a.lower <= b.upper * (1 + 1e-9) and b.lower <= a.upper * (1 + 1e-9)
 
 
-@pytest.mark.slow
 def test_cartesian_errors_closed_form():
     """The paper's gantry with tolerances on its prismatic joints only: the error is
     exactly linear, R^T (dq1, dq2, dq3) in the tool frame, so the worst over the box of a
     cube of c is max over the wrist's rotations of t sum_j |R_ji| / c: sqrt 3 t / c where
     a tool axis can lie along a diagonal (the Z-X-Z wrist over [0, pi]^3 puts x_t along
     (1, 1, 1) / sqrt 3), and t / c in the base frame, the errors untouched. The proof
-    brackets both within 1e-4 (its lower bound is the exact value). The budget is a cap: the
-    proof stops at the gap (30 s was met short of it with two workers on a loaded machine)."""
+    brackets both within 1e-4 (its lower bound is the exact value). The search is
+    deterministic and ends at its gap; the budget is only a backstop (30 s ran out at load
+    8.5 on 2 cores with other suites beside it)."""
     problem = load_problem("benhabib1987")
     t = np.array([3e-4, 3e-4, 3e-4, 0.0, 0.0, 0.0])
     envelopes = [prism("1 mm", "tool"), prism("1 mm", "base")]
-    proof = prove(problem, problem.robot, envelopes, t, budget=180, gap=1e-4)
+    proof = prove(problem, problem.robot, envelopes, t, budget=600, gap=1e-4)
+    assert all(e.gap <= 1e-4 for e in proof.envelopes)
     for e, exact in zip(proof.envelopes, (math.sqrt(3) * 0.3, 0.3), strict=True):
         assert e.lower == pytest.approx(exact, rel=1e-9)
         assert exact <= e.upper <= exact * (1 + 1e-4)
@@ -299,7 +297,6 @@ def test_listed_configurations():
         assert e.boxes == 20
 
 
-@pytest.mark.slow
 def test_a_tool_frame_prism_in_base_and_tool_frames():
     """The same cube in the tool frame and the base frame of a tool-frame-symmetric arm:
     both sound (the tool frame's columns are built term by term, `_tool_columns`)."""

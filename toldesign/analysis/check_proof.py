@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, install_hint
 from .intervals import nearest
 
 __all__ = ["ProofCheck", "check_proof"]
@@ -75,8 +75,7 @@ class _Codac:
         try:
             import codac
         except ImportError:
-            raise InputError("check-proof", "needs Codac: pip install 'toldesign[prove]'") \
-                from None
+            raise InputError("check-proof", f"needs Codac: {install_hint('prove')}") from None
         self.codac = codac
 
     def interval(self, lo, hi=None):
@@ -138,8 +137,7 @@ class _Iv:
         try:
             import mpmath
         except ImportError:
-            raise InputError("check-proof", "needs mpmath: pip install 'toldesign[prove]'") \
-                from None
+            raise InputError("check-proof", f"needs mpmath: {install_hint('prove')}") from None
         self.iv = mpmath.iv
         self.iv.prec = 80  # more than the doubles it starts from: a tighter, other opinion
 
@@ -312,7 +310,7 @@ def _require(module: str, library: str) -> None:
     import importlib.util
 
     if importlib.util.find_spec(module) is None:
-        raise InputError("check-proof", f"needs {library}: pip install 'toldesign[prove]'")
+        raise InputError("check-proof", f"needs {library}: {install_hint('prove')}")
 
 
 def _run(work: list, shared: tuple, workers: int | None):
