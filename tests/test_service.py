@@ -227,7 +227,7 @@ def nine_joints(data):
     data["allocation"] = {}
 
 
-def test_bad_input_gets_its_status_and_message(server):
+def test_bad_input_gets_its_status_and_message(server, tmp_path):
     client, _, _ = server
 
     def post(body=None, command="solve", **kwargs):
@@ -283,14 +283,11 @@ def test_bad_input_gets_its_status_and_message(server):
         data = edited(client, change)
         response = post(data)
         assert response.status_code == 422 and response.json()["error"] == kind, response.text
-        path = Path(os.environ.get("TMPDIR", "/tmp")) / f"toldesign-service-{kind}.toml"
-        try:
-            import tomli_w
+        import tomli_w
 
-            path.write_text(tomli_w.dumps(data))
-            assert response.json()["message"] == cli_error("solve", str(path))
-        finally:
-            path.unlink(missing_ok=True)
+        path = tmp_path / f"{kind}.toml"
+        path.write_text(tomli_w.dumps(data))
+        assert response.json()["message"] == cli_error("solve", str(path))
     # no file is ever read: extends, a URDF path
     response = post({"extends": "/etc/passwd", **bundled(client)})
     assert response.status_code == 422 and response.json()["message"].startswith("extends:")
@@ -316,6 +313,23 @@ def test_a_synchronous_solve_over_its_time_limit_is_503(tmp_path):
         assert "1 s" in response.json()["message"] and "/v1/jobs" in response.json()["message"]
         assert time.monotonic() - start < 30
         assert client.post("/v1/analyze", json=data).status_code == 200
+
+
+def test_geometric_contributors_are_held_to_the_joint_cap(server):
+    """Nine geometric contributors on the 6-joint UR5e (under --max-joints 8 itself): 422
+    naming tolerances.geometric and the cap, before anything is built. Caught: the service
+    dropping that cap (the request is then solved, or times out: 200 or 503)."""
+    client, _, _ = server
+    data = bundled(client, "ur5e-tolerances")
+    data.pop("expect", None)
+    data["tolerances"]["geometric"] = [
+        {"joint": f"q{k}", "parameter": p, "name": f"{p}{k}"}
+        for k in range(1, 7) for p in ("a", "d")][:9]
+    response = client.post("/v1/solve", json=data, params={"samples": 50})
+    message = response.json()["message"]
+    assert response.status_code == 422, response.text
+    assert message.startswith("tolerances.geometric: 9 geometric contributors is more than "
+                              "8, this service's cap (--max-joints"), message
 
 
 def test_twenty_concurrent_solves_all_succeed(server):

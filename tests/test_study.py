@@ -151,6 +151,7 @@ def _pid(record) -> int:
     return int(record["worker"].rsplit(":", 1)[1])
 
 
+@pytest.mark.slow
 def test_study_on_a_two_worker_local_cluster(tmp_path):
     study = load_study(write(tmp_path, STUDY))
     before = {p.pid for p in psutil.Process().children(recursive=True)}
@@ -228,6 +229,33 @@ def test_study_on_a_two_worker_local_cluster(tmp_path):
     assert [r["finished"] for r in again.records] == [r["finished"] for r in run.records]
 
 
+def test_a_rerun_with_certify_solves_again_rather_than_reusing(tmp_path):
+    """The same two points rerun with certify = true into the same folder: both solved
+    again (a certified solve is another result), each record certified; the points'
+    hashes differ from the uncertified ones. Caught: a point's hash that ignores the solve
+    options (the rerun would reuse the two uncertified results)."""
+    body = """\
+        problem = "planar2r"
+        certify = {certify}
+        [set]
+        "workspace.samples" = 30
+        [[axes]]
+        path = "envelopes[0].radius"
+        values = ["1 mm", "2 mm"]
+        """
+    out = tmp_path / "out"
+    plain = load_study(write(tmp_path, body.format(certify="false"), "plain.toml"))
+    first = run_study(plain, out, workers=1, figures=False)
+    assert (first.computed, first.reused) == (2, 0)
+    certified = load_study(write(tmp_path, body.format(certify="true"), "certified.toml"))
+    assert not {p.hash for p in plain.points} & {p.hash for p in certified.points}
+    second = run_study(certified, out, workers=1, figures=False)
+    assert (second.computed, second.reused) == (2, 0)
+    for record in second.records:
+        assert record["status"] == "ok" and record["options"]["certify"] is True
+        assert "certification" in record["solution"]["results"][0], record
+
+
 # --- killed midway, then resumed ----------------------------------------------------------
 
 KILLED = """\
@@ -251,6 +279,7 @@ def _study(path: Path, out: Path, **kwargs) -> subprocess.Popen:
                             env=env, **kwargs)
 
 
+@pytest.mark.slow
 def test_a_study_killed_midway_resumes_with_every_point_once(tmp_path):
     path = write(tmp_path, KILLED)
     out = tmp_path / "out"
@@ -314,6 +343,7 @@ def test_which_points_are_streamed_is_the_problems_own_answer(workspace, streame
     assert problem_from_dict(point.problem).streamed is streamed
 
 
+@pytest.mark.slow
 def test_a_progress_bar_on_a_terminal_and_none_off_one(tmp_path):
     """`toldesign study` with stderr on a terminal (a 120-column pseudo-terminal) draws tqdm's bar
     up to every point; with stderr a pipe it writes no bar, only its two summary lines."""
