@@ -107,4 +107,5 @@ nav:
       - Reproduction: paper.md
       - Findings: paper-findings.md
   - Development: development.md
+  - Mutation testing: mutation-testing.md
   - Changelog: changelog.md
