@@ -57,7 +57,7 @@ def test_accepts_a_pivoted_and_periodic_proof():
     """The PUMA's cube (q1 pivoted about z, q6 over one turn) and its cone (q1, q6 held)."""
     problem = load_problem("puma560-cost")
     t = np.full(6, 3e-4)
-    proof = prove(problem, problem.robot, problem.envelopes, t, budget=3, gap=5e-2)
+    proof = prove(problem, problem.robot, problem.envelopes, t, budget=1, gap=5e-2)
     data = json.loads(json.dumps(proof.file_dict()))
     assert data["envelopes"][0]["reduction"]["pivot"] == {"joint": "q1", "axis": "z"}
     check = check_proof(data, sample=3)

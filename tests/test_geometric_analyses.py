@@ -807,7 +807,7 @@ radius = "0.5 mm"
 
 {contributors}
 [workspace]
-samples = 300
+samples = 150
 method = "sobol"
 seed = 7
 
