@@ -1,6 +1,7 @@
 """Fixtures. Shared test helpers (references, sample sets) live in tests/helpers.py."""
 
 import contextlib
+import gc
 import os
 from pathlib import Path
 
@@ -43,6 +44,16 @@ def postgres():
                 raise
             pytest.skip(f"PostgreSQL did not start: {exc}")
         yield url
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _garbage_collected_with_its_file():
+    """Each test file's garbage collected at its end: an object left in a reference cycle
+    (an unclosed socket of a server's test) otherwise warns whenever a later file, on the
+    same xdist worker, happens to trigger a collection; the URDF fuzz counts any warning
+    during a case as a finding, and failed on one in CI."""
+    yield
+    gc.collect()
 
 
 # Where TOLDESIGN_REQUIRE_POSTGRES is set (.ci/run sets it where the binaries are), a test
