@@ -64,7 +64,17 @@ NEEDS_POSTGRES = ("needs", "postgres")
 _skipped_postgres: list[str] = []
 
 
+# The files that take a minute or more of one worker (a run on main, 2026-12-18: the wheel's
+# install 89 s, test_prove 87, test_check_proof 81, test_fused 70, test_geometric_analyses
+# 60), started first: xdist hands out whole files (--dist loadfile) in collection order, and
+# one of these drawn last leaves a worker running it alone at the end.
+LONGEST_FIRST = ("tests/test_wheel.py", "tests/test_prove.py", "tests/test_check_proof.py",
+                 "tests/test_fused.py", "tests/test_geometric_analyses.py")
+
+
 def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))
     for item in items:
         if "postgres" in getattr(item, "fixturenames", ()):
             item.user_properties.append(NEEDS_POSTGRES)
