@@ -677,3 +677,19 @@ def disc_yield(J: np.ndarray, sigma, radius: float) -> float:
     a = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
     g = values[:, :1] * np.cos(a) ** 2 + values[:, 1:] * np.sin(a) ** 2
     return float((1 - np.exp(-radius**2 / (2 * g))).mean())
+
+
+# A 40-point study of planar2r's sphere radius, each point `samples` configurations: long
+# enough to kill mid-way (tests/test_study.py: its process; tests/test_clusters.py: its
+# scheduler, at 20,000 samples a point).
+RADIUS_SWEEP = """\
+    problem = "planar2r"
+    [set]
+    "workspace.samples" = {samples}
+    [[axes]]
+    path = "envelopes[0].radius"
+    start = 0.5
+    stop = 2.0
+    num = 40
+    unit = "mm"
+    """

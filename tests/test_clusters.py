@@ -15,8 +15,7 @@ from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
-import test_study
-from helpers import free_port
+from helpers import RADIUS_SWEEP, free_port
 
 distributed = pytest.importorskip("distributed")
 
@@ -143,7 +142,7 @@ def _end(process: subprocess.Popen) -> None:
 
 
 # test_study's 40 points killed midway, each slower (20,000 samples): a kill lands mid-run
-KILLED = test_study.KILLED.replace("= 2500", "= 20000")
+KILLED = RADIUS_SWEEP.format(samples=20000)
 
 
 @pytest.mark.slow

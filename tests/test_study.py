@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import RADIUS_SWEEP
 
 from toldesign.errors import InputError
 from toldesign.model.loader import problem_from_dict
@@ -258,17 +259,7 @@ def test_a_rerun_with_certify_solves_again_rather_than_reusing(tmp_path):
 
 # --- killed midway, then resumed ----------------------------------------------------------
 
-KILLED = """\
-    problem = "planar2r"
-    [set]
-    "workspace.samples" = 2500
-    [[axes]]
-    path = "envelopes[0].radius"
-    start = 0.5
-    stop = 2.0
-    num = 40
-    unit = "mm"
-    """
+KILLED = RADIUS_SWEEP.format(samples=2500)
 
 
 def _study(path: Path, out: Path, **kwargs) -> subprocess.Popen:
