@@ -140,14 +140,11 @@ _FORKED: list[Problem] = []  # the problems that forked workers check, by index
 
 def _import_shared(problems: list[Problem]) -> None:
     """Import, once before forking, the libraries that more than one worker would import
-    for itself (each half a second or more): the cone programs' (cvxpy) for problems with
-    an objective other than rays, and scipy's Sobol sequence for sobol workspaces."""
+    for itself (close to a second): the cone programs' (cvxpy) for problems with an
+    objective other than rays. (scipy's Sobol sequence is not: its draws are cached,
+    `kinematics.sobol`, and a warm run does not import it.)"""
     if sum(p.allocation.objective != "ray" for p in problems) > 1:
         from ..synthesis import catalogue, objectives  # noqa: F401
-    if sum(getattr(p.workspace, "method", None) == "sobol" for p in problems) > 1:
-        from ..kinematics import workspace
-
-        workspace.import_sobol()
 
 
 def _check_forked(index: int):

@@ -561,21 +561,23 @@ def reproduce_command(study, overrun_samples, figures, run_checks, as_json):
 
 
 @cli.command("cache")
-@click.option("--clear", is_flag=True, help="Remove every compiled kernel in the cache.")
+@click.option("--clear", is_flag=True,
+              help="Remove every compiled kernel and Sobol draw in the cache.")
 @json_option
 def cache_command(clear, as_json):
-    """The compiled-kernel cache: its folder, libraries and size against its cap
-    ($TOLDESIGN_CACHE_MB, least recently used evicted first)."""
+    """The cache of compiled kernels and small Sobol draws: its folder, files and size
+    against its cap ($TOLDESIGN_CACHE_MB, least recently used evicted first)."""
     from ..kinematics import compiled
 
     if clear:
         count = compiled.clear_cache()
-        click.echo(f"removed {count} libraries from {compiled.cache_dir()}", err=True)
+        click.echo(f"removed {count} files from {compiled.cache_dir()}", err=True)
     state = compiled.cache_state()
     if as_json:
         _print_json(state.to_dict())
         return
     click.echo(f"cache: {state.folder}\n{len(state.libraries)} libraries, "
+               f"{len(state.draws)} Sobol draws, "
                f"{state.size / 2**20:.1f} MB of {state.limit / 2**20:.0f} MB "
                "(least recently used evicted first; TOLDESIGN_CACHE_MB sets the cap)")
 

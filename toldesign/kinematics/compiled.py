@@ -165,27 +165,37 @@ def cache_limit() -> int:
 
 @dataclass(frozen=True)
 class CacheState:
-    """What the library cache holds: its folder, libraries (newest use first), their bytes."""
+    """What the cache holds: its folder, its files (newest use first) and their bytes: the
+    compiled libraries (.so) and the Sobol draws (.npy, `sobol`)."""
 
     folder: Path
-    libraries: list[tuple[Path, int, float]]  # (path, bytes, last used, epoch seconds)
+    entries: list[tuple[Path, int, float]]  # (path, bytes, last used, epoch seconds)
     limit: int
 
     @property
+    def libraries(self) -> list[tuple[Path, int, float]]:
+        return [e for e in self.entries if e[0].suffix == ".so"]
+
+    @property
+    def draws(self) -> list[tuple[Path, int, float]]:
+        return [e for e in self.entries if e[0].suffix == ".npy"]
+
+    @property
     def size(self) -> int:
-        return sum(size for _, size, _ in self.libraries)
+        return sum(size for _, size, _ in self.entries)
 
     def to_dict(self) -> dict:
         return {"folder": str(self.folder), "libraries": len(self.libraries),
-                "bytes": self.size, "limit_bytes": self.limit,
+                "draws": len(self.draws), "bytes": self.size, "limit_bytes": self.limit,
                 "entries": [{"file": p.name, "bytes": b, "last_used": t}
-                            for p, b, t in self.libraries]}
+                            for p, b, t in self.entries]}
 
 
 def cache_state() -> CacheState:
     folder = cache_dir()
     entries = []
-    for path in folder.glob("*.so") if folder.is_dir() else []:
+    files = [*folder.glob("*.so"), *folder.glob("*.npy")] if folder.is_dir() else []
+    for path in files:
         try:
             info = path.stat()
         except OSError:  # removed meanwhile by another process
@@ -196,11 +206,11 @@ def cache_state() -> CacheState:
 
 
 def evict(keep: Path | None = None) -> list[Path]:
-    """Remove the least recently used libraries until the cache fits its cap (never `keep`,
-    the one just built); what was removed."""
+    """Remove the least recently used files until the cache fits its cap (never `keep`,
+    the one just stored); what was removed."""
     state = cache_state()
     total, removed = state.size, []
-    for path, size, _ in reversed(state.libraries):  # oldest first
+    for path, size, _ in reversed(state.entries):  # oldest first
         if total <= state.limit:
             break
         if path == keep:
@@ -215,9 +225,9 @@ def evict(keep: Path | None = None) -> list[Path]:
 
 
 def clear_cache() -> int:
-    """Remove every cached library; how many."""
+    """Remove every cached file (libraries and draws); how many."""
     count = 0
-    for path, _, _ in cache_state().libraries:
+    for path, _, _ in cache_state().entries:
         try:
             path.unlink()
             count += 1

@@ -43,7 +43,6 @@ iteration runs in numpy over the whole batch (`_numpy_solve`): the same algorith
 
 import ctypes
 import threading
-import warnings
 import weakref
 from dataclasses import dataclass
 
@@ -51,7 +50,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from . import compiled, ik_analytic, ik_kernel, parallel
+from . import compiled, ik_analytic, ik_kernel, parallel, sobol
 from .robot import Robot, rotation
 
 __all__ = ["MAX_BRANCHES", "PATIENCE", "SAME", "STARTS", "TOLERANCE", "Branches", "Solver",
@@ -265,12 +264,8 @@ def start_set(robot: Robot, count: int = STARTS, seed: int = 0) -> np.ndarray:
     """`count` starts spread over the joint box (scrambled Sobol, `seed`), revolute joints
     over one turn about the middle of their limits (every copy is the same branch); the
     geometric contributors at 0."""
-    from scipy.stats import qmc
-
     N = robot.dof
-    with warnings.catch_warnings():  # a count that is no power of two is fine here
-        warnings.simplefilter("ignore", UserWarning)
-        unit = qmc.Sobol(d=N, scramble=True, seed=seed).random(count)
+    unit = sobol.draw(N, count, seed)
     lo, hi = robot.limits[:, 0].copy(), robot.limits[:, 1].copy()
     for j, joint in enumerate(robot.joints):
         if not joint.prismatic and hi[j] - lo[j] > 2 * np.pi:

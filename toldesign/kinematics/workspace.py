@@ -5,7 +5,6 @@ once; `sample` is the same sequence in one array.
 """
 
 import math
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -15,7 +14,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["CHUNK", "IN_MEMORY", "MAX_SAMPLES", "Method", "Sampler", "Workspace", "chunk_at",
-           "chunks", "import_sobol", "sample"]
+           "chunks", "sample"]
 
 Method = Literal["random", "sobol", "grid"]
 MAX_SAMPLES = 100_000_000
@@ -65,14 +64,9 @@ def chunk_at(limits: np.ndarray, count: int, method: Method, seed: int, start: i
     if method == "random":
         unit = np.random.default_rng([seed, start // size]).random((n, dof))
     elif method == "sobol":
-        from scipy.stats import qmc
+        from . import sobol  # with the compiled kernels' cache: imported when drawn
 
-        engine = qmc.Sobol(d=dof, scramble=True, seed=seed)
-        with warnings.catch_warnings():  # a count that is no power of two is fine here
-            warnings.simplefilter("ignore", UserWarning)
-            if start:
-                engine.fast_forward(start)
-            unit = engine.random(n)
+        unit = sobol.draw(dof, n, seed, start)
     else:
         per_axis = _per_axis(count, dof)
         index = np.arange(start, start + n)
@@ -80,12 +74,6 @@ def chunk_at(limits: np.ndarray, count: int, method: Method, seed: int, start: i
                            for k in range(dof)], axis=1)
         unit = np.linspace(0.0, 1.0, per_axis)[digits]
     return _inside(limits, moving, unit)
-
-
-def import_sobol() -> None:
-    """Import scipy's Sobol sequence now (it imports all of scipy.stats, half a second and
-    more): for a caller about to fork workers that would each import it for themselves."""
-    from scipy.stats import qmc  # noqa: F401
 
 
 def _moving(limits: np.ndarray) -> np.ndarray:

@@ -28,6 +28,11 @@ from .log_program import FLOOR, solve_in_logs
 __all__ = ["EnvelopeShadow", "OptimalResult", "Warm", "max_volume", "min_cost"]
 
 RENORMALISE = 6  # re-solves with the objective rescaled at the last solution
+# ... until the solution moves less than this (|log| of each tau against the reference):
+# the rescaling only conditions the solver (its answer is judged by its certificate), and a
+# reference within 10 % of the optimum conditions it as well as one at it (measured: the
+# re-solve then moves the PUMA's tolerances by 1e-7 relative, at the solver's accuracy).
+SETTLED = 0.1
 
 
 @dataclass
@@ -133,7 +138,7 @@ def min_cost(allocator: Allocator, costs: list[CostModel], bounds: Bounds,
             found = np.clip(tau.value, 0.0, None)
             moved = np.abs(np.log(np.maximum(found, 1e-300) / ref))
             ref = np.maximum(found, 1e-12)
-            if moved.max() < 1e-3:  # the objective's scale was set where the optimum is
+            if moved.max() < SETTLED:  # the objective's scale was set near the optimum
                 break
         return d * found, 0.01 * slope * _duals(per_envelope)
 
