@@ -95,6 +95,7 @@ def test_search_beats_fresh_samples(problems, puma_fresh):
         assert found.utilisation == pytest.approx(at[0], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_certify_through_the_problem_api(problems, puma_fresh):
     """The certified min-cost tolerances hold on 100 000 fresh samples by brute force
     (measured 0.9886) where the sampled ones overrun (1.0423): the certification matters."""

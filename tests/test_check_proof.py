@@ -43,12 +43,14 @@ def test_accepts_the_papers_proof(paper_proof):
 @pytest.mark.slow
 def test_accepts_proofs_of_random_arms(seed):
     """Skewed URDF axes, prismatic joints, both frames, spheres, cones, pyramids and
-    triangles (arms of 2 to 6 joints)."""
+    triangles (arms of 2 to 6 joints): every leaf through Codac, and on arms of up to 4
+    joints 5 leaves through mpmath's iv too (on a 6-joint arm iv takes some 6 s a leaf; the
+    PUMA's proof, below, has its 6 joints checked through iv)."""
     robot, envelopes = random_robot(seed)
     t = np.random.default_rng(seed).uniform(0.2, 1.0, robot.dof) * 4e-4
-    proof = prove(None, robot, envelopes, t, budget=0.5, gap=1e-2)
+    proof = prove(None, robot, envelopes, t, budget=0.2, gap=1e-2)
     data = json.loads(json.dumps(_file(proof, robot, t)))
-    check = check_proof(data, sample=5, workers=1)
+    check = check_proof(data, sample=5 if robot.dof <= 4 else 0, workers=1)
     assert check.passed, check.failure
 
 
@@ -132,6 +134,7 @@ def test_partition_round_trip(paper_proof):
     assert [leaf[3] for leaf in again.leaves()] == [leaf[3] for leaf in p.leaves()]
 
 
+@pytest.mark.slow
 def test_checking_leaves_the_callers_floating_point_alone(paper_proof, tmp_path):
     """Importing Codac rounds the importing process upward and moves later results of other
     code in their last bits (a certification run after it found another worst

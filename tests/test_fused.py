@@ -8,7 +8,9 @@ References, all independent of the code under test:
 - both cores: the same batch on one thread, which must be bitwise equal (each configuration
   is computed by the same code, only on another thread);
 - in-memory answers: the CasADi VM on one thread with numpy reductions (the path before any
-  of this), every bundled problem at 1e5 samples, to 1e-9 (the optimisers stop at 1e-10);
+  of this), every bundled problem at 4 x parallel.GRAIN = 16,384 samples (each core's
+  thread gets two grains of every batch, as at any larger size), to 1e-9 (the optimisers
+  stop at 1e-10);
 - one-pass rays: the screening-and-verification pipeline on the same chunks (3e5 streamed
   configurations), to 1e-9; and a second look at every configuration at the answer, through
   the numpy reference: nothing above 1 + 1e-6 (the program's agreement with the closed
@@ -173,8 +175,10 @@ def test_a_forked_child_still_splits_batches(problems):
 @pytest.mark.parametrize("name", BUNDLED)
 @pytest.mark.slow
 def test_in_memory_answers_are_unchanged(problems, monkeypatch, name):
-    """The compiled kernels on both cores against the VM on one thread, at 1e5 samples."""
-    problem = problems[name].with_samples(100_000)
+    """The compiled kernels on both cores against the VM on one thread, at four grains of
+    samples (every batch split over both cores' threads; 1e5 samples took 54 s over the
+    bundled problems, this about a fifth of it, on the same paths)."""
+    problem = problems[name].with_samples(4 * parallel.GRAIN)
     fast = solve_problem(problem).results
     monkeypatch.setenv("TOLDESIGN_NO_COMPILE", "1")
     monkeypatch.setenv("TOLDESIGN_WORKERS", "1")

@@ -342,6 +342,7 @@ def certified(problem):
     return run
 
 
+@pytest.mark.slow
 def test_certified_min_cost_holds_on_fresh_samples(problem, certified):
     """The certified encoder and link tolerances hold on 2e5 fresh random configurations by
     brute force over the 2^9 sign vertices (joints and links): <= 1 + 1e-6. The sampled
@@ -389,6 +390,7 @@ CHEAP_LINKS = dict(COSTS, links={"model": "reciprocal-square", "a": 50.0, "b": 1
     {"model": "power", "a": 0.0, "b": 1e-3, "c": 0.8},
     {"model": "michael-siddall", "a": 1e-2, "b": 0.5, "c": 2e4},
 ], ids=lambda c: c["model"])
+@pytest.mark.slow
 def test_every_cost_model_on_the_links_against_slsqp(problem, requirements, links):
     """Each of the README's cost models on the link lengths (coefficients in SI: per m),
     beside reciprocal encoders, on the samples: toldesign's total against SLSQP and the
@@ -405,6 +407,7 @@ def test_every_cost_model_on_the_links_against_slsqp(problem, requirements, link
 
 @pytest.mark.parametrize("group, key, limit", [("links", "min", 10e-6),  # links no finer
                                                ("encoders", "max", 0.2e-3)])  # no coarser
+@pytest.mark.slow
 def test_an_active_bound_binds_and_the_answer_is_the_bounded_optimum(problem, requirements,
                                                                      group, key, limit):
     """Cheap links: unbounded, they get 7.98 um and the encoders 0.2567 mrad. A bound that

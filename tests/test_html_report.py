@@ -436,6 +436,7 @@ def test_ci_goes_on_without_root(tmp_path):
     assert "will be skipped" in ran.stderr
 
 
+@pytest.mark.slow
 def test_the_page_in_headless_chromium(made, tmp_path, figure_folder):
     """Loaded from file:// in a real browser: no console error, no page error, no request
     but the file itself; the headings in the DOM, both figures drawn with a size, the
@@ -541,6 +542,7 @@ def test_map_cells_over_1_at_a_pass_are_said_with_what_to_do(benhabib):
     (703, "print", "print-a4"),  # A4 210 mm less 2 x 12 mm margins, at 96 px per inch
     (725, "print", "print-letter"),  # Letter 8.5 in less 2 x 12 mm
 ])
+@pytest.mark.slow
 def test_the_report_fits_the_width_on_screen_and_on_paper(benhabib, figure_folder, width,
                                                           media, name):
     """No horizontal overflow: the page no wider than the window, every figure within it

@@ -110,6 +110,7 @@ def test_the_checker_catches_what_runs_up(tmp_path, text, found):
 
 
 @pytest.mark.parametrize("library", ONLY_IN)
+@pytest.mark.slow
 def test_heavy_libraries_stay_in_their_layer(library):
     allowed = ONLY_IN[library]
     for path in MODULES:

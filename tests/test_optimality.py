@@ -448,6 +448,7 @@ def model_costs(model, alone):
 
 @pytest.mark.parametrize("model", MODELS)
 @pytest.mark.parametrize("robot", ["planar2r", "arm4", "puma560"])
+@pytest.mark.slow
 def test_min_cost_every_model(robot, model):
     s = setup(robot)
     judge_min_cost(s, model_costs(model, s.requirements.alone))

@@ -220,6 +220,7 @@ def _check_sound(robot, envelopes, t, budget, samples, starts, seed):
 
 
 @pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.slow
 def test_sound_on_every_bundled_problem(name, problems):
     """On every bundled problem, tolerances of a third of its envelopes' scale: the proved
     bound holds against 10^4 fresh configurations x every sign vertex (fewer where the
@@ -239,6 +240,7 @@ def test_sound_on_every_bundled_problem(name, problems):
 
 
 @pytest.mark.parametrize("seed", range(4))
+@pytest.mark.slow
 def test_sound_on_random_robots(seed):
     """Random arms (2-7 joints, skewed URDF axes, prismatic joints, tool offsets) with
     random tolerances: sound against 10^4 configurations and 100 local searches (20 arms
@@ -249,6 +251,7 @@ def test_sound_on_random_robots(seed):
 
 
 @pytest.mark.parametrize("scale", [1e-6, 1e3])
+@pytest.mark.slow
 def test_sound_at_extreme_scales(scale):
     """A micro-arm (1e-6 m) and a kilometre one (1e3 m), with envelopes and prismatic
     tolerances scaled alike: sound, and bracketing the same maximum as the metre-sized arm
@@ -263,6 +266,7 @@ def test_sound_at_extreme_scales(scale):
         assert a.lower <= b.upper * (1 + 1e-9) and b.lower <= a.upper * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_cartesian_errors_closed_form():
     """The paper's gantry with tolerances on its prismatic joints only: the error is
     exactly linear, R^T (dq1, dq2, dq3) in the tool frame, so the worst over the box of a
@@ -297,6 +301,7 @@ def test_listed_configurations():
         assert e.boxes == 20
 
 
+@pytest.mark.slow
 def test_a_tool_frame_prism_in_base_and_tool_frames():
     """The same cube in the tool frame and the base frame of a tool-frame-symmetric arm:
     both sound (the tool frame's columns are built term by term, `_tool_columns`)."""

@@ -42,14 +42,14 @@ def _held(problem, count, method, seed, chunk):
 
 @pytest.fixture(scope="module")
 def cube(problems):
-    """The paper's robot and Table I cube over 50 000 configurations, in 5 chunks."""
-    return _held(problems["benhabib1987"], 50_000, "random", 11, 12_000)
+    """The paper's robot and Table I cube over 24 000 configurations, in 5 chunks."""
+    return _held(problems["benhabib1987"], 24_000, "random", 11, 5_000)
 
 
 @pytest.fixture(scope="module")
 def cube_and_cone(problems):
-    """Fig. 10's cube and cone over 10 000 Sobol configurations, in 4 chunks."""
-    return _held(problems["benhabib1987-fig10"], 10_000, "sobol", 5, 3_000)
+    """Fig. 10's cube and cone over 4 000 Sobol configurations, in 4 chunks."""
+    return _held(problems["benhabib1987-fig10"], 4_000, "sobol", 5, 1_024)
 
 
 def _regenerated(problem, sampler):

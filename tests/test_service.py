@@ -73,6 +73,7 @@ def bundled(client, name="benhabib1987") -> dict:
      ["-t", "q1=0.5mm", "-t", "q5=1mrad", "--uniform", "3", "--seed", "7", "--samples", "40"]),
     ("domain", {"x": "prismatic", "y": "revolute"}, ["--x", "prismatic", "--y", "revolute"]),
 ])
+@pytest.mark.slow
 def test_answers_are_the_clis_json(server, command, query, args):
     client, _, _ = server
     response = client.post(f"/v1/{command}", json=bundled(client),
@@ -300,6 +301,7 @@ def test_bad_input_gets_its_status_and_message(server, tmp_path):
     assert response.status_code == 422 and "can name no file" in response.json()["message"]
 
 
+@pytest.mark.slow
 def test_a_synchronous_solve_over_its_time_limit_is_503(tmp_path):
     """The time limit on a synchronous solve: 503 naming it and pointing to /v1/jobs, its
     worker stopped well before the solve would end (20M samples: several seconds even on a

@@ -53,6 +53,7 @@ def post(client, command: str, params=(), body=None) -> dict:
     return response.json()
 
 
+@pytest.mark.slow
 def test_solve_and_a_solve_job_are_the_vertex_brute_force(client):
     """t1 = t2 = R / l1 = 2.5 mrad (1e-9: the program's optimum, to its rounding), and
     there the brute force over the 4 sign vertices puts the sphere at 1 (1e-9) and the

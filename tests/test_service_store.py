@@ -127,6 +127,7 @@ def test_finished_jobs_expire_by_age_and_count(tmp_path):
 
 
 @pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+@pytest.mark.slow
 def test_a_queued_job_is_claimed_once(backend, request, tmp_path):
     """40 queued jobs, 4 threads claiming at once as 4 servers: each job taken exactly once
     (PostgreSQL: FOR UPDATE SKIP LOCKED; SQLite: one writer at a time)."""

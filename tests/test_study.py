@@ -230,6 +230,7 @@ def test_study_on_a_two_worker_local_cluster(tmp_path):
     assert [r["finished"] for r in again.records] == [r["finished"] for r in run.records]
 
 
+@pytest.mark.slow
 def test_a_rerun_with_certify_solves_again_rather_than_reusing(tmp_path):
     """The same two points rerun with certify = true into the same folder: both solved
     again (a certified solve is another result), each record certified; the points'

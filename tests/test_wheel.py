@@ -65,11 +65,14 @@ def built(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def venv(built, tmp_path_factory):
-    """A fresh venv with only the wheel and its service extra, and a folder to run in."""
+    """A fresh venv with only the wheel and its service extra, and a folder to run in.
+    `--no-compile`: the dependencies' bytecode is written when first imported, not all of it
+    at install (measured 54 s -> 34 s for the install)."""
     folder = tmp_path_factory.mktemp("installed")
     run([sys.executable, "-m", "venv", folder / "venv"], folder)
     bin_ = folder / "venv" / "bin"
-    run([bin_ / "python", "-m", "pip", "install", "--quiet", f"{built[1]}[service]"], folder)
+    run([bin_ / "python", "-m", "pip", "install", "--quiet", "--no-compile",
+         f"{built[1]}[service]"], folder)
     elsewhere = folder / "elsewhere"
     elsewhere.mkdir()
     return bin_, elsewhere
