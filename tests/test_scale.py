@@ -181,3 +181,27 @@ def test_streamed_chunks_are_made_alone_in_any_order(method):
     small = Sampler(limits, 1000, "random", seed).sample()
     np.testing.assert_array_equal(small, lo + (hi - lo) * np.random.default_rng(seed).random(
         (1000, 3)))
+
+
+def test_a_streamed_optimum_names_each_envelope_s_worst_over_the_whole_workspace(problems):
+    """The fast check of `_relabel` (the slow min-cost test above covers the optimum's
+    value): after verification each envelope's utilisation and its configuration are the
+    worst over every configuration of the workspace, not of the screened candidates the
+    program saw, and the index is the workspace's. Reference: the vertex brute force over the
+    regenerated workspace, the same first-order utilisation evaluated another way (rounding
+    of sums of 6 products: 1e-12 relative)."""
+    problem = problems["benhabib1987-fig10"]
+    sampler = Sampler(problem.robot.limits, 2_000, "sobol", 5, chunk=700)
+    [(streamed, report)] = solve_streaming(problem.robot, sampler, problem.envelopes, GROUPS,
+                                           "worst-case", np.zeros(6),
+                                           [lambda a: min_cost(a, COSTS, NO_BOUNDS)])
+    assert report.candidates < sampler.count  # screened: the program saw only some of them
+    _, J = _regenerated(problem, sampler)
+    assert len(streamed.envelopes) == len(problem.envelopes)
+    for shadow in streamed.envelopes:
+        e = problem.envelopes[shadow.envelope]
+        every = brute_force(e, J[e.frame], streamed.tolerances)  # (2000,)
+        assert shadow.utilisation == pytest.approx(every.max(), rel=1e-12)
+        assert every[shadow.where.configuration] == pytest.approx(every.max(), rel=1e-12)
+    assert streamed.utilisation == pytest.approx(
+        max(s.utilisation for s in streamed.envelopes), rel=0)

@@ -101,6 +101,13 @@ def test_a_held_coordinate_outside_its_limits_is_refused():
     assert caught.value.field == "held q1"
 
 
+def test_a_held_coordinate_in_the_wrong_unit_is_refused_naming_the_joint():
+    """A length for a revolute joint: the unit reader's error, re-raised under the field."""
+    with pytest.raises(InputError) as caught:
+        td.load_problem("puma560").utilisation_map(T_PUMA, "q2", "q3", held={"q1": "0.3 m"})
+    assert caught.value.field == "held q1"
+
+
 def test_command_line_json_figure_and_errors(tmp_path):
     runner = CliRunner()
     args = ["map", "planar2r", "-t", "q1=1mrad", "-t", "q2=1mrad", "--x", "q1", "--y", "q2",
