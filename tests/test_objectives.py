@@ -421,3 +421,22 @@ def test_the_certificate_refuses_feasible_points_that_are_not_optimal(problems):
         assert total(x) > total(optimum) * (1 + 1e-4)  # the search says so
         assert not certify_optimum(allocator, x, gradient(x), none, d, "test", True).passed
     assert certify_optimum(allocator, optimum, gradient(optimum), none, d, "test", True).passed
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_casadi_cost_change_is_the_formula(model):
+    # The CasADi form the log program (IPOPT) minimises, (C(t) - C(ref)) / scale, against
+    # the README formula's difference at t away from ref. The reference cancels: C is ~3 and
+    # the differences >= 1e-4 here, so its rounding is <= 3 * 2.2e-16 / 1e-4 ~ 1e-11
+    # relative; 1e-9 allows for it.
+    from casadi import DM
+
+    from toldesign.synthesis.cost_expressions import casadi_cost_change
+
+    a, b, c = _coefficients(model)
+    cost = cost_model(model, a, b, c, "x")
+    ref, scale = 3e-3, 7.0
+    for t in (1e-4, 1e-3, 1e-2):
+        got = float(casadi_cost_change(cost, DM(t), ref, scale))
+        expected = (README_FORMULAS[model](t, a, b, c) - README_FORMULAS[model](ref, a, b, c))
+        assert got == pytest.approx(expected / scale, rel=1e-9)
