@@ -57,6 +57,7 @@ def test_constraint_and_numeric_utilisation_agree(problems, envelope, semantics)
 
 
 @pytest.mark.parametrize("semantics", SEMANTICS)
+@pytest.mark.slow
 def test_ray_program_equals_closed_form_and_bisection(problems, semantics):
     robot = problems["stanford"].robot
     Q = random_configurations(robot, 150, seed=12)

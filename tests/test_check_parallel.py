@@ -73,6 +73,7 @@ def _running(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers: Linux")
+@pytest.mark.slow
 def test_ctrl_c_stops_the_workers_with_the_command():
     """Ctrl-C reaches the terminal's whole process group: the workers ignore it, the command
     stops them and exits 130 with one line; the two certified problems keep both workers

@@ -175,6 +175,7 @@ def test_domain_json_matches_the_api(problems):
     assert data["pieces"][0]["from"] == data["vertices"][0]
 
 
+@pytest.mark.slow
 def test_domain_and_reproduce_write_figures(tmp_path):
     run("domain", "stanford", "--x", "q2", "--y", "q3", "--out", str(tmp_path / "d.svg"))
     assert (tmp_path / "d.svg").read_text().lstrip().startswith("<?xml")

@@ -267,6 +267,7 @@ def test_a_second_study_on_one_folder_is_refused_while_the_first_runs(stored_stu
 
 @pytest.mark.parametrize("groups", [{"a.b": ["q1"], "a_b": ["q2"]},
                                     {"g" * 300: ["q1", "q2"]}])
+@pytest.mark.slow
 def test_figure_names_from_user_text_are_safe_and_unique(tmp_path, groups):
     """Groups `a.b` and `a_b` (one figure over the other before) get two files; a
     300-character group (`File name too long`, exit 3, before) a name cut short with a hash

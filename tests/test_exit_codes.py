@@ -244,6 +244,7 @@ def test_empty_or_missing_targets_are_named(args, field):
     assert result.stderr.startswith(f"toldesign: error: {field}"), result.stderr
 
 
+@pytest.mark.slow
 def test_a_proved_expectation_passes_fails_and_is_left_open(tmp_path):
     """benhabib1987's gantry with tolerances on its prismatic joints alone: the error is
     exactly R^T (dq1, dq2, dq3) in the tool frame, so the worst over the whole box of its

@@ -146,6 +146,7 @@ def test_a_bundled_studys_figures_show_units_and_log_ratios(path, audited, tmp_p
     assert tool == {"robot.tool.xyz[2] (m)"}  # as the study wrote it
 
 
+@pytest.mark.slow
 def test_the_reproduced_figures_9_and_10(audited, tmp_path):
     cones = [load_problem(f"benhabib1987-cone-{a}deg") for a in ("0.1", "0.2", "0.5")]
     figures.write(tmp_path, table_two(cones))
@@ -192,6 +193,7 @@ def test_the_check_finds_a_clipped_title_and_a_legend_over_data():
     assert found == []
 
 
+@pytest.mark.slow
 def test_many_lines_get_a_colour_bar_and_a_constant_is_drawn_flat(audited, tmp_path):
     """A bundled study's points as rows made here (no solve), audited: against the
     ratios, one line per tool length (more than eight); an output equal at every point to

@@ -51,6 +51,7 @@ def tolerance_vectors(dof, count, seed):
 @needs_compiler
 @pytest.mark.parametrize("name", BUNDLED)
 @pytest.mark.parametrize("semantics", SEMANTICS, ids=str)
+@pytest.mark.slow
 def test_fused_kernel_agrees_with_the_numpy_reference(problems, name, semantics):
     problem = problems[name]
     semantics = as_semantics(semantics)

@@ -39,6 +39,7 @@ def test_every_case_ends_with_a_meaningful_exit(case):
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                  HealthCheck.function_scoped_fixture])
 @given(urdf_cases())
+@pytest.mark.slow
 def test_every_urdf_case_is_read_one_way(case):
     """A mutated URDF is answered as its unmutated twin where the mutation keeps the answer,
     refused where it makes no tree, no direction or no robot's size, and never fails."""

@@ -360,6 +360,7 @@ def test_certified_min_cost_holds_on_fresh_samples(problem, certified):
         assert np.all((q >= robot.limits[:, 0]) & (q <= robot.limits[:, 1]))
 
 
+@pytest.mark.slow
 def test_certified_min_cost_is_optimal_against_slsqp(problem, certified, requirements):
     """On the sampled configurations plus those the certification added, the certified cost
     is the optimum that SLSQP and a boundary search find in the two group tolerances."""
@@ -439,6 +440,7 @@ def test_an_active_bound_binds_and_the_answer_is_the_bounded_optimum(problem, re
 # 3. Max-volume
 
 
+@pytest.mark.slow
 def test_max_volume_with_a_group_of_contributors_against_slsqp(problem, requirements):
     """max sum_j w_j log t_j with w = 1 on the six encoders and 2 on the three links: the
     weighted geometric mean of the group tolerances (weights 6 and 6) against SLSQP and the
@@ -465,6 +467,7 @@ def test_max_volume_with_a_group_of_contributors_against_slsqp(problem, requirem
 # 4. The exact domain of encoders against links
 
 
+@pytest.mark.slow
 def test_domain_of_encoders_against_links(problem, requirements):
     """`Problem.domain("encoders", "links")`: each boundary vertex has brute-force
     utilisation 1 (1e-9) and is infeasible 1 % further out; the axis intercepts are each
@@ -678,6 +681,7 @@ def file(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_a_file_names_contributors_in_groups_fixed_bounds_costs_and_the_cli(file):
     """`[[tolerances.geometric]]` with default and custom names, in groups, `fixed`, bounds
     and costs, and in `-t`. References: brute force on the file's Jacobians (every joint and

@@ -132,6 +132,7 @@ def tolerance_args(tolerances: dict) -> list[str]:
     return [a for name, v in tolerances.items() for a in ("-t", f"{name}={v!r}")]  # SI, exact
 
 
+@pytest.mark.slow
 def test_the_page_is_self_contained(page):
     """Nothing is fetched: no script, stylesheet link, frame or image, and no attribute or
     style that names another address: the only references are the page's own #anchors and
@@ -341,6 +342,7 @@ def test_errors_name_the_option(tmp_path, args, option):
     assert not list(tmp_path.iterdir())  # nothing written
 
 
+@pytest.mark.slow
 def test_a_statistical_allocation_is_analysed_and_mapped_statistically(tmp_path):
     """planar2r solved under the statistical semantics: its direct analysis and its map use
     that semantics (and say so), as `analyze` and `map --semantics statistical` print them

@@ -53,6 +53,7 @@ def ur5e(request):
     return robot, T[keep], analytic[keep], found
 
 
+@pytest.mark.slow
 def test_the_ur5e_branches_are_the_analytic_inverses(ur5e):
     robot, T, analytic, found = ur5e
     worst = 0.0
@@ -148,6 +149,7 @@ def test_only_a_ur_chain_has_the_closed_form():
     assert ur_arm(problem_from_dict(data).robot) is None
 
 
+@pytest.mark.slow
 def test_the_numpy_iteration_agrees_with_the_compiled_one(monkeypatch):
     """Without a C compiler the same algorithm runs in numpy: the same branches."""
     robot = load_problem("ur5e").robot

@@ -584,6 +584,7 @@ def test_max_volume_lopsided_weights(robot, weights):
     judge_max_volume(setup(robot), weights)
 
 
+@pytest.mark.slow
 def test_issue_puma_max_volume_leaves_no_joint_at_zero():
     """Issue 10 (b): PUMA 560 (bundled, tool as in problems/puma560.toml), weights q1 = 100,
     q6 = 0.01, the others 1. Reported: q6 = 0 although there is room for it. Every weight is

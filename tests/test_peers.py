@@ -50,6 +50,7 @@ def compare(robot, model, data, frame, Q, shift=None):
 
 
 @pytest.mark.parametrize("name", BUNDLED)
+@pytest.mark.slow
 def test_every_bundled_robot_matches_pinocchio(problems, name):
     """Contributors (held at 0 in samples) are moved here too: the Jacobian away from the
     nominal parameters."""
@@ -132,6 +133,7 @@ def test_a_urdf_with_every_feature_matches_pinocchio_reading_the_same_text():
     ("cobra600", "Cobra600", (0.05, 0.0, 0.0), None),
     ("panda", "Panda", (0.02, 0.0, 0.1), None),  # their d7 holds Franka's 107 mm flange
 ])
+@pytest.mark.slow
 def test_the_robotics_toolbox_dh_models(problems, name, model_name, tool, shift):
     """Their models have no tool; ours is the problem file's, set as theirs."""
     rtb = pytest.importorskip("roboticstoolbox")

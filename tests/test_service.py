@@ -654,6 +654,7 @@ def _raw(client, head: bytes, body: bytes) -> socket.socket:
     return sock
 
 
+@pytest.mark.slow
 def test_a_half_sent_body_is_answered_408_and_its_connection_closed(server):
     """Content-Length 1000, 3 bytes sent: after --body-seconds (2 s here) a 408 in the
     ErrorResponse shape, and the connection closed (it was held open past 75 s)."""
@@ -704,6 +705,7 @@ def _workers(server_pid: int) -> list[int]:
     return found
 
 
+@pytest.mark.slow
 def test_a_killed_idle_worker_is_replaced_and_healthz_says_so(server):
     """kill -9 of an idle worker (the kernel's OOM killer): every request still answered
     (it was a 500, "Unexpected error within the Pool", until a restart), /healthz shows

@@ -29,6 +29,9 @@ from helpers import free_port, running_server  # noqa: E402
 
 from toldesign.app.cli import cli  # noqa: E402
 
+# each file starts a server of its own (and its worker processes): slow, as a whole
+pytestmark = pytest.mark.slow
+
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                  "--no-first-run", "--disable-background-networking",

@@ -19,6 +19,9 @@ from toldesign.app.service.models import JobResponse  # noqa: E402
 from toldesign.app.service.store import ACTIVE  # noqa: E402
 from toldesign.model.responses import ProofResponse  # noqa: E402
 
+# each file starts a server of its own (and its worker processes): slow, as a whole
+pytestmark = pytest.mark.slow
+
 LIMITS = {"--job-seconds": 30, "--max-jobs": 20}
 TIMES = ("seconds",)  # wall times: the only keys two runs of one proof may differ in
 

@@ -35,6 +35,9 @@ from helpers import (  # noqa: E402
     vertex_worst,
 )
 
+# each file starts a server of its own (and its worker processes): slow, as a whole
+pytestmark = pytest.mark.slow
+
 TOML = {"content": FOLDED_2R.encode(), "headers": {"content-type": "application/toml"}}
 T = {"t": ["q1=2mrad", "q2=3mrad"]}  # unequal: the brute force, not the symmetry, decides
 

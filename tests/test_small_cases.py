@@ -35,6 +35,7 @@ def test_a_full_disk_for_stdout_is_one_line(args):
 
 
 @pytest.mark.parametrize("args", [["list"], ["show", "planar2r", "--json"]])
+@pytest.mark.slow
 def test_a_reader_that_has_gone_is_exit_0_quietly(args):
     """`toldesign list | head -1`: head exits after one line, and the next write meets a
     closed pipe (EPIPE). It exited 1 when that write came inside the command (click takes

@@ -87,6 +87,7 @@ def test_the_cache_command_counts_evicts_and_clears_draws(cache, monkeypatch):
     assert compiled.cache_state().entries == []
 
 
+@pytest.mark.slow
 def test_a_warm_solve_of_a_sobol_problem_does_not_import_scipy_stats(cache):
     """The point of the cache: scipy.stats (0.6 s of imports) stays out of a warm solve."""
     script = ("import sys; from toldesign.model.loader import load_problem; "

@@ -387,6 +387,7 @@ PROVED = """\
     """
 
 
+@pytest.mark.slow
 def test_a_study_proves_every_answer(tmp_path):
     """planar2r's ray at each sphere radius, proved: the columns bracket the exact worst
     case, which has a closed form here. The sphere's is (l1 t1 + l2 |t1 + t2|) / R, the

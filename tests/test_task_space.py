@@ -411,6 +411,7 @@ def test_solve_versus_the_joint_box_through_the_cli():
     assert refused.exit_code == 2 and "--versus-joint-box" in refused.stderr
 
 
+@pytest.mark.slow
 def test_a_report_on_a_cell_maps_its_task_coordinates():
     from toldesign.app import html_report
 

@@ -117,6 +117,7 @@ def test_bare_degrees_in_a_urdf_limit_are_noted(tmp_path):
                        "[-170, 170] is read as radians")
 
 
+@pytest.mark.slow
 def test_every_bundled_problem_prints_no_note_and_passes_strict():
     """Loaded, and its envelopes checked against its reach, under strict with every warning
     an error; the optima (the notes a solve can add) solved through the command line."""

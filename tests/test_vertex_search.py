@@ -110,6 +110,7 @@ def no_enumeration(monkeypatch):
 @pytest.mark.parametrize("n, kind", [(n, kind) for n in (17, 18, 19, 20) for kind in KINDS]
                          + [(n, kind) for n in (14, 15, 16)
                             for kind in ("random", "coplanar", "rank 2", "regular")])
+@pytest.mark.slow
 def test_search_matches_brute_force(no_enumeration, kind, n):
     rng = np.random.default_rng([n, KINDS.index(kind)])
     A = degenerate(kind, n, rng)
