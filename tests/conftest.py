@@ -64,12 +64,14 @@ NEEDS_POSTGRES = ("needs", "postgres")
 _skipped_postgres: list[str] = []
 
 
-# The files that take a minute or more of one worker (a run on main, 2026-12-18: the wheel's
-# install 89 s, test_prove 87, test_check_proof 81, test_fused 70, test_geometric_analyses
-# 60), started first: xdist hands out whole files (--dist loadfile) in collection order, and
-# one of these drawn last leaves a worker running it alone at the end.
-LONGEST_FIRST = ("tests/test_wheel.py", "tests/test_prove.py", "tests/test_check_proof.py",
-                 "tests/test_fused.py", "tests/test_geometric_analyses.py")
+# The files that take the longest on one worker (a run on main, 2026-12-18, 574 s: test_prove
+# 93 s, the wheel's install 84, test_optimality 60, test_check_proof 56, the geometric
+# analyses 53, the service fuzz 49), started first: xdist hands out whole files (--dist
+# loadfile) in collection order, and one of these drawn last leaves a worker running it
+# alone at the end (the service fuzz did, for its last 49 s).
+LONGEST_FIRST = ("tests/test_prove.py", "tests/test_wheel.py", "tests/test_optimality.py",
+                 "tests/test_check_proof.py", "tests/test_geometric_analyses.py",
+                 "tests/test_service_fuzz.py")
 
 
 def pytest_collection_modifyitems(items):
