@@ -5,7 +5,7 @@ robot's Jacobians by enumerating sign vertices (no cvxpy, no envelope code); KKT
 stationarity recovered by non-negative least squares on the active pieces, in scaled units
 (each tolerance divided by its optimum, the cost by its optimum); brute-force vertex
 enumeration for feasibility; a closed-form boundary search where the optimum lies on an
-axis; re-solving with a loosened envelope for the dual values; and the README's cost
+axis; re-solving with a loosened envelope for the dual values; and docs/costs.md's cost
 formulas, written out here.
 """
 
@@ -187,8 +187,8 @@ def test_marginal_saving_matches_a_loosened_resolve(small, problems):
             assert saving > 0
 
 
-# The README's cost models, C(t) with t in m or rad, written out here.
-README_FORMULAS = {
+# The cost models as docs/costs.md states them, C(t) with t in m or rad, written out here.
+COST_FORMULAS = {
     "reciprocal": lambda t, a, b, c: a + b / t,
     "reciprocal-square": lambda t, a, b, c: a + b / t**2,
     "exponential": lambda t, a, b, c: a + b * np.exp(-c * t),
@@ -212,18 +212,18 @@ def _convex_and_decreasing(v):
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_cost_values_are_the_readme_formulas(model):
+def test_cost_values_are_the_documented_formulas(model):
     # The same formula evaluated the same way: 1e-14 relative is a few ulps at most.
     a, b, c = _coefficients(model)
     cost = cost_model(model, a, b, c, "x")
     t = np.geomspace(1e-4, 1e-2, 200)
-    np.testing.assert_allclose(cost.value(t), README_FORMULAS[model](t, a, b, c), rtol=1e-14)
+    np.testing.assert_allclose(cost.value(t), COST_FORMULAS[model](t, a, b, c), rtol=1e-14)
     assert _convex_and_decreasing(cost.value(np.linspace(1e-4, 1e-2, 400)))
 
 
 @pytest.mark.parametrize("model", MODELS)
 def test_cost_expression_is_the_formula_and_convex(model):
-    # The cvxpy expression of C(d tau), against the README formula at d tau: 1e-12 relative
+    # The cvxpy expression of C(d tau), against the docs' formula at d tau: 1e-12 relative
     # (the exponential forms go through exp/log of arguments up to ~10: ~1e-15 each;
     # measured <= 4.4e-16), and convex in tau by second differences of its values, decreasing.
     a, b, c = _coefficients(model)
@@ -237,7 +237,7 @@ def test_cost_expression_is_the_formula_and_convex(model):
             tau.value = value
             values.append(expression.value)
         values = np.array(values, dtype=float)
-        np.testing.assert_allclose(values, README_FORMULAS[model](d * grid, a, b, c), rtol=1e-12)
+        np.testing.assert_allclose(values, COST_FORMULAS[model](d * grid, a, b, c), rtol=1e-12)
         assert _convex_and_decreasing(values)
 
 
@@ -426,7 +426,7 @@ def test_the_certificate_refuses_feasible_points_that_are_not_optimal(problems):
 @pytest.mark.parametrize("model", MODELS)
 def test_the_casadi_cost_change_is_the_formula(model):
     # The CasADi form the log program (IPOPT) minimises, (C(t) - C(ref)) / scale, against
-    # the README formula's difference at t away from ref. The reference cancels: C is ~3 and
+    # the docs' formula's difference at t away from ref. The reference cancels: C is ~3 and
     # the differences >= 1e-4 here, so its rounding is <= 3 * 2.2e-16 / 1e-4 ~ 1e-11
     # relative; 1e-9 allows for it.
     from casadi import DM
@@ -438,5 +438,5 @@ def test_the_casadi_cost_change_is_the_formula(model):
     ref, scale = 3e-3, 7.0
     for t in (1e-4, 1e-3, 1e-2):
         got = float(casadi_cost_change(cost, DM(t), ref, scale))
-        expected = (README_FORMULAS[model](t, a, b, c) - README_FORMULAS[model](ref, a, b, c))
+        expected = (COST_FORMULAS[model](t, a, b, c) - COST_FORMULAS[model](ref, a, b, c))
         assert got == pytest.approx(expected / scale, rel=1e-9)

@@ -16,6 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+import tomli_w
 
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("fastapi")
@@ -284,8 +285,6 @@ def test_bad_input_gets_its_status_and_message(server, tmp_path):
         data = edited(client, change)
         response = post(data)
         assert response.status_code == 422 and response.json()["error"] == kind, response.text
-        import tomli_w
-
         path = tmp_path / f"{kind}.toml"
         path.write_text(tomli_w.dumps(data))
         assert response.json()["message"] == cli_error("solve", str(path))

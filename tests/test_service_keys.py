@@ -62,7 +62,6 @@ def bearer(key: str) -> dict:
     return {"Authorization": f"Bearer {key}"}
 
 
-@pytest.mark.slow
 def test_a_key_is_shown_once_and_only_its_hash_kept(keyed):
     _, made, _, store = keyed
     for key in made.values():
@@ -141,7 +140,6 @@ def test_a_job_is_its_keys_and_quotas_are_429(keyed):
     assert not any(key in text for key in made.values())
 
 
-@pytest.mark.slow
 def test_the_docs_list_every_operation_with_nothing_from_another_host(keyed):
     """/docs (Swagger UI) and /redoc in headless Chromium, every request to a host but
     the server's aborted (Playwright's offline mode would block loopback too): both render
@@ -203,7 +201,6 @@ def serve(*args, store: str) -> subprocess.Popen:
                             text=True, env={**os.environ, "TOLDESIGN_SERVICE_WORKERS": "1"})
 
 
-@pytest.mark.slow
 def test_a_bad_start_is_one_line_and_exit_2(tmp_path):
     """Each refused before the server starts (nothing listens, no worker starts): the
     flag named, in one line."""

@@ -40,7 +40,6 @@ def _without_times(proof: dict) -> dict:
     return out
 
 
-@pytest.mark.slow
 def test_a_proof_job_is_the_clis_prove_json(client):
     """planar2r at 0.5 mrad on both joints: the job's result is the CLI's --json but for
     wall times (the search is deterministic: it ends at its gap, far inside its budget), and

@@ -56,7 +56,6 @@ def post(client, command: str, params=(), body=None) -> dict:
     return response.json()
 
 
-@pytest.mark.slow
 def test_solve_and_a_solve_job_are_the_vertex_brute_force(client):
     """t1 = t2 = R / l1 = 2.5 mrad (1e-9: the program's optimum, to its rounding), and
     there the brute force over the 4 sign vertices puts the sphere at 1 (1e-9) and the
@@ -140,7 +139,8 @@ def test_yield_is_the_normal_closed_form(client):
 
 
 def test_domain_intercepts_are_their_closed_forms(client):
-    """One joint alone: t1 = R / max |p| (q2 = 140 deg) and t2 = R / l2 (1e-9)."""
+    """One joint alone: t1 = R / max |p| (q2 = 140 deg) and t2 = R / l2, to 1e-12 absolute
+    (3e-10 relative or less on intercepts of 3.9 and 3.3 mrad)."""
     vertices = post(client, "domain", {"x": "q1", "y": "q2"})["vertices"]
     tip = math.sqrt(L1**2 + L2**2 + 2 * L1 * L2 * math.cos(math.radians(140)))
     assert vertices[0] == pytest.approx([RADIUS / tip, 0.0], abs=1e-12)

@@ -159,7 +159,8 @@ def cache_limit() -> int:
         megabytes = math.nan
     if not (math.isfinite(megabytes) and megabytes >= 0):
         raise InputError("TOLDESIGN_CACHE_MB", f"must be a finite number of megabytes >= 0 "
-                                               f"(the kernel cache's cap), got {text!r}")
+                                               f"(the cache's cap: kernels and Sobol draws), "
+                                               f"got {text!r}")
     return int(megabytes * 2**20)
 
 
